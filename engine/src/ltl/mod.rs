@@ -1,0 +1,1 @@
+//! LTL formulas: parser, compiler to three-valued (LTL3) monitors, vectorised monitor bank.

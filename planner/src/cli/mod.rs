@@ -1,0 +1,55 @@
+//! The `tamp` command line. Each subcommand lives in its own file and owns its arguments.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod bench;
+mod ltl;
+
+#[derive(Parser, Debug)]
+#[command(name = "tamp", version, about = "Task and motion planning with learned options, LTL rules and tree search")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// LTL formulas: verdicts over a trace, HOA export, formula checks.
+    Ltl(ltl::LtlArgs),
+    /// Benchmarks; each prints its headline figure as its last line (`name: value`).
+    Bench(bench::BenchArgs),
+}
+
+/// Exit codes: 0 success, 1 runtime failure, 2 bad input (arguments, configs, formulas, files).
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help/version to stdout with exit 0, usage errors to stderr with exit 2.
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    let result = match cli.command {
+        Command::Ltl(args) => ltl::run(args),
+        Command::Bench(args) => bench::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(exit_code_of(&e))
+        }
+    }
+}
+
+/// Errors caused by the user's input exit with 2; everything else with 1.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+fn exit_code_of(e: &anyhow::Error) -> u8 {
+    if e.chain().any(|c| c.is::<BadInput>()) { 2 } else { 1 }
+}

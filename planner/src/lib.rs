@@ -1,0 +1,3 @@
+//! tamp: the planner library (MCTS over options), evaluation harness and command line.
+
+pub mod cli;
