@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod export;
 mod ltl;
 
 #[derive(Parser, Debug)]
@@ -18,6 +19,8 @@ struct Cli {
 enum Command {
     /// LTL formulas: verdicts over a trace, HOA export, formula checks.
     Ltl(ltl::LtlArgs),
+    /// Export a training checkpoint to safetensors (PyTorch layout) with metadata.
+    Export(export::ExportArgs),
     /// Benchmarks; each prints its headline figure as its last line (`name: value`).
     Bench(bench::BenchArgs),
 }
@@ -35,6 +38,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Ltl(args) => ltl::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Export(args) => export::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,6 +2,9 @@
 
 use clap::{Args, Subcommand};
 
+mod learn;
+mod ltl;
+
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     #[command(subcommand)]
@@ -9,8 +12,16 @@ pub struct BenchArgs {
 }
 
 #[derive(Subcommand, Debug)]
-enum Which {}
+enum Which {
+    /// LTL monitor steps for many worlds x formulas; last line `formula_steps_per_s: N`.
+    Ltl(ltl::LtlBenchArgs),
+    /// DDPG / DQN update throughput; last line `ddpg_updates_per_s: N`.
+    Learn(learn::LearnBenchArgs),
+}
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    match args.which {}
+    match args.which {
+        Which::Ltl(a) => ltl::run(a),
+        Which::Learn(a) => learn::run(a),
+    }
 }
