@@ -1,0 +1,210 @@
+//! Checkpoint plumbing: atomic writes, named `f32` tensor files (safetensors), the PyTorch-layout
+//! export with metadata, and [`Mlp::from_safetensors`].
+//!
+//! A training checkpoint is a directory:
+//! * `state.json`: config, counters, generator and noise state, current observations, the
+//!   environment's own state (when it can provide one) and a format tag;
+//! * `tensors.safetensors`: networks, target networks and Adam moments (fast engine);
+//! * `replay.safetensors`: the replay buffer's arrays;
+//! * burn engine only: `*.bpk` burnpack files written by burn's own recorder (informational; the
+//!   resume path reads the plain tensors so both engines resume identically).
+//!
+//! Every file is written to a temporary name, fsynced and renamed, and the directory is fsynced,
+//! so a crash leaves either the previous or the new checkpoint, never a torn one.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use safetensors::{Dtype, SafeTensors};
+
+use crate::mlp::{Layer, Mlp, OutputActivation};
+use crate::Error;
+
+/// Write `bytes` to `path` atomically (temp file in the same directory, fsync, rename).
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let io = |e| Error::Io { path: path.to_path_buf(), source: e };
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Named `f32` tensors with shapes, in a deterministic order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TensorMap(pub BTreeMap<String, (Vec<usize>, Vec<f32>)>);
+
+impl TensorMap {
+    /// Insert a tensor.
+    pub fn put(&mut self, name: impl Into<String>, shape: Vec<usize>, data: Vec<f32>) {
+        self.0.insert(name.into(), (shape, data));
+    }
+
+    /// Take a tensor, checking its length; the error names `file` and the tensor.
+    pub fn take(&mut self, name: &str, len: usize, file: &Path) -> Result<Vec<f32>, Error> {
+        let (_, v) = self.0.remove(name).ok_or_else(|| Error::checkpoint(file, format!("tensor `{name}` is missing")))?;
+        if v.len() != len {
+            return Err(Error::checkpoint(
+                file,
+                format!("tensor `{name}` has {} values, expected {len} (network shape or config mismatch)", v.len()),
+            ));
+        }
+        Ok(v)
+    }
+
+    /// Serialise as safetensors with `metadata`.
+    pub fn to_bytes(&self, metadata: Option<HashMap<String, String>>) -> Result<Vec<u8>, String> {
+        let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = self
+            .0
+            .iter()
+            .map(|(k, (s, v))| (k.clone(), s.clone(), v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+            .collect();
+        let views = bytes
+            .iter()
+            .map(|(k, s, b)| safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).map(|v| (k.clone(), v)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())?;
+        safetensors::serialize(views, metadata).map_err(|e| e.to_string())
+    }
+
+    /// Read a safetensors file (`f32` tensors only) and its metadata.
+    pub fn read(path: &Path) -> Result<(Self, HashMap<String, String>), Error> {
+        let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| Error::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
+        let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| Error::checkpoint(path, e.to_string()))?;
+        let mut map = TensorMap::default();
+        for (name, view) in st.tensors() {
+            if view.dtype() != Dtype::F32 {
+                return Err(Error::checkpoint(path, format!("tensor `{name}` is {:?}, expected F32", view.dtype())));
+            }
+            let data = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            map.put(name, view.shape().to_vec(), data);
+        }
+        Ok((map, meta.metadata().clone().unwrap_or_default()))
+    }
+}
+
+/// Store `mlp` under `prefix` in PyTorch `nn.Sequential(Linear, ReLU, Linear, ...)` naming:
+/// `prefix.0.weight [out, in]`, `prefix.0.bias`, `prefix.2.weight`, ...
+pub fn put_mlp(map: &mut TensorMap, prefix: &str, mlp: &Mlp) {
+    for (l, layer) in mlp.layers.iter().enumerate() {
+        map.put(format!("{prefix}.{}.weight", 2 * l), vec![layer.out_dim, layer.in_dim], layer.weight.clone());
+        map.put(format!("{prefix}.{}.bias", 2 * l), vec![layer.out_dim], layer.bias.clone());
+    }
+}
+
+/// Read back an MLP stored by [`put_mlp`] with the given widths.
+pub fn take_mlp(map: &mut TensorMap, prefix: &str, widths: &[usize], output: OutputActivation, file: &Path) -> Result<Mlp, Error> {
+    let mut layers = Vec::new();
+    for (l, w) in widths.windows(2).enumerate() {
+        let (i, o) = (w[0], w[1]);
+        let weight = map.take(&format!("{prefix}.{}.weight", 2 * l), i * o, file)?;
+        let bias = map.take(&format!("{prefix}.{}.bias", 2 * l), o, file)?;
+        layers.push(Layer { in_dim: i, out_dim: o, weight, bias });
+    }
+    let out = *widths.last().unwrap_or(&0);
+    Ok(Mlp { layers, output, out_scale: vec![1.0; out], out_offset: vec![0.0; out] })
+}
+
+/// Everything the export writes besides the weights.
+#[derive(Clone, Debug, Default)]
+pub struct ExportMeta {
+    /// What each input column means, e.g. `"cos_theta,sin_theta,theta_dot"`.
+    pub feature_layout: String,
+    /// The command line that produced the policy.
+    pub command: String,
+    /// The training config, as JSON.
+    pub config_json: String,
+}
+
+/// Write `mlp` to `path` as safetensors in PyTorch's layout under the name `net`
+/// (`actor` or `q`): `net.0.weight [out, in]`, `net.0.bias`, `net.2.weight`, ...; metadata keys:
+/// `format` (`tamp-mlp-v1`), `net`, `widths` (JSON list), `hidden_activation` (`relu`),
+/// `output_activation` (`tanh`/`identity`), `action_scale`, `action_offset` (JSON lists; the
+/// action is `offset + scale * tanh(z)`), `feature_layout`, `config`, `command`.
+pub fn export_safetensors(mlp: &Mlp, net: &str, meta: &ExportMeta, path: &Path) -> Result<(), Error> {
+    let mut map = TensorMap::default();
+    put_mlp(&mut map, net, mlp);
+    let j = |v: &dyn erased_json::Json| v.json();
+    let mut md = HashMap::new();
+    md.insert("format".into(), "tamp-mlp-v1".into());
+    md.insert("net".into(), net.into());
+    md.insert("widths".into(), j(&mlp.widths()));
+    md.insert("hidden_activation".into(), "relu".into());
+    md.insert(
+        "output_activation".into(),
+        match mlp.output {
+            OutputActivation::Tanh => "tanh",
+            OutputActivation::Identity => "identity",
+        }
+        .into(),
+    );
+    md.insert("action_scale".into(), j(&mlp.out_scale));
+    md.insert("action_offset".into(), j(&mlp.out_offset));
+    md.insert("feature_layout".into(), meta.feature_layout.clone());
+    md.insert("config".into(), meta.config_json.clone());
+    md.insert("command".into(), meta.command.clone());
+    let bytes = map.to_bytes(Some(md)).map_err(|e| Error::checkpoint(path, e))?;
+    atomic_write(path, &bytes)
+}
+
+mod erased_json {
+    pub trait Json {
+        fn json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> String {
+            serde_json::to_string(self).unwrap_or_default()
+        }
+    }
+}
+
+impl Mlp {
+    /// Load a policy written by [`export_safetensors`].
+    pub fn from_safetensors(path: impl AsRef<Path>) -> Result<Mlp, Error> {
+        let path = path.as_ref();
+        let (mut map, md) = TensorMap::read(path)?;
+        let get = |k: &str| md.get(k).ok_or_else(|| Error::checkpoint(path, format!("metadata key `{k}` is missing")));
+        let parse = |k: &str| -> Result<Vec<f64>, Error> {
+            serde_json::from_str(get(k)?).map_err(|e| Error::checkpoint(path, format!("metadata `{k}`: {e}")))
+        };
+        if get("format")? != "tamp-mlp-v1" {
+            return Err(Error::checkpoint(path, format!("unknown format `{}`", get("format")?)));
+        }
+        let net = get("net")?.clone();
+        let widths: Vec<usize> = parse("widths")?.into_iter().map(|w| w as usize).collect();
+        if widths.len() < 2 {
+            return Err(Error::checkpoint(path, "metadata `widths` needs at least two entries"));
+        }
+        let output = match get("output_activation")?.as_str() {
+            "tanh" => OutputActivation::Tanh,
+            "identity" => OutputActivation::Identity,
+            o => return Err(Error::checkpoint(path, format!("unknown output_activation `{o}`"))),
+        };
+        let mut mlp = take_mlp(&mut map, &net, &widths, output, path)?;
+        let out = mlp.out_dim();
+        let scale: Vec<f32> = parse("action_scale")?.into_iter().map(|v| v as f32).collect();
+        let offset: Vec<f32> = parse("action_offset")?.into_iter().map(|v| v as f32).collect();
+        if scale.len() != out || offset.len() != out {
+            return Err(Error::checkpoint(path, "action_scale/action_offset length differs from the output width"));
+        }
+        mlp.out_scale = scale;
+        mlp.out_offset = offset;
+        Ok(mlp)
+    }
+}
+
+/// The checkpoint file names inside a checkpoint directory.
+pub fn files(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    (dir.join("state.json"), dir.join("tensors.safetensors"), dir.join("replay.safetensors"))
+}

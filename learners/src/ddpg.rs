@@ -1,0 +1,671 @@
+//! DDPG (Lillicrap et al. 2016) for the continuous low-level option policies, CleanRL style:
+//! config, networks, one update, the collection loop, checkpoints — all in this file.
+//!
+//! Per update: the critic regresses `Q(s, a)` on `y = r + discount * Q'(s', mu'(s'))` (MSE), the
+//! actor then ascends `Q(s, mu(s))` through the *updated* critic, and both targets move by
+//! `theta' <- tau theta + (1 - tau) theta'`. `discount` is `gamma^duration`, 0 on termination.
+//! Exploration: `a = clip(mu(s) + half_range * OU(t))`, with `OU`'s sigma annealed linearly; the
+//! first `warmup_steps` transitions use uniform random actions (as in SB3 / CleanRL) and no
+//! updates. Critic input is `[obs, action]`.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::burn_nets::{AdamSettings, BurnDdpg};
+use crate::checkpoint::{self, ExportMeta, TensorMap};
+use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
+use crate::noise::OuNoise;
+use crate::replay::{Batch, ReplayBuffer};
+use crate::rng::Rng;
+use crate::train::{CurveRow, EpisodeStats, Progress, TrainHook, TrainReport};
+use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
+use crate::Error;
+
+/// Which implementation performs the gradient updates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// Hand-written exact gradients and Adam on plain `f32` MLPs (default; ~10x faster at the
+    /// paper's sizes; tested equal to the burn path).
+    #[default]
+    Fast,
+    /// burn 0.22 on the flex CPU backend (the reference).
+    Burn,
+}
+
+/// Every DDPG hyper-parameter. Defaults are the paper's (SPEC section 9).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DdpgConfig {
+    /// Hidden-layer widths of actor and critic (paper: one layer of 32).
+    pub hidden: Vec<usize>,
+    /// Actor Adam learning rate.
+    pub actor_lr: f32,
+    /// Critic Adam learning rate.
+    pub critic_lr: f32,
+    /// Adam beta 1.
+    pub adam_beta1: f32,
+    /// Adam beta 2.
+    pub adam_beta2: f32,
+    /// Adam epsilon.
+    pub adam_epsilon: f32,
+    /// Discount factor.
+    pub gamma: f32,
+    /// Soft target-update rate.
+    pub tau: f32,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Replay capacity in transitions.
+    pub replay_capacity: usize,
+    /// Transitions collected (with uniform random actions) before the first update.
+    pub warmup_steps: u64,
+    /// Gradient updates per collected transition (paper: 1; fractions allowed).
+    pub updates_per_step: f64,
+    /// OU mean-reversion rate theta.
+    pub ou_theta: f64,
+    /// OU time step dt.
+    pub ou_dt: f64,
+    /// OU sigma at step 0 (in units of the action half-range).
+    pub ou_sigma_start: f64,
+    /// OU sigma after annealing.
+    pub ou_sigma_end: f64,
+    /// Steps over which sigma is annealed linearly.
+    pub ou_sigma_anneal_steps: u64,
+    /// Total environment steps of a full training run (paper: 1,000,000 iterations).
+    pub total_steps: u64,
+    /// Environments collected from at once (1 = paper mode; more = fast mode).
+    pub num_envs: usize,
+    /// Update implementation.
+    pub engine: Engine,
+    /// Steps between curve rows / `on_log` calls.
+    pub log_every: u64,
+    /// Steps between checkpoints when a checkpoint directory is set (0 = only at the end).
+    pub checkpoint_every: u64,
+}
+
+impl Default for DdpgConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![32],
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_epsilon: 1e-8,
+            gamma: 0.99,
+            tau: 1e-3,
+            batch_size: 32,
+            replay_capacity: 100_000,
+            warmup_steps: 1_000,
+            updates_per_step: 1.0,
+            ou_theta: 0.15,
+            ou_dt: 1.0,
+            ou_sigma_start: 0.3,
+            ou_sigma_end: 0.1,
+            ou_sigma_anneal_steps: 500_000,
+            total_steps: 1_000_000,
+            num_envs: 1,
+            engine: Engine::Fast,
+            log_every: 1_000,
+            checkpoint_every: 0,
+        }
+    }
+}
+
+impl DdpgConfig {
+    /// Load from a TOML file (missing keys take the defaults above; unknown keys are errors).
+    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
+        let c: Self = crate::config::load_toml(path.as_ref())?;
+        c.validate().map_err(|m| Error::Config { path: path.as_ref().to_path_buf(), line: None, key: None, message: m })?;
+        Ok(c)
+    }
+
+    /// Check value ranges.
+    pub fn validate(&self) -> Result<(), String> {
+        let bad = |k: &str, why: &str| Err(format!("`{k}` {why}"));
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be positive");
+        }
+        if self.replay_capacity == 0 {
+            return bad("replay_capacity", "must be positive");
+        }
+        if self.num_envs == 0 {
+            return bad("num_envs", "must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.tau) {
+            return bad("tau", "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if self.hidden.contains(&0) {
+            return bad("hidden", "widths must be positive");
+        }
+        if !(self.updates_per_step >= 0.0 && self.updates_per_step.is_finite()) {
+            return bad("updates_per_step", "must be finite and >= 0");
+        }
+        Ok(())
+    }
+}
+
+/// The fast engine's state: plain MLPs, Adam moments and scratch buffers.
+#[derive(Clone, Debug)]
+struct FastNets {
+    actor: Mlp,
+    critic: Mlp,
+    actor_t: Mlp,
+    critic_t: Mlp,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    ca: Cache,
+    cc: Cache,
+    ga: Grads,
+    gc: Grads,
+    buf: Vec<Vec<f32>>,
+}
+
+fn concat_rows(a: &[f32], ad: usize, b: &[f32], bd: usize, n: usize, out: &mut Vec<f32>) {
+    out.clear();
+    for r in 0..n {
+        out.extend_from_slice(&a[r * ad..(r + 1) * ad]);
+        out.extend_from_slice(&b[r * bd..(r + 1) * bd]);
+    }
+}
+
+impl FastNets {
+    fn update(&mut self, b: &Batch, od: usize, ad: usize, tau: f32) -> (f32, f32) {
+        let n = b.reward.len();
+        let [a2, x, q, dq, dx, a_pi] = &mut self.buf[..] else { unreachable!() };
+        // TD target.
+        a2.resize(n * ad, 0.0);
+        self.actor_t.forward_batch(&b.next_obs, n, a2);
+        concat_rows(&b.next_obs, od, a2, ad, n, x);
+        q.resize(n, 0.0);
+        self.critic_t.forward_batch(x, n, q);
+        let y: Vec<f32> = (0..n).map(|i| b.reward[i] + b.discount[i] * q[i]).collect();
+        // Critic: MSE.
+        concat_rows(&b.obs, od, &b.act, ad, n, x);
+        self.critic.forward_train(x, n, &mut self.cc, q);
+        dq.clear();
+        let mut closs = 0.0f32;
+        for i in 0..n {
+            let d = q[i] - y[i];
+            closs += d * d;
+            dq.push(2.0 * d / n as f32);
+        }
+        closs /= n as f32;
+        self.critic.backward(&mut self.cc, dq, &mut self.gc, None);
+        self.critic_opt.step(&mut self.critic, &self.gc);
+        // Actor: maximise Q(s, mu(s)) through the updated critic.
+        self.actor.forward_train(&b.obs, n, &mut self.ca, a_pi);
+        concat_rows(&b.obs, od, a_pi, ad, n, x);
+        self.critic.forward_train(x, n, &mut self.cc, q);
+        let aloss = -q.iter().sum::<f32>() / n as f32;
+        dq.clear();
+        dq.resize(n, -1.0 / n as f32);
+        dx.resize(n * (od + ad), 0.0);
+        self.critic.backward(&mut self.cc, dq, &mut self.gc, Some(dx));
+        let da: Vec<f32> = (0..n).flat_map(|r| dx[r * (od + ad) + od..(r + 1) * (od + ad)].to_vec()).collect();
+        self.actor.backward(&mut self.ca, &da, &mut self.ga, None);
+        self.actor_opt.step(&mut self.actor, &self.ga);
+        self.actor_t.soft_update_from(&self.actor, tau);
+        self.critic_t.soft_update_from(&self.critic, tau);
+        (closs, aloss)
+    }
+}
+
+enum Nets {
+    Fast(Box<FastNets>),
+    Burn(Box<BurnDdpg>),
+}
+
+/// Serialised non-tensor state (see [`crate::checkpoint`]).
+#[derive(Serialize, Deserialize)]
+struct State {
+    format: String,
+    algo: String,
+    config: DdpgConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    low: Vec<f32>,
+    high: Vec<f32>,
+    seed: u64,
+    step: u64,
+    updates: u64,
+    credit: f64,
+    rng: Rng,
+    noise: OuNoise,
+    started: bool,
+    obs: Vec<f32>,
+    stats: EpisodeStats,
+    last_loss: (f32, f32),
+    actor_adam_time: u64,
+    critic_adam_time: u64,
+    replay_head: usize,
+    replay_len: usize,
+    env_state: Option<serde_json::Value>,
+}
+
+/// A DDPG learner: networks, replay, exploration and counters.
+pub struct Ddpg {
+    cfg: DdpgConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    low: Vec<f32>,
+    high: Vec<f32>,
+    seed: u64,
+    nets: Nets,
+    replay: ReplayBuffer,
+    rng: Rng,
+    noise: OuNoise,
+    step: u64,
+    updates: u64,
+    credit: f64,
+    started: bool,
+    obs: Vec<f32>,
+    stats: EpisodeStats,
+    last_loss: (f32, f32),
+    batch: Batch,
+    checkpoint_dir: Option<PathBuf>,
+}
+
+impl Ddpg {
+    /// A fresh learner; all randomness derives from `seed`.
+    pub fn new(cfg: DdpgConfig, obs_dim: usize, act_dim: usize, action_low: &[f32], action_high: &[f32], seed: u64) -> Result<Self, Error> {
+        cfg.validate().map_err(Error::InvalidArgument)?;
+        if action_low.len() != act_dim || action_high.len() != act_dim || action_low.iter().zip(action_high).any(|(l, h)| !(l < h)) {
+            return Err(Error::InvalidArgument(format!("action bounds must have {act_dim} entries with low < high")));
+        }
+        let mut init = Rng::derive(seed, 0xA11CE);
+        let mut aw = vec![obs_dim];
+        aw.extend(&cfg.hidden);
+        aw.push(act_dim);
+        let mut cw = vec![obs_dim + act_dim];
+        cw.extend(&cfg.hidden);
+        cw.push(1);
+        let mut actor = Mlp::new_random(&aw, OutputActivation::Tanh, &mut init);
+        actor.set_bounds(action_low, action_high);
+        let critic = Mlp::new_random(&cw, OutputActivation::Identity, &mut init);
+        let nets = Self::make_nets(&cfg, actor, critic);
+        let n = cfg.num_envs;
+        Ok(Self {
+            replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim, act_dim),
+            rng: Rng::derive(seed, 1),
+            noise: OuNoise::new(n * act_dim, cfg.ou_theta, cfg.ou_dt, cfg.ou_sigma_start, cfg.ou_sigma_end, cfg.ou_sigma_anneal_steps),
+            stats: EpisodeStats::new(n),
+            obs: vec![0.0; n * obs_dim],
+            cfg,
+            obs_dim,
+            act_dim,
+            low: action_low.to_vec(),
+            high: action_high.to_vec(),
+            seed,
+            nets,
+            step: 0,
+            updates: 0,
+            credit: 0.0,
+            started: false,
+            last_loss: (0.0, 0.0),
+            batch: Batch::default(),
+            checkpoint_dir: None,
+        })
+    }
+
+    fn make_nets(cfg: &DdpgConfig, actor: Mlp, critic: Mlp) -> Nets {
+        let s = |lr| AdamSettings { lr, beta_1: cfg.adam_beta1, beta_2: cfg.adam_beta2, epsilon: cfg.adam_epsilon };
+        match cfg.engine {
+            Engine::Fast => {
+                let a = |m: &Mlp, lr| Adam::new(m, lr, cfg.adam_beta1, cfg.adam_beta2, cfg.adam_epsilon);
+                Nets::Fast(Box::new(FastNets {
+                    actor_opt: a(&actor, cfg.actor_lr),
+                    critic_opt: a(&critic, cfg.critic_lr),
+                    ga: Grads::zeros_like(&actor),
+                    gc: Grads::zeros_like(&critic),
+                    actor_t: actor.clone(),
+                    critic_t: critic.clone(),
+                    actor,
+                    critic,
+                    ca: Cache::default(),
+                    cc: Cache::default(),
+                    buf: vec![Vec::new(); 6],
+                }))
+            }
+            Engine::Burn => Nets::Burn(Box::new(BurnDdpg::new(&actor, &critic, s(cfg.actor_lr), s(cfg.critic_lr)))),
+        }
+    }
+
+    /// The config.
+    pub fn config(&self) -> &DdpgConfig {
+        &self.cfg
+    }
+
+    /// Environment steps collected so far.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Gradient updates so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of `train`.
+    pub fn set_checkpoint_dir(&mut self, dir: Option<PathBuf>) {
+        self.checkpoint_dir = dir;
+    }
+
+    /// The current actor as a plain MLP (for the simulator and planner).
+    pub fn actor_mlp(&self) -> Mlp {
+        match &self.nets {
+            Nets::Fast(f) => f.actor.clone(),
+            Nets::Burn(b) => b.actor_mlp(),
+        }
+    }
+
+    /// The current critic as a plain MLP.
+    pub fn critic_mlp(&self) -> Mlp {
+        match &self.nets {
+            Nets::Fast(f) => f.critic.clone(),
+            Nets::Burn(b) => b.critic_mlp(),
+        }
+    }
+
+    /// Add one transition to the replay buffer (for callers that collect experience themselves).
+    pub fn observe(&mut self, obs: &[f32], act: &[f32], reward: f32, next_obs: &[f32], terminated: bool, duration: f32) {
+        let disc = if terminated { 0.0 } else { self.cfg.gamma.powf(duration) };
+        self.replay.push(obs, act, reward, next_obs, disc);
+    }
+
+    /// One gradient update from a replay sample; `(critic_loss, actor_loss)`, `None` while the
+    /// buffer is empty.
+    pub fn update(&mut self) -> Option<(f32, f32)> {
+        if !self.replay.sample(self.cfg.batch_size, &mut self.rng, &mut self.batch) {
+            return None;
+        }
+        let b = std::mem::take(&mut self.batch);
+        let losses = self.update_on(&b);
+        self.batch = b;
+        Some(losses)
+    }
+
+    /// One gradient update on a given batch.
+    pub fn update_on(&mut self, b: &Batch) -> (f32, f32) {
+        self.updates += 1;
+        match &mut self.nets {
+            Nets::Fast(f) => f.update(b, self.obs_dim, self.act_dim, self.cfg.tau),
+            Nets::Burn(n) => n.update(b, false, self.cfg.tau),
+        }
+    }
+
+    /// Deterministic actions `[n, act_dim]` for observations `[n, obs_dim]`.
+    pub fn act(&self, obs: &[f32], n: usize, out: &mut [f32]) {
+        match &self.nets {
+            Nets::Fast(f) => f.actor.forward_batch(obs, n, out),
+            Nets::Burn(b) => b.actor_mlp().forward_batch(obs, n, out),
+        }
+    }
+
+    /// Collect `steps` more environment transitions from `env` (updating as configured), calling
+    /// `hook`. The first call resets `env` with the learner's seed; later calls (and resumed
+    /// learners) continue the running episodes.
+    pub fn train(&mut self, env: &mut dyn VecEnv, steps: u64, hook: &mut dyn TrainHook) -> Result<TrainReport, Error> {
+        let n = env.num_envs();
+        if n != self.cfg.num_envs || env.obs_dim() != self.obs_dim {
+            return Err(Error::InvalidArgument(format!(
+                "env has {n} envs of obs_dim {}, learner expects {} of {}",
+                env.obs_dim(),
+                self.cfg.num_envs,
+                self.obs_dim
+            )));
+        }
+        match env.action_space() {
+            ActionSpace::Continuous { low, high } if low == self.low && high == self.high => {}
+            other => return Err(Error::InvalidArgument(format!("env action space {other:?} differs from the learner's bounds"))),
+        }
+        if !self.started {
+            env.reset(self.seed, &mut self.obs);
+            self.started = true;
+        }
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let target = self.step + steps;
+        let mut out = StepOut::new(n, od);
+        let mut act = vec![0.0f32; n * ad];
+        let mut report = TrainReport::default();
+        let mut policy = match &self.nets {
+            Nets::Fast(f) => f.actor.clone(),
+            Nets::Burn(b) => b.actor_mlp(),
+        };
+        while self.step < target {
+            // Act.
+            if self.step < self.cfg.warmup_steps {
+                for (k, a) in act.iter_mut().enumerate() {
+                    let d = k % ad;
+                    *a = self.rng.uniform_range(self.low[d] as f64, self.high[d] as f64) as f32;
+                }
+            } else {
+                policy.forward_batch(&self.obs, n, &mut act);
+                let noise = self.noise.sample(self.step, &mut self.rng);
+                for (k, a) in act.iter_mut().enumerate() {
+                    let d = k % ad;
+                    let half = 0.5 * (self.high[d] - self.low[d]);
+                    *a = (*a + half * noise[k] as f32).clamp(self.low[d], self.high[d]);
+                }
+            }
+            env.step(Actions::Continuous(&act), &mut out);
+            for i in 0..n {
+                let disc = if out.terminated[i] { 0.0 } else { self.cfg.gamma.powf(out.duration[i]) };
+                self.replay.push(&self.obs[i * od..(i + 1) * od], &act[i * ad..(i + 1) * ad], out.reward[i], &out.final_obs[i * od..(i + 1) * od], disc);
+                if out.terminated[i] || out.truncated[i] {
+                    self.noise.reset_env(i, ad);
+                }
+            }
+            self.stats.record(&out, hook);
+            std::mem::swap(&mut self.obs, &mut out.obs);
+            let before = self.step;
+            self.step += n as u64;
+            // Learn.
+            if self.step > self.cfg.warmup_steps {
+                self.credit += self.cfg.updates_per_step * n as f64;
+                let mut updated = false;
+                while self.credit >= 1.0 {
+                    self.credit -= 1.0;
+                    if let Some((c, a)) = self.update() {
+                        if !c.is_finite() || !a.is_finite() {
+                            return Err(Error::NonFinite {
+                                what: if c.is_finite() { "actor loss" } else { "critic loss" },
+                                step: self.step,
+                                last_checkpoint: self.checkpoint_dir.clone(),
+                            });
+                        }
+                        self.last_loss = (c, a);
+                        updated = true;
+                    }
+                }
+                if updated {
+                    policy = self.actor_mlp();
+                }
+            }
+            let p = Progress {
+                step: self.step,
+                target_step: target,
+                updates: self.updates,
+                episodes: self.stats.episodes,
+                recent_return: self.stats.recent_mean(),
+                loss: self.last_loss.0,
+                actor_loss: self.last_loss.1,
+            };
+            hook.on_step(&p);
+            let le = self.cfg.log_every.max(1);
+            if before / le != self.step / le {
+                let row = CurveRow {
+                    step: self.step,
+                    updates: self.updates,
+                    episodes: self.stats.episodes,
+                    recent_return: p.recent_return.unwrap_or(f64::NAN),
+                    loss: p.loss,
+                    actor_loss: p.actor_loss,
+                };
+                hook.on_log(&row);
+                report.curve.push(row);
+            }
+            let ce = self.cfg.checkpoint_every;
+            if let Some(dir) = self.checkpoint_dir.clone()
+                && ce > 0
+                && before / ce != self.step / ce
+            {
+                self.save_checkpoint(&dir, Some(&*env))?;
+            }
+        }
+        if let Some(dir) = self.checkpoint_dir.clone() {
+            self.save_checkpoint(&dir, Some(&*env))?;
+        }
+        report.steps = self.step;
+        report.updates = self.updates;
+        report.episodes = self.stats.episodes;
+        report.recent_return = self.stats.recent_mean();
+        Ok(report)
+    }
+
+    fn tensors(&self) -> TensorMap {
+        let mut map = TensorMap::default();
+        let (actor, critic, at, ct, moments) = match &self.nets {
+            Nets::Fast(f) => (f.actor.clone(), f.critic.clone(), f.actor_t.clone(), f.critic_t.clone(), Some((&f.actor_opt, &f.critic_opt))),
+            Nets::Burn(b) => {
+                let (at, ct) = b.target_mlps();
+                (b.actor_mlp(), b.critic_mlp(), at, ct, None)
+            }
+        };
+        checkpoint::put_mlp(&mut map, "actor", &actor);
+        checkpoint::put_mlp(&mut map, "critic", &critic);
+        checkpoint::put_mlp(&mut map, "actor_target", &at);
+        checkpoint::put_mlp(&mut map, "critic_target", &ct);
+        if let Some((ao, co)) = moments {
+            for (name, g) in [("actor_adam_m", &ao.m), ("actor_adam_v", &ao.v), ("critic_adam_m", &co.m), ("critic_adam_v", &co.v)] {
+                for (l, (w, b)) in g.weight.iter().zip(&g.bias).enumerate() {
+                    map.put(format!("{name}.{}.weight", 2 * l), vec![w.len()], w.clone());
+                    map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
+                }
+            }
+        }
+        map
+    }
+
+    /// Write a resumable checkpoint into `dir` (atomic per file; `state.json` is written last so
+    /// its presence marks a complete checkpoint). `env`'s state is included when it provides one.
+    pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
+        if let Nets::Burn(_) = self.nets {
+            return Err(Error::Unsupported("checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into()));
+        }
+        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let (ao, co) = match &self.nets {
+            Nets::Fast(f) => (f.actor_opt.time, f.critic_opt.time),
+            Nets::Burn(_) => (0, 0),
+        };
+        let bytes = self.tensors().to_bytes(None).map_err(|e| Error::checkpoint(&tensors_p, e))?;
+        checkpoint::atomic_write(&tensors_p, &bytes)?;
+        let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
+        checkpoint::atomic_write(&replay_p, &bytes)?;
+        let st = State {
+            format: "tamp-learners-checkpoint-v1".into(),
+            algo: "ddpg".into(),
+            config: self.cfg.clone(),
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            low: self.low.clone(),
+            high: self.high.clone(),
+            seed: self.seed,
+            step: self.step,
+            updates: self.updates,
+            credit: self.credit,
+            rng: self.rng.clone(),
+            noise: self.noise.clone(),
+            started: self.started,
+            obs: self.obs.clone(),
+            stats: self.stats.clone(),
+            last_loss: self.last_loss,
+            actor_adam_time: ao,
+            critic_adam_time: co,
+            replay_head: self.replay.head,
+            replay_len: self.replay.len,
+            env_state: env.and_then(|e| e.save_state()),
+        };
+        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        checkpoint::atomic_write(&state_p, &json)
+    }
+
+    /// Load a checkpoint written by [`Ddpg::save_checkpoint`]; restores `env`'s state too when
+    /// the checkpoint holds one.
+    pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
+        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let text = std::fs::read(&state_p).map_err(|e| Error::Io { path: state_p.clone(), source: e })?;
+        let st: State = serde_json::from_slice(&text).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+        if st.format != "tamp-learners-checkpoint-v1" || st.algo != "ddpg" {
+            return Err(Error::checkpoint(&state_p, format!("not a DDPG checkpoint (format `{}`, algo `{}`)", st.format, st.algo)));
+        }
+        let mut me = Self::new(st.config.clone(), st.obs_dim, st.act_dim, &st.low, &st.high, st.seed)
+            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let (mut map, _) = TensorMap::read(&tensors_p)?;
+        let mut aw = vec![st.obs_dim];
+        aw.extend(&st.config.hidden);
+        aw.push(st.act_dim);
+        let mut cw = vec![st.obs_dim + st.act_dim];
+        cw.extend(&st.config.hidden);
+        cw.push(1);
+        let f = &tensors_p;
+        let mut actor = checkpoint::take_mlp(&mut map, "actor", &aw, OutputActivation::Tanh, f)?;
+        let mut actor_t = checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
+        actor.set_bounds(&st.low, &st.high);
+        actor_t.set_bounds(&st.low, &st.high);
+        let critic = checkpoint::take_mlp(&mut map, "critic", &cw, OutputActivation::Identity, f)?;
+        let critic_t = checkpoint::take_mlp(&mut map, "critic_target", &cw, OutputActivation::Identity, f)?;
+        let Nets::Fast(fast) = &mut me.nets else {
+            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
+        };
+        let mut take_moments = |name: &str, like: &Mlp| -> Result<Grads, Error> {
+            let mut g = Grads::zeros_like(like);
+            for l in 0..like.layers.len() {
+                g.weight[l] = map.take(&format!("{name}.{}.weight", 2 * l), like.layers[l].weight.len(), f)?;
+                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), like.layers[l].bias.len(), f)?;
+            }
+            Ok(g)
+        };
+        fast.actor_opt.m = take_moments("actor_adam_m", &actor)?;
+        fast.actor_opt.v = take_moments("actor_adam_v", &actor)?;
+        fast.critic_opt.m = take_moments("critic_adam_m", &critic)?;
+        fast.critic_opt.v = take_moments("critic_adam_v", &critic)?;
+        fast.actor_opt.time = st.actor_adam_time;
+        fast.critic_opt.time = st.critic_adam_time;
+        fast.actor = actor;
+        fast.actor_t = actor_t;
+        fast.critic = critic;
+        fast.critic_t = critic_t;
+        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+        if st.obs.len() != me.obs.len() {
+            return Err(Error::checkpoint(&state_p, "observation buffer length differs from num_envs * obs_dim"));
+        }
+        me.step = st.step;
+        me.updates = st.updates;
+        me.credit = st.credit;
+        me.rng = st.rng;
+        me.noise = st.noise;
+        me.started = st.started;
+        me.obs = st.obs;
+        me.stats = st.stats;
+        me.last_loss = st.last_loss;
+        if let (Some(env), Some(es)) = (env, &st.env_state) {
+            env.load_state(es).map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
+        }
+        Ok(me)
+    }
+
+    /// Export the actor to `path` (see [`checkpoint::export_safetensors`]).
+    pub fn export_actor(&self, path: &Path, feature_layout: &str, command: &str) -> Result<(), Error> {
+        let meta = ExportMeta {
+            feature_layout: feature_layout.into(),
+            command: command.into(),
+            config_json: serde_json::to_string(&self.cfg).unwrap_or_default(),
+        };
+        checkpoint::export_safetensors(&self.actor_mlp(), "actor", &meta, path)
+    }
+}
