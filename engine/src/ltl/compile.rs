@@ -75,8 +75,8 @@ pub fn construct(f: &Formula, props: &[String], budget: &Budget) -> Result<Const
         });
     }
     let mut arena = Arena::default();
-    let pos = arena.from_formula(f, false, props);
-    let neg = arena.from_formula(f, true, props);
+    let pos = arena.lower(f, false, props);
+    let neg = arena.lower(f, true, props);
     let mut tableau = Tableau::new(arena);
     let pos_root = tableau.root(pos);
     let neg_root = tableau.root(neg);

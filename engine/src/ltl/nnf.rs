@@ -102,7 +102,7 @@ impl Arena {
     }
 
     /// NNF of `f` (if `negate` is false) or of `!f`. `props[i]` names letter bit `i`.
-    pub fn from_formula(&mut self, f: &Formula, negate: bool, props: &[String]) -> NodeId {
+    pub fn lower(&mut self, f: &Formula, negate: bool, props: &[String]) -> NodeId {
         match f {
             Formula::True => {
                 if negate {
@@ -124,14 +124,14 @@ impl Arena {
             }
             Formula::Unary(op, a) => {
                 match op {
-                    UnOp::Not => self.from_formula(a, !negate, props),
+                    UnOp::Not => self.lower(a, !negate, props),
                     UnOp::Next => {
-                        let x = self.from_formula(a, negate, props);
+                        let x = self.lower(a, negate, props);
                         self.next(x)
                     }
                     // F a = true U a; !F a = false R !a.
                     UnOp::Finally | UnOp::Globally => {
-                        let x = self.from_formula(a, negate, props);
+                        let x = self.lower(a, negate, props);
                         let eventually = (*op == UnOp::Finally) != negate;
                         if eventually {
                             let t = self.tt();
@@ -155,7 +155,7 @@ impl Arena {
         neg: bool,
         props: &[String],
     ) -> NodeId {
-        let pos = |s: &mut Self, f: &Formula, n: bool| s.from_formula(f, n, props);
+        let pos = |s: &mut Self, f: &Formula, n: bool| s.lower(f, n, props);
         match op {
             BinOp::And | BinOp::Or => {
                 let (x, y) = (pos(self, a, neg), pos(self, b, neg));

@@ -289,8 +289,7 @@ impl Parser<'_> {
             return Err(self.error_here("formula nested too deeply"));
         }
         let mut lhs = self.unary(nesting + 1)?;
-        loop {
-            let Tok::Bin(op) = *self.peek() else { break };
+        while let Tok::Bin(op) = *self.peek() {
             let (lvl, right) = level(op);
             if lvl < min {
                 break;
