@@ -1,0 +1,679 @@
+//! The batched road world: `W` worlds of `SLOTS` vehicle slots, stepped together.
+//!
+//! Worlds live in chunks of `LANES` (see `chunk.rs` for the layout and the step). The batch
+//! owns the chunks, the `[W, FEATURES]` feature buffer and the per-step outputs, and steps
+//! chunks in parallel with rayon. Two ways to step:
+//! - `step`: one tick of every world (one fork-join), for callers that act on all worlds'
+//!   features at once (learners, planners);
+//! - `rollout`: many ticks per task, the policy called per chunk inside the worker, which
+//!   removes the per-tick fork-join (measured 30-50% of a tick at W = 4096).
+
+mod chunk;
+pub mod rules;
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+pub use chunk::{EgoControl, REWARD_TERMS, WorldSnapshot};
+use chunk::{Chunk, StepCtx};
+pub use rules::{MonitorTable, RuleError, Rules};
+
+use crate::config::{ConfigError, EngineConfig};
+use crate::features::FEATURES;
+use crate::layout::{Layout, Road};
+use crate::predicates::Predicate;
+use crate::scenario::{Generator, Kind, WorldSpec};
+use crate::{LANES, SLOTS};
+
+/// Why an episode ended (or `Running`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Reason {
+    Running = 0,
+    /// The ego's centre passed the end of the section.
+    Goal = 1,
+    /// The ego's footprint overlapped another vehicle's.
+    Collision = 2,
+    /// A monitored LTL formula was rejected.
+    Violation = 3,
+    /// The ego's centre left the road surface.
+    OffRoad = 4,
+    /// The episode reached `time.max_time` (a truncation, not a termination).
+    Timeout = 5,
+}
+
+impl Reason {
+    pub fn from_u8(x: u8) -> Reason {
+        match x {
+            1 => Reason::Goal,
+            2 => Reason::Collision,
+            3 => Reason::Violation,
+            4 => Reason::OffRoad,
+            5 => Reason::Timeout,
+            _ => Reason::Running,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Reason::Running => "running",
+            Reason::Goal => "goal",
+            Reason::Collision => "collision",
+            Reason::Violation => "violation",
+            Reason::OffRoad => "off_road",
+            Reason::Timeout => "timeout",
+        }
+    }
+
+    /// Success means reaching the goal; every other end is a failure.
+    pub fn is_failure(self) -> bool {
+        !matches!(self, Reason::Goal | Reason::Running)
+    }
+}
+
+/// What happens to a world whose episode ended (gymnasium's vector-env modes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AutoReset {
+    /// The world stays frozen (its outputs read "not active") until `reset_world`.
+    Disabled,
+    /// The step after the terminal one resets the world instead of stepping it, ignores its
+    /// control, and reports reward 0 and the new episode's first features.
+    NextStep,
+    /// The terminal step itself resets the world: `features` holds the new episode's first
+    /// features and `final_features` the terminal ones.
+    SameStep,
+}
+
+/// Derived constants of the step, computed once from the config.
+#[derive(Clone, Debug)]
+pub struct Params {
+    pub cfg: EngineConfig,
+    pub layout: Layout,
+    pub dt: f32,
+    pub model: crate::dynamics::Model,
+    pub max_ticks: u32,
+    pub speed_limit: f32,
+    pub v_max: f32,
+    pub psi_max: f32,
+    pub psi_dot_max: f32,
+    pub accel_min: f32,
+    pub accel_max: f32,
+    pub wheelbase: f32,
+    pub length: f32,
+    pub stop_speed: f32,
+    pub idm_a: f32,
+    pub idm_b: f32,
+    pub max_brake: f32,
+    pub min_gap: f32,
+    pub time_headway: f32,
+    pub follow_band: f32,
+    pub lateral_gain: f32,
+    pub heading_gain: f32,
+    pub steer_gain: f32,
+    /// Reward weights in `REWARD_TERMS` order.
+    pub weights: [f32; chunk::N_TERMS],
+    pub stop_bonus: f32,
+    pub exit_bonus: f32,
+    pub violation_penalty: f32,
+    pub collision_penalty: f32,
+    pub off_road_penalty: f32,
+    pub horizon: f32,
+    pub waited_scale: f32,
+    /// v_max tan(psi_max) / L, rad/s: the yaw-rate feature's scale.
+    pub max_yaw_rate: f32,
+}
+
+impl Params {
+    pub fn new(cfg: &EngineConfig) -> Params {
+        let v = &cfg.vehicle;
+        let t = &cfg.traffic;
+        let r = &cfg.reward;
+        Params {
+            cfg: cfg.clone(),
+            layout: Layout::new(cfg),
+            dt: cfg.time.dt,
+            model: crate::dynamics::Model {
+                dt: cfg.time.dt,
+                wheelbase: v.wheelbase,
+                v_max: v.v_max,
+                psi_max: v.psi_max,
+            },
+            max_ticks: cfg.max_ticks(),
+            speed_limit: cfg.road.speed_limit,
+            v_max: v.v_max,
+            psi_max: v.psi_max,
+            psi_dot_max: v.psi_dot_max,
+            accel_min: v.accel_min,
+            accel_max: v.accel_max,
+            wheelbase: v.wheelbase,
+            length: v.length,
+            stop_speed: v.stop_speed,
+            idm_a: t.preferred_accel,
+            idm_b: t.comfortable_decel,
+            max_brake: t.max_brake,
+            min_gap: t.min_gap,
+            time_headway: t.time_headway,
+            follow_band: t.follow_band,
+            lateral_gain: t.lateral_gain,
+            heading_gain: t.heading_gain,
+            steer_gain: t.steer_gain,
+            weights: [
+                r.w_lateral,
+                r.w_heading,
+                r.w_speed,
+                r.w_overspeed,
+                r.w_accel,
+                r.w_jerk,
+                r.w_steer_rate,
+                r.w_steer_accel,
+                r.w_lateral_accel,
+            ],
+            stop_bonus: r.stop_bonus,
+            exit_bonus: r.exit_bonus,
+            violation_penalty: r.violation_penalty,
+            collision_penalty: r.collision_penalty,
+            off_road_penalty: r.off_road_penalty,
+            horizon: cfg.features.horizon,
+            waited_scale: cfg.features.waited_scale,
+            max_yaw_rate: v.v_max * v.psi_max.tan() / v.wheelbase,
+        }
+    }
+
+    /// The ego's reference speed at centre x: the reference curve towards the main road's
+    /// stop point until it has stopped there, the speed limit afterwards.
+    #[inline(always)]
+    pub fn v_ref(&self, x: f32, has_stopped: bool) -> f32 {
+        if has_stopped {
+            self.speed_limit
+        } else {
+            let d = (self.layout.stop_point[0] - x).max(0.0);
+            (2.0 * self.idm_b * d).sqrt().min(self.speed_limit)
+        }
+    }
+}
+
+/// One chunk's slice of the per-step outputs.
+pub(crate) struct StepOut<'a> {
+    pub features: &'a mut [f32],
+    pub final_features: &'a mut [f32],
+    pub reward: &'a mut [f32],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+    pub reason: &'a mut [Reason],
+    pub episode_return: &'a mut [f32],
+    pub ticks: &'a mut [u32],
+}
+
+/// Per-step outputs of the whole batch, padded to whole chunks; read them through
+/// `WorldBatch`'s accessors, which trim the padding.
+#[derive(Clone, Debug)]
+struct Outputs {
+    features: Vec<f32>,
+    final_features: Vec<f32>,
+    reward: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    reason: Vec<Reason>,
+    episode_return: Vec<f32>,
+    ticks: Vec<u32>,
+}
+
+impl Outputs {
+    fn new(padded: usize) -> Outputs {
+        Outputs {
+            features: vec![0.0; padded * FEATURES],
+            final_features: vec![0.0; padded * FEATURES],
+            reward: vec![0.0; padded],
+            terminated: vec![false; padded],
+            truncated: vec![false; padded],
+            reason: vec![Reason::Running; padded],
+            episode_return: vec![0.0; padded],
+            ticks: vec![0; padded],
+        }
+    }
+
+    /// Splits into one `StepOut` per chunk.
+    fn per_chunk(&mut self) -> impl IndexedParallelIterator<Item = StepOut<'_>> {
+        self.features
+            .par_chunks_mut(LANES * FEATURES)
+            .zip(self.final_features.par_chunks_mut(LANES * FEATURES))
+            .zip(self.reward.par_chunks_mut(LANES))
+            .zip(self.terminated.par_chunks_mut(LANES))
+            .zip(self.truncated.par_chunks_mut(LANES))
+            .zip(self.reason.par_chunks_mut(LANES))
+            .zip(self.episode_return.par_chunks_mut(LANES))
+            .zip(self.ticks.par_chunks_mut(LANES))
+            .map(|(((((((features, final_features), reward), terminated), truncated), reason), episode_return), ticks)| {
+                StepOut {
+                    features,
+                    final_features,
+                    reward,
+                    terminated,
+                    truncated,
+                    reason,
+                    episode_return,
+                    ticks,
+                }
+            })
+    }
+
+    fn chunk(&mut self, c: usize) -> StepOut<'_> {
+        let f = c * LANES * FEATURES..(c + 1) * LANES * FEATURES;
+        let w = c * LANES..(c + 1) * LANES;
+        StepOut {
+            features: &mut self.features[f.clone()],
+            final_features: &mut self.final_features[f],
+            reward: &mut self.reward[w.clone()],
+            terminated: &mut self.terminated[w.clone()],
+            truncated: &mut self.truncated[w.clone()],
+            reason: &mut self.reason[w.clone()],
+            episode_return: &mut self.episode_return[w.clone()],
+            ticks: &mut self.ticks[w],
+        }
+    }
+}
+
+/// An error building a batch.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Rule(#[from] RuleError),
+    #[error("a batch needs at least one world")]
+    Empty,
+}
+
+/// A read-only view of one vehicle (for tests, recordings and pictures).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VehicleView {
+    pub slot: usize,
+    pub kind: Kind,
+    pub road: Road,
+    pub lane: u8,
+    /// Rear-axle pose and speed: x, y (m), theta (rad), v (m/s), psi (rad).
+    pub px: f32,
+    pub py: f32,
+    pub theta: f32,
+    pub v: f32,
+    pub psi: f32,
+    /// Footprint centre, m.
+    pub cx: f32,
+    pub cy: f32,
+    /// Last applied control.
+    pub acc: f32,
+    pub steer_rate: f32,
+    /// Predicate bits.
+    pub mask: u32,
+    /// Tick of its first stop in its stop region, if it has stopped.
+    pub stop_tick: Option<i32>,
+    pub cleared: bool,
+}
+
+impl VehicleView {
+    pub fn holds(&self, p: Predicate) -> bool {
+        p.holds(self.mask)
+    }
+}
+
+/// The status of one world after the last step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldStatus {
+    pub done: bool,
+    pub reason: Reason,
+    /// Ticks since reset.
+    pub tick: u32,
+    pub episode_return: f32,
+    pub last_reward: f32,
+    pub world_index: u64,
+    pub episode: u32,
+}
+
+/// The step context from a batch's fields (a macro, so the borrow stays field-disjoint
+/// from the chunks and outputs it is used with).
+macro_rules! ctx {
+    ($b:expr) => {
+        StepCtx {
+            p: &$b.params,
+            rules: &$b.rules,
+            generator: $b.generator.as_ref(),
+            seed: $b.seed,
+            auto_reset: $b.auto_reset,
+        }
+    };
+}
+
+/// `W` road worlds stepped together.
+pub struct WorldBatch {
+    params: Params,
+    rules: Rules,
+    generator: Arc<dyn Generator>,
+    seed: u64,
+    auto_reset: AutoReset,
+    n_worlds: usize,
+    chunks: Vec<Chunk>,
+    out: Outputs,
+}
+
+impl WorldBatch {
+    /// A batch of `n_worlds` worlds; world w is generated as (seed, index w, episode 0).
+    pub fn new(
+        cfg: &EngineConfig,
+        generator: Arc<dyn Generator>,
+        n_worlds: usize,
+        seed: u64,
+        auto_reset: AutoReset,
+    ) -> Result<WorldBatch, EngineError> {
+        if n_worlds == 0 {
+            return Err(EngineError::Empty);
+        }
+        cfg.validate("engine config")?;
+        let rules = Rules::new(&cfg.rules.global)?;
+        let n_chunks = n_worlds.div_ceil(LANES);
+        let mut batch = WorldBatch {
+            params: Params::new(cfg),
+            rules,
+            generator,
+            seed,
+            auto_reset,
+            n_worlds,
+            chunks: vec![Chunk::new(); n_chunks],
+            out: Outputs::new(n_chunks * LANES),
+        };
+        batch.reset_all();
+        Ok(batch)
+    }
+
+    pub fn len(&self) -> usize {
+        self.n_worlds
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n_worlds == 0
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn config(&self) -> &EngineConfig {
+        &self.params.cfg
+    }
+
+    pub fn rules(&self) -> &Rules {
+        &self.rules
+    }
+
+    /// Registers an option formula (an option's phi_o); see `begin_option`.
+    pub fn add_option_formula(&mut self, formula: &str) -> Result<u8, RuleError> {
+        self.rules.add_option_formula(formula)
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Resets every world w to (seed, index w, episode 0).
+    pub fn reset_all(&mut self) {
+        let n = self.n_worlds;
+        let ctx = ctx!(self);
+        self.chunks
+            .par_iter_mut()
+            .zip(self.out.per_chunk())
+            .enumerate()
+            .for_each_init(WorldSpec::default, |spec, (c, (chunk, mut out))| {
+                let mut fresh = [false; LANES];
+                for (l, f) in fresh.iter_mut().enumerate() {
+                    let w = c * LANES + l;
+                    if w < n {
+                        chunk.generate(l, w as u64, 0, &ctx, spec);
+                        *f = true;
+                    }
+                }
+                chunk.start_episodes(fresh, &ctx);
+                chunk.write_features(ctx.p, out.features);
+                clear_outputs(&mut out);
+            });
+    }
+
+    /// Resets world `w` to the world (seed, index, episode) of this batch's generator.
+    pub fn reset_world(&mut self, w: usize, index: u64, episode: u32) {
+        assert!(w < self.n_worlds, "world {w} out of range");
+        let (c, l) = (w / LANES, w % LANES);
+        let mut spec = WorldSpec::default();
+        let ctx = ctx!(self);
+        let chunk = &mut self.chunks[c];
+        chunk.generate(l, index, episode, &ctx, &mut spec);
+        let mut fresh = [false; LANES];
+        fresh[l] = true;
+        chunk.start_episodes(fresh, &ctx);
+        let out = self.out.chunk(c);
+        chunk.write_features(&self.params, out.features);
+        out.reward[l] = 0.0;
+        out.terminated[l] = false;
+        out.truncated[l] = false;
+        out.reason[l] = Reason::Running;
+        out.episode_return[l] = 0.0;
+        out.ticks[l] = 0;
+    }
+
+    /// Loads an explicit world description into world `w` (option training worlds, tests).
+    pub fn load_world(&mut self, w: usize, spec: &WorldSpec) {
+        assert!(w < self.n_worlds, "world {w} out of range");
+        let (c, l) = (w / LANES, w % LANES);
+        let ctx = ctx!(self);
+        let chunk = &mut self.chunks[c];
+        let (index, episode) = (chunk.world_index[l], chunk.episode[l]);
+        chunk.load(l, spec, index, episode, &ctx);
+        let mut fresh = [false; LANES];
+        fresh[l] = true;
+        chunk.start_episodes(fresh, &ctx);
+        chunk.write_features(&self.params, self.out.chunk(c).features);
+    }
+
+    /// One tick of every world. `ego` gives one `[a, psi_dot]` per world, or `None` for the
+    /// manual ego policy.
+    pub fn step(&mut self, ego: Option<&[[f32; 2]]>) {
+        if let Some(u) = ego {
+            assert_eq!(u.len(), self.n_worlds, "one control per world");
+        }
+        let ctx = ctx!(self);
+        let n = self.n_worlds;
+        let padded: Vec<[f32; 2]>;
+        // The last chunk may be partial: pad its controls (not per step in the common case).
+        let u: Option<&[[f32; 2]]> = match ego {
+            Some(u) if n % LANES != 0 => {
+                padded = u.iter().copied().chain(std::iter::repeat([0.0, 0.0])).take(self.chunks.len() * LANES).collect();
+                Some(&padded)
+            }
+            other => other,
+        };
+        let (chunks, out) = (&mut self.chunks, &mut self.out);
+        chunks
+            .par_iter_mut()
+            .zip(out.per_chunk())
+            .enumerate()
+            .for_each_init(WorldSpec::default, |spec, (c, (chunk, mut out))| {
+                let ego = match u {
+                    Some(u) => EgoControl::Given(&u[c * LANES..(c + 1) * LANES]),
+                    None => EgoControl::Manual,
+                };
+                chunk.step(ego, &ctx, &mut out, spec);
+            });
+    }
+
+    /// `steps` ticks of every world with the policy called inside the workers: before each
+    /// tick, `policy(first_world, features, controls)` sees one chunk's `[LANES, FEATURES]`
+    /// features and writes its `[LANES]` controls (lanes past the batch end are padding).
+    /// `None` drives the ego with the manual policy.
+    pub fn rollout<F>(&mut self, steps: usize, policy: Option<&F>)
+    where
+        F: Fn(usize, &[f32], &mut [[f32; 2]]) + Sync,
+    {
+        let ctx = ctx!(self);
+        let (chunks, out) = (&mut self.chunks, &mut self.out);
+        chunks
+            .par_iter_mut()
+            .zip(out.per_chunk())
+            .enumerate()
+            .for_each_init(WorldSpec::default, |spec, (c, (chunk, mut out))| {
+                let mut u = [[0.0f32; 2]; LANES];
+                for _ in 0..steps {
+                    let ego = match policy {
+                        Some(f) => {
+                            f(c * LANES, out.features, &mut u);
+                            EgoControl::Given(&u)
+                        }
+                        None => EgoControl::Manual,
+                    };
+                    chunk.step(ego, &ctx, &mut out, spec);
+                }
+            });
+    }
+
+    /// `[W, FEATURES]` features after the last step.
+    pub fn features(&self) -> &[f32] {
+        &self.out.features[..self.n_worlds * FEATURES]
+    }
+
+    /// `[W, FEATURES]` terminal features of worlds that ended in the last step (same-step
+    /// auto-reset only; stale elsewhere).
+    pub fn final_features(&self) -> &[f32] {
+        &self.out.final_features[..self.n_worlds * FEATURES]
+    }
+
+    /// Rewards of the last step, `[W]`.
+    pub fn rewards(&self) -> &[f32] {
+        &self.out.reward[..self.n_worlds]
+    }
+
+    /// Worlds whose episode terminated in the last step (goal, collision, violation,
+    /// off-road), `[W]`.
+    pub fn terminated(&self) -> &[bool] {
+        &self.out.terminated[..self.n_worlds]
+    }
+
+    /// Worlds whose episode hit the time limit in the last step, `[W]`.
+    pub fn truncated(&self) -> &[bool] {
+        &self.out.truncated[..self.n_worlds]
+    }
+
+    /// How each world's episode ended in the last step (`Running` if it did not), `[W]`.
+    pub fn reasons(&self) -> &[Reason] {
+        &self.out.reason[..self.n_worlds]
+    }
+
+    pub fn status(&self, w: usize) -> WorldStatus {
+        let (c, l) = (w / LANES, w % LANES);
+        let ch = &self.chunks[c];
+        WorldStatus {
+            done: ch.done[l],
+            reason: Reason::from_u8(ch.reason[l]),
+            tick: ch.tick[l],
+            episode_return: ch.episode_return[l],
+            last_reward: ch.reward[l],
+            world_index: ch.world_index[l],
+            episode: ch.episode[l],
+        }
+    }
+
+    /// The reward terms of world w's last step (`REWARD_TERMS` order, unweighted).
+    pub fn reward_terms(&self, w: usize) -> [f32; REWARD_TERMS.len()] {
+        self.chunks[w / LANES].terms[w % LANES]
+    }
+
+    /// Monitor states of world w: one per global rule, then the option formula's.
+    pub fn monitor_states(&self, w: usize) -> &[u8; rules::MAX_MONITORS] {
+        &self.chunks[w / LANES].monitors[w % LANES]
+    }
+
+    /// Vehicle in slot k of world w, if alive.
+    pub fn vehicle(&self, w: usize, k: usize) -> Option<VehicleView> {
+        let (c, l) = (w / LANES, w % LANES);
+        let ch = &self.chunks[c];
+        if !ch.alive[k][l] {
+            return None;
+        }
+        let stopped = Predicate::HasStoppedInStopRegion.holds(ch.mask[k][l]);
+        Some(VehicleView {
+            slot: k,
+            kind: Kind::from_u8(ch.kind[k][l]),
+            road: Road::from_u8(ch.road[k][l]),
+            lane: ch.lane[k][l],
+            px: ch.px[k][l],
+            py: ch.py[k][l],
+            theta: ch.theta[k][l],
+            v: ch.v[k][l],
+            psi: ch.psi[k][l],
+            cx: ch.cx[k][l],
+            cy: ch.cy[k][l],
+            acc: ch.acc[k][l],
+            steer_rate: ch.steer_rate[k][l],
+            mask: ch.mask[k][l],
+            stop_tick: stopped.then_some(ch.stop_tick[k][l]),
+            cleared: ch.cleared[k][l],
+        })
+    }
+
+    /// Every alive vehicle of world w.
+    pub fn vehicles(&self, w: usize) -> impl Iterator<Item = VehicleView> + '_ {
+        (0..SLOTS).filter_map(move |k| self.vehicle(w, k))
+    }
+
+    /// Copies world w out (cheap: plain data, no allocation).
+    pub fn snapshot(&self, w: usize) -> WorldSnapshot {
+        self.chunks[w / LANES].snapshot(w % LANES)
+    }
+
+    /// Overwrites world w with a snapshot (from this batch or another with the same config).
+    pub fn restore(&mut self, w: usize, s: &WorldSnapshot) {
+        let (c, l) = (w / LANES, w % LANES);
+        self.chunks[c].restore(l, s, &self.params.layout);
+        self.chunks[c].write_features(&self.params, self.out.chunk(c).features);
+    }
+
+    /// Starts an option in world w: its formula (`None` for none) starts fresh on the current
+    /// state, and the current lane becomes the reference lane.
+    pub fn begin_option(&mut self, w: usize, formula: Option<u8>) {
+        let (c, l) = (w / LANES, w % LANES);
+        let ch = &mut self.chunks[c];
+        ch.ref_lane[l] = ch.lane[0][l];
+        ch.option_ticks[l] = 0;
+        let slot = rules::MAX_MONITORS - 1;
+        match formula.and_then(|f| self.rules.options.get(f as usize).map(|t| (f, t))) {
+            Some((f, table)) => {
+                ch.option_formula[l] = f;
+                ch.monitors[l][slot] = table.step(table.initial(), ch.mask[0][l]);
+            }
+            None => {
+                ch.option_formula[l] = rules::NO_FORMULA;
+                ch.monitors[l][slot] = 0;
+            }
+        }
+    }
+
+    /// Ticks since the running option of world w started.
+    pub fn option_ticks(&self, w: usize) -> u32 {
+        self.chunks[w / LANES].option_ticks[w % LANES]
+    }
+
+    /// Whether the running option's formula of world w is rejected.
+    pub fn option_violated(&self, w: usize) -> bool {
+        let (c, l) = (w / LANES, w % LANES);
+        let ch = &self.chunks[c];
+        self.rules
+            .options
+            .get(ch.option_formula[l] as usize)
+            .is_some_and(|t| t.is_reject(ch.monitors[l][rules::MAX_MONITORS - 1]))
+    }
+}
+
+fn clear_outputs(out: &mut StepOut) {
+    out.reward.fill(0.0);
+    out.terminated.fill(false);
+    out.truncated.fill(false);
+    out.reason.fill(Reason::Running);
+    out.episode_return.fill(0.0);
+    out.ticks.fill(0);
+}

@@ -1,0 +1,409 @@
+//! The road world against independent references: closed-form kinematics, hand-computed
+//! predicate tables, the traffic rules as invariants, and determinism.
+
+use std::sync::Arc;
+
+use tamp_engine::layout::{Road, obb_overlap};
+use tamp_engine::scenario::{Kind, VehicleSpec, WorldSpec};
+use tamp_engine::world::VehicleView;
+use tamp_engine::{
+    AutoReset, EngineConfig, FEATURES, Predicate as P, Reason, ScenarioSet, TrafficScenario, WorldBatch,
+};
+
+fn scenario(name: &str) -> Arc<TrafficScenario> {
+    Arc::new(TrafficScenario::new(ScenarioSet::default().get(name).unwrap().clone()))
+}
+
+fn batch(name: &str, n: usize, seed: u64, mode: AutoReset) -> WorldBatch {
+    WorldBatch::new(&EngineConfig::default(), scenario(name), n, seed, mode).unwrap()
+}
+
+/// A one-world batch holding exactly `spec`.
+fn placed(cfg: &EngineConfig, spec: &WorldSpec) -> WorldBatch {
+    let mut b = WorldBatch::new(cfg, scenario("no-stopped-car"), 1, 0, AutoReset::Disabled).unwrap();
+    b.load_world(0, spec);
+    b
+}
+
+fn ego_at(x: f32, lane: u8, v: f32) -> VehicleSpec {
+    VehicleSpec::new(Kind::Ego, Road::Main, lane, x, v)
+}
+
+fn spec_of(ego: VehicleSpec, others: &[VehicleSpec]) -> WorldSpec {
+    let mut s = WorldSpec::default();
+    s.set_ego(ego);
+    for o in others {
+        assert!(s.push(*o));
+    }
+    s
+}
+
+/// Controls that hold the ego still (it starts at v = 0 in these tests).
+const HOLD: [[f32; 2]; 1] = [[-2.0, 0.0]];
+
+#[test]
+fn constant_controls_follow_the_closed_form_arc() {
+    // With a small step the Euler world must match the bicycle model's circle.
+    let mut cfg = EngineConfig::default();
+    cfg.time.dt = 0.0005;
+    let mut b = placed(&cfg, &spec_of(ego_at(5.0, 0, 8.0), &[]));
+    // Steer to psi = 0.05 rad at 1 rad/s, then hold the wheel and the speed.
+    for _ in 0..100 {
+        b.step(Some(&[[0.0, 1.0]]));
+    }
+    let start = b.vehicle(0, 0).unwrap();
+    assert!((start.psi - 0.05).abs() < 1e-5);
+    let t = 0.8f64;
+    let n = (t / cfg.time.dt as f64).round() as usize;
+    for _ in 0..n {
+        b.step(Some(&[[0.0, 0.0]]));
+    }
+    let end = b.vehicle(0, 0).unwrap();
+    let (v, th0, l) = (start.v as f64, start.theta as f64, cfg.vehicle.wheelbase as f64);
+    let k = (start.psi as f64).tan() / l;
+    let th = th0 + v * k * t;
+    let ex = start.px as f64 + (th.sin() - th0.sin()) / k;
+    let ey = start.py as f64 - (th.cos() - th0.cos()) / k;
+    let err = ((end.px as f64 - ex).powi(2) + (end.py as f64 - ey).powi(2)).sqrt();
+    assert!(err < 5e-3, "position error {err} m");
+    assert!((end.theta as f64 - th).abs() < 1e-3);
+    assert!((end.v - 8.0).abs() < 1e-5);
+    assert_eq!(b.status(0).reason, Reason::Running);
+}
+
+#[test]
+fn hand_computed_predicate_table() {
+    let cfg = EngineConfig::default();
+    // Ego stopped mid stop region, lane 0; a cross-road car inside the intersection box;
+    // a fast car on the main road's other lane far behind; a car past the intersection.
+    let ego = ego_at(42.5, 0, 0.0);
+    let crossing = VehicleSpec::new(Kind::Traffic, Road::Cross, 0, 3.0, 5.0);
+    let speeding = VehicleSpec::new(Kind::Traffic, Road::Main, 1, 10.0, 12.0);
+    let waiting = VehicleSpec { stopped_for: Some(2.0), ..VehicleSpec::new(Kind::Traffic, Road::Cross, 1, -2.5, 0.0) };
+    let b = placed(&cfg, &spec_of(ego, &[crossing, speeding, waiting]));
+    let m = |k: usize| b.vehicle(0, k).unwrap().mask;
+    let bits = |ps: &[P]| ps.iter().fold(0u32, |a, p| a | p.bit());
+    // Ego: in its region, stopped there (v = 0), on route, box occupied by another car, and
+    // no priority: the waiting cross car stopped 2 s earlier. Both lane predicates: the
+    // reference lane is lane 0 (in it); not inside lane 1.
+    assert_eq!(
+        m(0),
+        bits(&[P::InStopRegion, P::HasEnteredStopRegion, P::HasStoppedInStopRegion, P::OnRoute, P::InInitialLane])
+    );
+    // Crossing car: in the box, not in its stop region; the box is "clear" for it (no other
+    // vehicle inside).
+    assert_eq!(m(1), bits(&[P::NotInStopRegion, P::InIntersection, P::OnRoute, P::IntersectionIsClear]));
+    // Speeding car: over the limit, far from everything.
+    assert_eq!(m(2), bits(&[P::NotInStopRegion, P::OverSpeedLimit, P::OnRoute]));
+    // Waiting cross car: stopped earliest, so it has priority (box not clear for it).
+    assert_eq!(
+        m(3),
+        bits(&[P::InStopRegion, P::HasEnteredStopRegion, P::HasStoppedInStopRegion, P::OnRoute, P::HigherPriority])
+    );
+}
+
+#[test]
+fn ego_lane_predicates_track_a_lane_change() {
+    let cfg = EngineConfig::default();
+    let mut spec = spec_of(ego_at(5.0, 0, 8.0), &[]);
+    spec.reference_lane = 0;
+    let mut b = placed(&cfg, &spec);
+    let ego = |b: &WorldBatch| b.vehicle(0, 0).unwrap();
+    assert!(ego(&b).holds(P::InInitialLane) && !ego(&b).holds(P::InTargetLane));
+    // Move fully into lane 1 by hand-placing it there (same reference lane).
+    let mut spec1 = spec_of(VehicleSpec { lat_offset: 3.0, ..ego_at(5.0, 0, 8.0) }, &[]);
+    spec1.reference_lane = 0;
+    b.load_world(0, &spec1);
+    assert!(!ego(&b).holds(P::InInitialLane) && ego(&b).holds(P::InTargetLane));
+    // Straddling the lane line: in neither.
+    let mut spec2 = spec_of(VehicleSpec { lat_offset: 1.6, ..ego_at(5.0, 0, 8.0) }, &[]);
+    spec2.reference_lane = 0;
+    b.load_world(0, &spec2);
+    assert!(!ego(&b).holds(P::InInitialLane) && !ego(&b).holds(P::InTargetLane));
+}
+
+#[test]
+fn follower_settles_at_the_minimum_gap() {
+    let cfg = EngineConfig::default();
+    // Past the intersection, so no stop sign interferes: a parked car and a follower.
+    // Spawned with the feasible gap of the spawn rule: braking distance at 2 m/s^2 + 6 m.
+    let parked = VehicleSpec::new(Kind::Parked, Road::Main, 0, 84.0, 0.0);
+    let follower = VehicleSpec::new(Kind::Traffic, Road::Main, 0, 54.0, 8.0);
+    let mut b = placed(&cfg, &spec_of(ego_at(2.0, 1, 0.0), &[parked, follower]));
+    for _ in 0..400 {
+        b.step(Some(&HOLD));
+    }
+    let (p, f) = (b.vehicle(0, 1).unwrap(), b.vehicle(0, 2).unwrap());
+    let gap = p.cx - f.cx - cfg.vehicle.length;
+    assert!((gap - cfg.traffic.min_gap).abs() < 0.05, "gap {gap}");
+    assert!(f.v < 0.01);
+}
+
+#[test]
+fn lone_actors_stop_halfway_through_their_stop_region_then_cross() {
+    let cfg = EngineConfig::default();
+    for road in [Road::Main, Road::Cross] {
+        let s0 = if road == Road::Main { 8.0 } else { -38.0 };
+        let d = if road == Road::Main { 42.5 - s0 } else { -2.5 - s0 };
+        let v0 = tamp_engine::scenario::reference_speed(&cfg, d);
+        let car = VehicleSpec::new(Kind::Traffic, road, 0, s0, v0);
+        // The ego waits far behind in the other lane so it never interferes.
+        let mut b = placed(&cfg, &spec_of(ego_at(0.0, 1, 0.0), &[car]));
+        let mut stopped_at = None;
+        let mut crossed = false;
+        for _ in 0..599 {
+            b.step(Some(&HOLD));
+            let Some(c) = b.vehicle(0, 1) else { break };
+            if stopped_at.is_none() && c.holds(P::HasStoppedInStopRegion) {
+                let along = if road == Road::Main { c.cx } else { c.cy };
+                stopped_at = Some((along, c.v));
+            }
+            crossed |= c.holds(P::InIntersection);
+        }
+        let (along, v) = stopped_at.expect("the actor stopped");
+        let mid = if road == Road::Main { 42.5 } else { -2.5 };
+        assert!((along - mid).abs() < 0.3, "{road:?}: stopped at {along}, region middle {mid}");
+        assert!(v <= cfg.vehicle.stop_speed);
+        assert!(crossed, "{road:?}: it went on through the intersection");
+        assert!(b.vehicle(0, 1).is_none(), "{road:?}: and left the section");
+    }
+}
+
+/// Independent check of the traffic rules over a trajectory of one world.
+#[derive(Default)]
+struct RuleLog {
+    /// Slot -> first tick seen in the box, with its stop tick then.
+    entries: Vec<(usize, i64, i32)>,
+}
+
+fn footprint_overlap(a: &VehicleView, b: &VehicleView, cfg: &EngineConfig) -> bool {
+    let (hl, hw) = (cfg.vehicle.length / 2.0, cfg.vehicle.width / 2.0);
+    obb_overlap(a.cx, a.cy, a.theta.cos(), a.theta.sin(), b.cx, b.cy, b.theta.cos(), b.theta.sin(), hl, hw)
+}
+
+#[test]
+fn traffic_rules_hold_over_ten_thousand_random_worlds() {
+    let cfg = EngineConfig::default();
+    let n = 10_000;
+    for env in ["no-stopped-car", "stopped-car"] {
+        let mut b = batch(env, n, 2024, AutoReset::Disabled);
+        let mut logs: Vec<RuleLog> = (0..n).map(|_| RuleLog::default()).collect();
+        let mut in_box_before = vec![[false; 8]; n];
+        let mut outcomes = [0usize; 6];
+        for tick in 0..600i64 {
+            b.step(None);
+            let f = b.features();
+            assert!(f.iter().all(|x| (-1.0..=1.0).contains(x)), "{env}: feature outside [-1, 1]");
+            for w in 0..n {
+                if b.status(w).done && b.reasons()[w] == Reason::Running {
+                    continue; // frozen since an earlier step
+                }
+                let vs: Vec<VehicleView> = b.vehicles(w).collect();
+                let mut roads_in_box = [false; 2];
+                for v in &vs {
+                    let inside = v.holds(P::InIntersection);
+                    if inside {
+                        roads_in_box[v.road as usize] = true;
+                        if !in_box_before[w][v.slot] {
+                            assert!(
+                                v.holds(P::HasStoppedInStopRegion),
+                                "{env} world {w}: slot {} entered the box without stopping",
+                                v.slot
+                            );
+                            logs[w].entries.push((v.slot, tick, v.stop_tick.unwrap()));
+                        }
+                    }
+                    in_box_before[w][v.slot] = inside;
+                }
+                assert!(
+                    !(roads_in_box[0] && roads_in_box[1]),
+                    "{env} world {w} tick {tick}: vehicles of both roads in the intersection"
+                );
+                for (i, a) in vs.iter().enumerate() {
+                    for c in &vs[i + 1..] {
+                        let exempt = (a.kind == Kind::Ego && c.kind == Kind::Parked)
+                            || (c.kind == Kind::Ego && a.kind == Kind::Parked);
+                        if !exempt {
+                            assert!(
+                                !footprint_overlap(a, c, &cfg),
+                                "{env} world {w} tick {tick}: slots {} and {} collide",
+                                a.slot,
+                                c.slot
+                            );
+                        }
+                    }
+                }
+            }
+            for w in 0..n {
+                outcomes[b.reasons()[w] as usize] += 1;
+            }
+        }
+        // First come, first served: box entries in the order of the stops (ties: lower slot).
+        for (w, log) in logs.iter().enumerate() {
+            let mut by_stop = log.entries.clone();
+            by_stop.sort_by_key(|&(slot, _, stop)| (stop, slot));
+            let order: Vec<usize> = log.entries.iter().map(|e| e.0).collect();
+            let want: Vec<usize> = by_stop.iter().map(|e| e.0).collect();
+            assert_eq!(order, want, "{env} world {w}: entries {:?}", log.entries);
+        }
+        eprintln!("{env}: outcomes by reason (running, goal, collision, violation, off-road, timeout) {outcomes:?}");
+        let ended = outcomes[1..].iter().sum::<usize>();
+        assert_eq!(ended, n, "{env}: every world ends within 60 s");
+        if env == "no-stopped-car" {
+            assert_eq!(outcomes[Reason::Goal as usize], n, "{env}: the manual ego always finishes");
+        }
+    }
+}
+
+fn state_bits(b: &WorldBatch, w: usize) -> Vec<u32> {
+    let mut v = Vec::new();
+    for x in b.vehicles(w) {
+        v.extend([x.px, x.py, x.theta, x.v, x.psi].map(f32::to_bits));
+        v.push(x.mask);
+    }
+    v.push(b.status(w).episode_return.to_bits());
+    v.extend(b.features()[w * FEATURES..(w + 1) * FEATURES].iter().map(|x| x.to_bits()));
+    v
+}
+
+fn run_bits(n: usize, threads: usize, mode: AutoReset) -> Vec<Vec<u32>> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let mut b = batch("full-task", n, 99, mode);
+        for t in 0..600 {
+            // A deterministic, world-dependent control pattern exercises the given-control path.
+            if t % 2 == 0 {
+                b.step(None);
+            } else {
+                let u: Vec<[f32; 2]> = (0..n).map(|w| [((w * 7 + t) % 5) as f32 * 0.5 - 1.0, 0.0]).collect();
+                b.step(Some(&u));
+            }
+        }
+        (0..n).map(|w| state_bits(&b, w)).collect()
+    })
+}
+
+#[test]
+fn same_seed_is_bitwise_identical_across_threads_and_batch_sizes() {
+    for mode in [AutoReset::NextStep, AutoReset::SameStep] {
+        let a = run_bits(37, 1, mode);
+        let b = run_bits(37, 2, mode);
+        assert_eq!(a, b, "{mode:?}: 1 vs 2 threads");
+        let c = run_bits(21, 2, mode);
+        assert_eq!(&a[..21], &c[..], "{mode:?}: batch of 37 vs 21");
+    }
+    // Different seeds differ.
+    let x = batch("full-task", 4, 1, AutoReset::Disabled);
+    let y = batch("full-task", 4, 2, AutoReset::Disabled);
+    assert_ne!(x.features(), y.features());
+}
+
+#[test]
+fn rollout_equals_stepping() {
+    let mut a = batch("stopped-car", 19, 5, AutoReset::SameStep);
+    let mut b = batch("stopped-car", 19, 5, AutoReset::SameStep);
+    for _ in 0..300 {
+        a.step(None);
+    }
+    b.rollout::<fn(usize, &[f32], &mut [[f32; 2]])>(300, None);
+    assert_eq!(a.features(), b.features());
+    // With a policy: brake in odd worlds, accelerate gently in even ones.
+    let policy = |first: usize, _f: &[f32], u: &mut [[f32; 2]]| {
+        for (l, c) in u.iter_mut().enumerate() {
+            *c = if (first + l) % 2 == 1 { [-1.0, 0.0] } else { [0.5, 0.0] };
+        }
+    };
+    for _ in 0..50 {
+        let u: Vec<[f32; 2]> = (0..19).map(|w| if w % 2 == 1 { [-1.0, 0.0] } else { [0.5, 0.0] }).collect();
+        a.step(Some(&u));
+    }
+    b.rollout(50, Some(&policy));
+    assert_eq!(a.features(), b.features());
+    assert_eq!(a.rewards(), b.rewards());
+}
+
+#[test]
+fn snapshot_restore_forks_a_world() {
+    let mut a = batch("stopped-car", 10, 8, AutoReset::Disabled);
+    for _ in 0..40 {
+        a.step(None);
+    }
+    let snap = a.snapshot(3);
+    let mut other = batch("no-stopped-car", 10, 1, AutoReset::Disabled);
+    other.restore(7, &snap);
+    assert_eq!(other.snapshot(7), snap);
+    assert_eq!(&a.features()[3 * FEATURES..4 * FEATURES], &other.features()[7 * FEATURES..8 * FEATURES]);
+    for _ in 0..100 {
+        a.step(None);
+        other.step(None);
+    }
+    assert_eq!(state_bits(&a, 3), state_bits(&other, 7));
+}
+
+#[test]
+fn auto_reset_modes() {
+    // A world that ends at once: the ego is placed over the stopped car.
+    let cfg = EngineConfig::default();
+    let crash = spec_of(ego_at(20.0, 0, 5.0), &[VehicleSpec::new(Kind::Parked, Road::Main, 0, 22.0, 0.0)]);
+    for mode in [AutoReset::Disabled, AutoReset::NextStep, AutoReset::SameStep] {
+        let mut b = WorldBatch::new(&cfg, scenario("no-stopped-car"), 2, 4, mode).unwrap();
+        b.load_world(0, &crash);
+        b.step(None);
+        assert_eq!(b.reasons()[0], Reason::Collision, "{mode:?}");
+        assert!(b.terminated()[0]);
+        assert!(b.rewards()[0] <= cfg.reward.collision_penalty);
+        match mode {
+            AutoReset::SameStep => {
+                // The terminal features (ego speed after one braking tick from 5 m/s) moved
+                // to final_features; features show the next episode.
+                let v_after = (5.0 + cfg.vehicle.accel_min.max(-cfg.traffic.max_brake) * cfg.time.dt) / cfg.vehicle.v_max;
+                assert!(b.final_features()[0] <= 5.0 / cfg.vehicle.v_max && b.final_features()[0] >= v_after - 1e-6);
+                assert_ne!(&b.final_features()[..FEATURES], &b.features()[..FEATURES]);
+                assert_eq!(b.status(0).episode, 1);
+                assert!(!b.status(0).done);
+            }
+            _ => assert_eq!(b.status(0).episode, 0),
+        }
+        b.step(None);
+        match mode {
+            AutoReset::Disabled => {
+                assert!(b.status(0).done);
+                assert_eq!(b.rewards()[0], 0.0);
+                assert_eq!(b.reasons()[0], Reason::Running);
+            }
+            AutoReset::NextStep => {
+                assert_eq!(b.status(0).episode, 1);
+                assert_eq!(b.status(0).tick, 0, "the reset step does not step");
+                assert_eq!(b.rewards()[0], 0.0);
+            }
+            AutoReset::SameStep => assert_eq!(b.status(0).tick, 1),
+        }
+    }
+}
+
+#[test]
+fn running_the_stop_sign_is_a_violation() {
+    // Full speed through the stop region. With the paper's rules the intersection rule
+    // (!in_intersection U higher_priority) fires first, as the front bumper enters the box.
+    let cfg = EngineConfig::default();
+    let end = |cfg: &EngineConfig| {
+        let mut b = placed(cfg, &spec_of(ego_at(30.0, 0, 11.0), &[]));
+        for _ in 0..100 {
+            b.step(Some(&[[0.0, 0.0]]));
+            if b.status(0).done {
+                return (b.status(0).reason, b.vehicle(0, 0).unwrap().cx);
+            }
+        }
+        panic!("no end");
+    };
+    let (reason, x) = end(&cfg);
+    assert_eq!(reason, Reason::Violation);
+    let front = x + cfg.vehicle.length / 2.0;
+    assert!(front >= 45.0 && front < 45.0 + 1.2, "rejected when the box is entered: front {front}");
+    // With only the stop rule, it is rejected when the centre leaves the stop region.
+    let mut stop_only = cfg.clone();
+    stop_only.rules.global.truncate(1);
+    let (reason, x) = end(&stop_only);
+    assert_eq!(reason, Reason::Violation);
+    assert!(x > 45.0 && x < 45.0 + 1.2, "rejected on leaving the region: centre {x}");
+}
