@@ -55,6 +55,9 @@ pub struct DqnConfig {
     pub warmup_steps: u64,
     /// Gradient updates per collected transition (fractions allowed).
     pub updates_per_step: f64,
+    /// Environment steps between update bursts; each burst runs the updates owed since the last
+    /// one (SB3's `train_freq`; 1 = update after every step).
+    pub train_every: u64,
     /// Environment steps between hard target updates.
     pub target_update_every: u64,
     /// Exploration rule (paper: Boltzmann).
@@ -92,6 +95,7 @@ impl Default for DqnConfig {
             replay_capacity: 100_000,
             warmup_steps: 1_000,
             updates_per_step: 1.0,
+            train_every: 1,
             target_update_every: 10_000,
             exploration: Exploration::Boltzmann,
             temperature: 1.0,
@@ -444,8 +448,11 @@ impl Dqn {
             std::mem::swap(&mut self.obs, &mut out.obs);
             let before = self.step;
             self.step += n as u64;
+            let te = self.cfg.train_every.max(1);
             if self.step > self.cfg.warmup_steps {
                 self.credit += self.cfg.updates_per_step * n as f64;
+            }
+            if self.step > self.cfg.warmup_steps && before / te != self.step / te {
                 let mut updated = false;
                 while self.credit >= 1.0 {
                     self.credit -= 1.0;

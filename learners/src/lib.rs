@@ -10,6 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod bench;
 pub mod burn_nets;
 pub mod checkpoint;
 pub mod config;
@@ -21,6 +22,7 @@ pub mod noise;
 pub mod replay;
 mod replay_io;
 pub mod rng;
+pub mod textbook;
 pub mod train;
 pub mod vec_env;
 

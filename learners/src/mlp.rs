@@ -106,28 +106,31 @@ impl Mlp {
     /// One sample: `x [in] -> out [out]`. No allocation for layers up to 512 wide.
     pub fn forward(&self, x: &[f32], out: &mut [f32]) {
         let max = self.layers.iter().map(|l| l.out_dim).max().unwrap_or(0);
-        if max > STACK_WIDTH {
+        if max <= 64 {
+            self.forward_stack::<64>(x, out);
+        } else if max <= STACK_WIDTH {
+            self.forward_stack::<STACK_WIDTH>(x, out);
+        } else {
             self.forward_batch(x, 1, out);
-            return;
         }
-        let mut a = [0.0f32; STACK_WIDTH];
-        let mut b = [0.0f32; STACK_WIDTH];
+    }
+
+    fn forward_stack<const W: usize>(&self, x: &[f32], out: &mut [f32]) {
+        let mut bufa = [0.0f32; W];
+        let mut bufb = [0.0f32; W];
+        let (mut cur, mut nxt) = (&mut bufa[..], &mut bufb[..]);
         let n = self.layers.len();
         for (l, layer) in self.layers.iter().enumerate() {
-            let input: &[f32] = if l == 0 { &x[..layer.in_dim] } else { &a[..layer.in_dim] };
+            let input: &[f32] = if l == 0 { &x[..layer.in_dim] } else { &cur[..layer.in_dim] };
             let last = l + 1 == n;
-            for j in 0..layer.out_dim {
-                let w = &layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim];
-                let mut s = layer.bias[j] + dot(w, input);
-                if !last {
-                    s = s.max(0.0);
-                }
-                b[j] = s;
+            for (j, (o, b)) in nxt[..layer.out_dim].iter_mut().zip(&layer.bias).enumerate() {
+                let s = b + dot(&layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim], input);
+                *o = if last { s } else { s.max(0.0) };
             }
-            std::mem::swap(&mut a, &mut b);
+            std::mem::swap(&mut cur, &mut nxt);
         }
         let o = self.out_dim();
-        out[..o].copy_from_slice(&a[..o]);
+        out[..o].copy_from_slice(&cur[..o]);
         self.finish(&mut out[..o]);
     }
 
@@ -147,21 +150,30 @@ impl Mlp {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    // Eight independent accumulators let the compiler vectorise without reassociation.
+    // Eight independent accumulators over fixed-size chunks: no bounds checks, vectorisable.
+    let n = a.len().min(b.len());
+    let (ca, ra) = a[..n].as_chunks::<8>();
+    let (cb, rb) = b[..n].as_chunks::<8>();
     let mut acc = [0.0f32; 8];
-    let chunks = a.len() / 8;
-    for c in 0..chunks {
+    for (x, y) in ca.iter().zip(cb) {
         for k in 0..8 {
-            acc[k] += a[8 * c + k] * b[8 * c + k];
+            acc[k] += x[k] * y[k];
         }
     }
     let mut s = 0.0;
-    for k in chunks * 8..a.len() {
-        s += a[k] * b[k];
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
     }
     s + ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}
+
+#[inline(always)]
+fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
 }
 
 /// `out[b, j] = bias[j] + sum_k W[j, k] x[b, k]`, ReLU if `relu`.
@@ -169,12 +181,10 @@ fn affine(layer: &Layer, x: &[f32], n: usize, out: &mut Vec<f32>, relu: bool) {
     let (i, o) = (layer.in_dim, layer.out_dim);
     out.clear();
     out.resize(n * o, 0.0);
-    for b in 0..n {
-        let xb = &x[b * i..(b + 1) * i];
-        let ob = &mut out[b * o..(b + 1) * o];
-        for j in 0..o {
-            let s = layer.bias[j] + dot(&layer.weight[j * i..(j + 1) * i], xb);
-            ob[j] = if relu { s.max(0.0) } else { s };
+    for (xb, ob) in x.chunks_exact(i).zip(out.chunks_exact_mut(o)).take(n) {
+        for ((v, w_j), b) in ob.iter_mut().zip(layer.weight.chunks_exact(i)).zip(&layer.bias) {
+            let s = b + dot(w_j, xb);
+            *v = if relu { s.max(0.0) } else { s };
         }
     }
 }
@@ -260,16 +270,10 @@ impl Mlp {
             let gb = &mut grads.bias[l];
             gw.fill(0.0);
             gb.fill(0.0);
-            for b in 0..n {
-                let xb = &input[b * i..(b + 1) * i];
-                for j in 0..o {
-                    let d = delta[b * o + j];
-                    gb[j] += d;
-                    if d != 0.0 {
-                        for (g, x) in gw[j * i..(j + 1) * i].iter_mut().zip(xb) {
-                            *g += d * x;
-                        }
-                    }
+            for (xb, db) in input.chunks_exact(i).zip(delta.chunks_exact(o)).take(n) {
+                for ((gw_j, gb_j), d) in gw.chunks_exact_mut(i).zip(gb.iter_mut()).zip(db) {
+                    *gb_j += d;
+                    axpy(gw_j, *d, xb);
                 }
             }
             if l == 0 && !want_dx {
@@ -277,15 +281,9 @@ impl Mlp {
             }
             prev.clear();
             prev.resize(n * i, 0.0);
-            for b in 0..n {
-                let pb = &mut prev[b * i..(b + 1) * i];
-                for j in 0..o {
-                    let d = delta[b * o + j];
-                    if d != 0.0 {
-                        for (p, w) in pb.iter_mut().zip(&layer.weight[j * i..(j + 1) * i]) {
-                            *p += d * w;
-                        }
-                    }
+            for (pb, db) in prev.chunks_exact_mut(i).zip(delta.chunks_exact(o)) {
+                for (w_j, d) in layer.weight.chunks_exact(i).zip(db) {
+                    axpy(pb, *d, w_j);
                 }
             }
             if l > 0 {

@@ -1,0 +1,105 @@
+//! Update-throughput measurements behind `tamp bench learn` (single thread, replay pre-filled
+//! with random transitions; obs 10, action 2 for DDPG; obs 10, 5 actions for DQN).
+
+use std::time::Instant;
+
+use crate::ddpg::{Ddpg, DdpgConfig, Engine};
+use crate::dqn::{Dqn, DqnConfig};
+use crate::rng::Rng;
+
+/// Observation width used by the benchmarks.
+pub const OBS_DIM: usize = 10;
+/// DDPG action width used by the benchmarks.
+pub const ACT_DIM: usize = 2;
+/// DQN action count used by the benchmarks.
+pub const NUM_ACTIONS: usize = 5;
+
+fn time_updates(mut f: impl FnMut(), min_seconds: f64) -> f64 {
+    // Warm up, then run until `min_seconds` have passed.
+    for _ in 0..50 {
+        f();
+    }
+    let t0 = Instant::now();
+    let mut n = 0u64;
+    loop {
+        for _ in 0..50 {
+            f();
+        }
+        n += 50;
+        let dt = t0.elapsed().as_secs_f64();
+        if dt >= min_seconds {
+            return n as f64 / dt;
+        }
+    }
+}
+
+/// DDPG gradient updates per second (critic + actor + both soft target updates, replay sampling
+/// included).
+pub fn ddpg_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_seconds: f64) -> f64 {
+    let cfg = DdpgConfig { engine, batch_size: batch, hidden: hidden.to_vec(), ..Default::default() };
+    let mut agent = match Ddpg::new(cfg, OBS_DIM, ACT_DIM, &[-1.0; ACT_DIM], &[1.0; ACT_DIM], 0) {
+        Ok(a) => a,
+        Err(_) => return 0.0,
+    };
+    let mut rng = Rng::new(1);
+    for _ in 0..10_000 {
+        let o: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
+        let o2: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
+        let a: Vec<f32> = (0..ACT_DIM).map(|_| rng.uniform_range(-1.0, 1.0) as f32).collect();
+        agent.observe(&o, &a, rng.normal() as f32, &o2, rng.uniform() < 0.01, 1.0);
+    }
+    time_updates(
+        || {
+            agent.update();
+        },
+        min_seconds,
+    )
+}
+
+/// Double-DQN gradient updates per second (replay sampling included).
+pub fn dqn_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_seconds: f64) -> f64 {
+    let cfg = DqnConfig { engine, batch_size: batch, hidden: hidden.to_vec(), ..Default::default() };
+    let mut agent = match Dqn::new(cfg, OBS_DIM, NUM_ACTIONS, 0) {
+        Ok(a) => a,
+        Err(_) => return 0.0,
+    };
+    let mut rng = Rng::new(1);
+    for _ in 0..10_000 {
+        let o: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
+        let o2: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
+        agent.observe(&o, rng.below(NUM_ACTIONS) as u32, rng.normal() as f32, &o2, rng.uniform() < 0.01, 1.0);
+    }
+    time_updates(
+        || {
+            agent.update();
+        },
+        min_seconds,
+    )
+}
+
+/// Single-sample and batched inference throughput of a plain MLP (`[obs, hidden.., out]`):
+/// `(samples/s single, samples/s batched at 256)`.
+pub fn mlp_inference_per_s(widths: &[usize], min_seconds: f64) -> (f64, f64) {
+    let mut rng = Rng::new(2);
+    let mlp = crate::Mlp::new_random(widths, crate::OutputActivation::Tanh, &mut rng);
+    let x: Vec<f32> = (0..256 * widths[0]).map(|_| rng.normal() as f32).collect();
+    let mut out = vec![0.0f32; 256 * widths[widths.len() - 1]];
+    let mut k = 0usize;
+    let single = time_updates(
+        || {
+            k = (k + 1) % 256;
+            mlp.forward(&x[k * widths[0]..(k + 1) * widths[0]], &mut out);
+            std::hint::black_box(&out);
+        },
+        min_seconds,
+    );
+    let batched = 256.0
+        * time_updates(
+            || {
+                mlp.forward_batch(&x, 256, &mut out);
+                std::hint::black_box(&out);
+            },
+            min_seconds,
+        );
+    (single, batched)
+}
