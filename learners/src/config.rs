@@ -9,7 +9,7 @@ use crate::Error;
 /// Parse `text` (the contents of `path`) as a config `T`; unknown keys are errors.
 pub fn parse_toml<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, Error> {
     toml::from_str(text).map_err(|e| {
-        let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+        let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
         let key = e.span().and_then(|s| {
             let line_text = text[..s.start.min(text.len())].lines().last().unwrap_or("");
             let rest = &text[s.start.min(text.len())..];

@@ -599,10 +599,12 @@ impl Ddpg {
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
         let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
         let text = std::fs::read(&state_p).map_err(|e| Error::Io { path: state_p.clone(), source: e })?;
-        let st: State = serde_json::from_slice(&text).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        if st.format != "tamp-learners-checkpoint-v1" || st.algo != "ddpg" {
-            return Err(Error::checkpoint(&state_p, format!("not a DDPG checkpoint (format `{}`, algo `{}`)", st.format, st.algo)));
+        let v: serde_json::Value = serde_json::from_slice(&text).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+        let (format, algo) = (v["format"].as_str().unwrap_or("?"), v["algo"].as_str().unwrap_or("?"));
+        if format != "tamp-learners-checkpoint-v1" || algo != "ddpg" {
+            return Err(Error::checkpoint(&state_p, format!("not a DDPG checkpoint (format `{format}`, algo `{algo}`)")));
         }
+        let st: State = serde_json::from_value(v).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
         let mut me = Self::new(st.config.clone(), st.obs_dim, st.act_dim, &st.low, &st.high, st.seed)
             .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         let (mut map, _) = TensorMap::read(&tensors_p)?;

@@ -1,0 +1,225 @@
+//! Checkpoints: bitwise resume, corrupt/mismatched files, export round trip, config errors,
+//! NaN handling.
+
+use std::path::PathBuf;
+
+use tamp_learners::envs::{CartPole, Pendulum};
+use tamp_learners::{Ddpg, DdpgConfig, Dqn, DqnConfig, Error, Mlp, Rng, VecEnv};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tamp-learners-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn ddpg_cfg() -> DdpgConfig {
+    DdpgConfig { hidden: vec![16], warmup_steps: 100, replay_capacity: 500, num_envs: 2, log_every: 50, ..Default::default() }
+}
+
+#[test]
+fn ddpg_resume_is_bitwise_identical() {
+    let (lo, hi) = ([-2.0f32], [2.0f32]);
+    // Uninterrupted: 600 steps.
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(ddpg_cfg(), 3, 1, &lo, &hi, 42).unwrap();
+    a.train(&mut env, 600, &mut ()).unwrap();
+    // Interrupted at 300 (replay has wrapped: capacity 500 < 600), resumed from disk.
+    let dir = tmp("ddpg-resume");
+    let mut env1 = Pendulum::new(2);
+    let mut b = Ddpg::new(ddpg_cfg(), 3, 1, &lo, &hi, 42).unwrap();
+    b.train(&mut env1, 300, &mut ()).unwrap();
+    b.save_checkpoint(&dir, Some(&env1)).unwrap();
+    drop((b, env1));
+    let mut env2 = Pendulum::new(2);
+    let mut c = Ddpg::load_checkpoint(&dir, Some(&mut env2)).unwrap();
+    assert_eq!(c.steps(), 300);
+    c.train(&mut env2, 300, &mut ()).unwrap();
+    assert_eq!(c.steps(), a.steps());
+    assert_eq!(c.updates(), a.updates());
+    assert_eq!(c.actor_mlp(), a.actor_mlp(), "actor differs after resume");
+    assert_eq!(c.critic_mlp(), a.critic_mlp(), "critic differs after resume");
+    assert_eq!(env2.save_state(), env.save_state());
+    // A different seed gives a different result (the comparison can fail).
+    let mut env3 = Pendulum::new(2);
+    let mut d = Ddpg::new(ddpg_cfg(), 3, 1, &lo, &hi, 43).unwrap();
+    d.train(&mut env3, 600, &mut ()).unwrap();
+    assert_ne!(d.actor_mlp(), a.actor_mlp());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn dqn_resume_is_bitwise_identical() {
+    let cfg = DqnConfig { hidden: vec![16], warmup_steps: 100, target_update_every: 50, num_envs: 3, ..Default::default() };
+    let mut env = CartPole::new(3);
+    let mut a = Dqn::new(cfg.clone(), 4, 2, 7).unwrap();
+    a.train(&mut env, 900, &mut ()).unwrap();
+    let dir = tmp("dqn-resume");
+    let mut env1 = CartPole::new(3);
+    let mut b = Dqn::new(cfg.clone(), 4, 2, 7).unwrap();
+    b.set_checkpoint_dir(Some(dir.clone()));
+    b.train(&mut env1, 450, &mut ()).unwrap(); // writes the checkpoint at the end
+    let mut env2 = CartPole::new(3);
+    let mut c = Dqn::load_checkpoint(&dir, Some(&mut env2)).unwrap();
+    c.train(&mut env2, 450, &mut ()).unwrap();
+    assert_eq!(c.q_mlp(), a.q_mlp());
+    assert_eq!(c.updates(), a.updates());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
+    let dir = tmp("corrupt");
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(ddpg_cfg(), 3, 1, &[-2.0], &[2.0], 1).unwrap();
+    a.train(&mut env, 150, &mut ()).unwrap();
+    a.save_checkpoint(&dir, Some(&env)).unwrap();
+    // DQN cannot load a DDPG checkpoint.
+    let e = Dqn::load_checkpoint(&dir, None).err().expect("must fail");
+    assert!(e.to_string().contains("not a DQN checkpoint") && e.to_string().contains("state.json"), "{e}");
+    // Truncated tensors file.
+    let t = dir.join("tensors.safetensors");
+    let bytes = std::fs::read(&t).unwrap();
+    std::fs::write(&t, &bytes[..bytes.len() / 2]).unwrap();
+    let e = Ddpg::load_checkpoint(&dir, None).err().expect("must fail");
+    assert!(matches!(e, Error::Checkpoint { .. }) && e.to_string().contains("tensors.safetensors"), "{e}");
+    // Shape mismatch: state says hidden [8] but the tensors hold [16].
+    std::fs::write(&t, &bytes).unwrap();
+    let s = dir.join("state.json");
+    let text = std::fs::read_to_string(&s).unwrap();
+    std::fs::write(&s, text.replacen("\"hidden\": [\n      16\n    ]", "\"hidden\": [\n      8\n    ]", 1)).unwrap();
+    let e = Ddpg::load_checkpoint(&dir, None).err().expect("must fail");
+    assert!(e.to_string().contains("expected") && e.to_string().contains("actor.0.weight"), "{e}");
+    // Garbage state.
+    std::fs::write(&s, "{ not json").unwrap();
+    let e = Ddpg::load_checkpoint(&dir, None).err().expect("must fail");
+    assert!(e.to_string().contains("corrupt state"), "{e}");
+    // Missing directory.
+    assert!(matches!(Ddpg::load_checkpoint(&dir.join("nope"), None), Err(Error::Io { .. })));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn export_round_trips_and_reproduces_actions() {
+    let dir = tmp("export");
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(ddpg_cfg(), 3, 1, &[-2.0], &[2.0], 3).unwrap();
+    a.train(&mut env, 300, &mut ()).unwrap();
+    let f = dir.join("actor.safetensors");
+    a.export_actor(&f, "cos_theta,sin_theta,theta_dot", "test").unwrap();
+    let m = Mlp::from_safetensors(&f).unwrap();
+    assert_eq!(m, a.actor_mlp());
+    // Garbage file.
+    std::fs::write(&f, b"garbage").unwrap();
+    let e = Mlp::from_safetensors(&f).err().expect("must fail");
+    assert!(e.to_string().contains("actor.safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn python_numpy_forward_reproduces_the_exported_actions() {
+    let ok = std::process::Command::new("python3").args(["-c", "import safetensors, numpy"]).status().map(|s| s.success()).unwrap_or(false);
+    if !ok {
+        eprintln!("skipped: python3 with safetensors + numpy not available");
+        return;
+    }
+    let dir = tmp("python");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rng = Rng::new(9);
+    let mut mlp = Mlp::new_random(&[5, 32, 16, 2], tamp_learners::OutputActivation::Tanh, &mut rng);
+    mlp.set_bounds(&[-2.0, 0.0], &[2.0, 3.0]);
+    let f = dir.join("p.safetensors");
+    tamp_learners::export_safetensors(&mlp, "actor", &tamp_learners::ExportMeta::default(), &f).unwrap();
+    let x: Vec<f32> = (0..40).map(|_| 2.0 * rng.normal() as f32).collect();
+    let mut want = vec![0.0; 16];
+    mlp.forward_batch(&x, 8, &mut want);
+    let xs: Vec<String> = x.iter().map(|v| format!("{v:e}")).collect();
+    let script = format!(
+        r#"
+import json, numpy as np
+from safetensors.numpy import load_file
+from safetensors import safe_open
+t = load_file("{f}")
+with safe_open("{f}", "np") as h:
+    md = h.metadata()
+widths = json.loads(md["widths"])
+x = np.array([{xs}], dtype=np.float32).reshape(-1, widths[0])
+n = len(widths) - 1
+for l in range(n):
+    x = x @ t[f"actor.{{2*l}}.weight"].T + t[f"actor.{{2*l}}.bias"]
+    if l + 1 < n:
+        x = np.maximum(x, 0)
+y = np.array(json.loads(md["action_offset"])) + np.array(json.loads(md["action_scale"])) * np.tanh(x)
+print(" ".join(repr(float(v)) for v in y.ravel()))
+"#,
+        f = f.display(),
+        xs = xs.join(",")
+    );
+    let out = std::process::Command::new("python3").args(["-c", &script]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: Vec<f64> = String::from_utf8_lossy(&out.stdout).split_whitespace().map(|v| v.parse().unwrap()).collect();
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert!((g - *w as f64).abs() < 1e-5, "{g} vs {w}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn config_errors_name_file_key_and_line() {
+    let dir = tmp("cfg");
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("bad.toml");
+    std::fs::write(&f, "gamma = 0.9\n\nbatch_sise = 32\n").unwrap();
+    let e = DdpgConfig::from_toml_file(&f).err().expect("must fail").to_string();
+    assert!(e.contains("bad.toml") && e.contains(":3") && e.contains("batch_sise"), "{e}");
+    std::fs::write(&f, "tau = \"fast\"\n").unwrap();
+    let e = DdpgConfig::from_toml_file(&f).err().expect("must fail").to_string();
+    assert!(e.contains("bad.toml:1") && e.contains("tau"), "{e}");
+    std::fs::write(&f, "batch_size = 0\n").unwrap();
+    let e = DqnConfig::from_toml_file(&f).err().expect("must fail").to_string();
+    assert!(e.contains("batch_size"), "{e}");
+    // The shipped configs parse, and the paper ones equal the defaults.
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/learners");
+    assert_eq!(DdpgConfig::from_toml_file(root.join("ddpg.toml")).unwrap(), DdpgConfig::default());
+    assert_eq!(DqnConfig::from_toml_file(root.join("dqn.toml")).unwrap(), DqnConfig::default());
+    DdpgConfig::from_toml_file(root.join("ddpg_pendulum.toml")).unwrap();
+    DqnConfig::from_toml_file(root.join("dqn_cartpole.toml")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An environment whose reward explodes, to check the NaN guard.
+struct Exploding(Pendulum);
+impl VecEnv for Exploding {
+    fn num_envs(&self) -> usize {
+        self.0.num_envs()
+    }
+    fn obs_dim(&self) -> usize {
+        3
+    }
+    fn action_space(&self) -> tamp_learners::ActionSpace {
+        self.0.action_space()
+    }
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        self.0.reset(seed, obs)
+    }
+    fn step(&mut self, a: tamp_learners::Actions<'_>, out: &mut tamp_learners::StepOut) {
+        self.0.step(a, out);
+        out.reward.fill(f32::INFINITY);
+    }
+}
+
+#[test]
+fn non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
+    let dir = tmp("nan");
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(ddpg_cfg(), 3, 1, &[-2.0], &[2.0], 1).unwrap();
+    a.set_checkpoint_dir(Some(dir.clone()));
+    a.train(&mut env, 200, &mut ()).unwrap();
+    let before = std::fs::read(dir.join("tensors.safetensors")).unwrap();
+    let mut bad = Exploding(env);
+    let e = a.train(&mut bad, 400, &mut ()).err().expect("must stop");
+    assert!(matches!(e, Error::NonFinite { .. }) && e.to_string().contains("critic loss"), "{e}");
+    assert_eq!(std::fs::read(dir.join("tensors.safetensors")).unwrap(), before);
+    assert!(Ddpg::load_checkpoint(&dir, None).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}
