@@ -27,15 +27,18 @@ pub struct Budget {
     pub dfa_cells: usize,
     /// Propositions (a letter is a `u32`, tables have `2^props` columns).
     pub max_props: usize,
+    /// Tableau-state visits during the subset construction.
+    pub subset_work: usize,
 }
 
 impl Default for Budget {
     fn default() -> Self {
         Budget {
-            tableau_states: 20_000,
-            branches_per_state: 50_000,
-            dfa_cells: 4_000_000,
+            tableau_states: 10_000,
+            branches_per_state: 20_000,
+            dfa_cells: 1 << 19,
             max_props: 12,
+            subset_work: 50_000_000,
         }
     }
 }
@@ -105,19 +108,41 @@ pub fn determinise(c: &Construction, letters: usize, budget: &Budget) -> Result<
     };
     let live_root =
         |r: Option<StateId>| r.filter(|&s| t.is_live(s)).into_iter().collect::<Vec<_>>();
-    let successors = |set: &[StateId], letter: u32| -> Vec<StateId> {
+    // Live successors of every tableau state on every letter, computed once.
+    let step: Vec<Vec<StateId>> = (0..t.num_states() as StateId)
+        .flat_map(|s| {
+            (0..letters as u32).map(move |l| {
+                let mut out: Vec<StateId> = t
+                    .transitions(s)
+                    .iter()
+                    .filter(|tr| tr.enabled(l) && t.is_live(tr.to))
+                    .map(|tr| tr.to)
+                    .collect();
+                out.sort_unstable();
+                out.dedup();
+                out
+            })
+        })
+        .collect();
+    let mut work = 0usize;
+    let mut successors = |set: &[StateId], letter: u32| -> Result<Vec<StateId>, LtlError> {
         if set == [SINK] {
-            return vec![SINK];
+            return Ok(vec![SINK]);
         }
-        let mut out: Vec<StateId> = set
-            .iter()
-            .flat_map(|&s| t.transitions(s).iter())
-            .filter(|tr| tr.enabled(letter) && t.is_live(tr.to))
-            .map(|tr| tr.to)
-            .collect();
+        let mut out: Vec<StateId> = Vec::new();
+        for &s in set {
+            out.extend_from_slice(&step[s as usize * letters + letter as usize]);
+        }
+        work += out.len();
+        if work > budget.subset_work {
+            return Err(LtlError::Budget {
+                what: "subset construction work",
+                limit: budget.subset_work,
+            });
+        }
         out.sort_unstable();
         out.dedup();
-        out
+        Ok(out)
     };
     let verdict_of = |k: &Key| {
         if k.0.is_empty() {
@@ -142,7 +167,7 @@ pub fn determinise(c: &Construction, letters: usize, budget: &Budget) -> Result<
         debug_assert_eq!(table.len(), s as usize * letters);
         let (p, n) = keys[s as usize].clone();
         for l in 0..letters as u32 {
-            let key = canon(successors(&p, l), successors(&n, l));
+            let key = canon(successors(&p, l)?, successors(&n, l)?);
             let id = match ids.get(&key) {
                 Some(&id) => id,
                 None => {

@@ -9,7 +9,7 @@
 //! condition). So an SCC accepts iff the bitwise AND of the `postponed` sets of its internal
 //! transitions is zero, and a state's language is non-empty iff it reaches such an SCC.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use super::compile::Budget;
 use super::error::LtlError;
@@ -50,7 +50,10 @@ pub struct Tableau {
 /// A partial expansion branch.
 #[derive(Clone)]
 struct Branch {
-    todo: Vec<NodeId>,
+    /// Obligations that do not branch (literals, `&`, `X`), processed first.
+    simple: Vec<NodeId>,
+    /// `|`, `U`, `R`: processed once `simple` is empty.
+    complex: Vec<NodeId>,
     seen: Vec<NodeId>,
     pos: u32,
     neg: u32,
@@ -149,15 +152,20 @@ impl Tableau {
     }
 
     fn expand(&mut self, set: &[NodeId], budget: &Budget) -> Result<Vec<Trans>, LtlError> {
-        let mut out: Vec<Trans> = Vec::new();
-        let mut stack = vec![Branch {
-            todo: set.to_vec(),
+        let mut out: HashSet<Trans> = HashSet::new();
+        let mut root = Branch {
+            simple: Vec::new(),
+            complex: Vec::new(),
             seen: Vec::new(),
             pos: 0,
             neg: 0,
             next: Vec::new(),
             postponed: 0,
-        }];
+        };
+        for &f in set {
+            self.push(&mut root, f);
+        }
+        let mut stack = vec![root];
         let mut branches = 0usize;
         while let Some(mut b) = stack.pop() {
             branches += 1;
@@ -167,66 +175,95 @@ impl Tableau {
                     limit: budget.branches_per_state,
                 });
             }
-            let mut alive = true;
-            while let Some(f) = b.todo.pop() {
-                if b.seen.contains(&f) {
-                    continue;
-                }
-                b.seen.push(f);
-                match self.arena.node(f) {
-                    Node::True => {}
-                    Node::False => alive = false,
-                    Node::Lit(i, true) => {
-                        b.pos |= 1 << i;
-                        alive = b.neg & (1 << i) == 0;
-                    }
-                    Node::Lit(i, false) => {
-                        b.neg |= 1 << i;
-                        alive = b.pos & (1 << i) == 0;
-                    }
-                    Node::And(x, y) => b.todo.extend([x, y]),
-                    Node::Or(x, y) => {
-                        let mut c = b.clone();
-                        c.todo.push(y);
-                        stack.push(c);
-                        b.todo.push(x);
-                    }
-                    Node::Next(x) => alive = self.flatten_into(x, &mut b.next),
-                    Node::Until(x, y) => {
-                        let bit = self.until_bit(f)?;
-                        let mut c = b.clone();
-                        c.todo.push(x);
-                        c.next.push(f);
-                        c.postponed |= bit;
-                        stack.push(c);
-                        b.todo.push(y);
-                    }
-                    Node::Release(x, y) => {
-                        let mut c = b.clone();
-                        c.todo.push(y);
-                        c.next.push(f);
-                        stack.push(c);
-                        b.todo.extend([x, y]);
-                    }
-                }
-                if !alive {
-                    break;
-                }
-            }
-            if alive {
+            if self.run_branch(&mut b, &mut stack)? {
                 let to = self.intern(b.next);
-                let t = Trans {
+                out.insert(Trans {
                     pos: b.pos,
                     neg: b.neg,
                     postponed: b.postponed,
                     to,
-                };
-                if !out.contains(&t) {
-                    out.push(t);
-                }
+                });
             }
         }
-        Ok(prune_dominated(out))
+        Ok(prune_dominated(out.into_iter().collect()))
+    }
+
+    /// Queues `f` in `b`: formulas that branch wait until the others are done, so that the
+    /// "already implied" checks of [`Tableau::run_branch`] see as much as possible.
+    fn push(&self, b: &mut Branch, f: NodeId) {
+        match self.arena.node(f) {
+            Node::Or(..) | Node::Until(..) | Node::Release(..) => b.complex.push(f),
+            _ => b.simple.push(f),
+        }
+    }
+
+    /// Processes branch `b` to completion, pushing the alternatives it forks onto `stack`.
+    /// Returns false if the branch is contradictory.
+    fn run_branch(&mut self, b: &mut Branch, stack: &mut Vec<Branch>) -> Result<bool, LtlError> {
+        loop {
+            let f = match b.simple.pop() {
+                Some(f) => f,
+                None => match b.complex.pop() {
+                    Some(f) => f,
+                    None => return Ok(true),
+                },
+            };
+            if b.seen.contains(&f) {
+                continue;
+            }
+            b.seen.push(f);
+            let alive = match self.arena.node(f) {
+                Node::True => true,
+                Node::False => false,
+                Node::Lit(i, true) => {
+                    b.pos |= 1 << i;
+                    b.neg & (1 << i) == 0
+                }
+                Node::Lit(i, false) => {
+                    b.neg |= 1 << i;
+                    b.pos & (1 << i) == 0
+                }
+                Node::And(x, y) => {
+                    self.push(b, x);
+                    self.push(b, y);
+                    true
+                }
+                Node::Next(x) => self.flatten_into(x, &mut b.next),
+                // Already implied by an obligation of this branch: nothing to choose.
+                Node::Or(x, y) if b.seen.contains(&x) || b.seen.contains(&y) => true,
+                Node::Until(_, y) if b.seen.contains(&y) => true,
+                Node::Release(x, y) if b.seen.contains(&x) && b.seen.contains(&y) => true,
+                Node::Or(x, y) => {
+                    let mut c = b.clone();
+                    self.push(&mut c, y);
+                    stack.push(c);
+                    self.push(b, x);
+                    true
+                }
+                Node::Until(x, y) => {
+                    let bit = self.until_bit(f)?;
+                    let mut c = b.clone();
+                    self.push(&mut c, x);
+                    c.next.push(f);
+                    c.postponed |= bit;
+                    stack.push(c);
+                    self.push(b, y);
+                    true
+                }
+                Node::Release(x, y) => {
+                    let mut c = b.clone();
+                    self.push(&mut c, y);
+                    c.next.push(f);
+                    stack.push(c);
+                    self.push(b, x);
+                    self.push(b, y);
+                    true
+                }
+            };
+            if !alive {
+                return Ok(false);
+            }
+        }
     }
 
     /// Non-emptiness of every state: it reaches an SCC whose internal transitions postpone no
@@ -320,21 +357,21 @@ pub fn live_nodes(succ: &[Vec<(u32, u128)>]) -> Vec<bool> {
 
 /// Drops transitions that another one makes redundant: same target, weaker letter guard and
 /// no more postponed untils (it is enabled whenever the dropped one is, and at least as good).
-fn prune_dominated(ts: Vec<Trans>) -> Vec<Trans> {
+/// `ts` has no duplicates; comparisons are within groups of equal target.
+fn prune_dominated(mut ts: Vec<Trans>) -> Vec<Trans> {
     let dominates = |a: &Trans, b: &Trans| {
-        a.to == b.to
-            && a.pos & b.pos == a.pos
-            && a.neg & b.neg == a.neg
-            && a.postponed & b.postponed == a.postponed
+        a.pos & b.pos == a.pos && a.neg & b.neg == a.neg && a.postponed & b.postponed == a.postponed
     };
+    ts.sort_unstable_by_key(|t| (t.to, (t.pos | t.neg).count_ones(), t.postponed.count_ones()));
     let mut keep: Vec<Trans> = Vec::with_capacity(ts.len());
-    for (i, t) in ts.iter().enumerate() {
-        let beaten = ts
-            .iter()
-            .enumerate()
-            .any(|(j, u)| j != i && dominates(u, t) && (u != t || j < i));
-        if !beaten {
-            keep.push(*t);
+    let mut group_start = 0;
+    for t in ts {
+        if keep.last().is_some_and(|k| k.to != t.to) {
+            group_start = keep.len();
+        }
+        // Sorted by guard size then postponed size, so a dominator precedes what it beats.
+        if !keep[group_start..].iter().any(|k| dominates(k, &t)) {
+            keep.push(t);
         }
     }
     keep
