@@ -1,6 +1,6 @@
 //! Profiling helper: `prof ddpg|dqn|mlp SECONDS`.
-use tamp_learners::bench::*;
 use tamp_learners::Engine;
+use tamp_learners::bench::*;
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let s: f64 = a[2].parse().unwrap();

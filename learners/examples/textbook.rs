@@ -6,9 +6,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let steps: u64 = a[3].parse()?;
     let seed: u64 = a.get(4).map(|s| s.parse()).transpose()?.unwrap_or(0);
     let r = if a[1] == "ddpg" {
-        textbook::ddpg_pendulum(&DdpgConfig::from_toml_file(&a[2])?, steps, 100, seed, -200.0, &mut ())?
+        textbook::ddpg_pendulum(
+            &DdpgConfig::from_toml_file(&a[2])?,
+            steps,
+            100,
+            seed,
+            -200.0,
+            &mut (),
+        )?
     } else {
-        textbook::dqn_cartpole(&DqnConfig::from_toml_file(&a[2])?, steps, 100, seed, 475.0, &mut ())?
+        textbook::dqn_cartpole(
+            &DqnConfig::from_toml_file(&a[2])?,
+            steps,
+            100,
+            seed,
+            475.0,
+            &mut (),
+        )?
     };
     println!("{r:?}");
     Ok(())

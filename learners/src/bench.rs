@@ -36,7 +36,12 @@ fn time_updates(mut f: impl FnMut(), min_seconds: f64) -> f64 {
 /// DDPG gradient updates per second (critic + actor + both soft target updates, replay sampling
 /// included).
 pub fn ddpg_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_seconds: f64) -> f64 {
-    let cfg = DdpgConfig { engine, batch_size: batch, hidden: hidden.to_vec(), ..Default::default() };
+    let cfg = DdpgConfig {
+        engine,
+        batch_size: batch,
+        hidden: hidden.to_vec(),
+        ..Default::default()
+    };
     let mut agent = match Ddpg::new(cfg, OBS_DIM, ACT_DIM, &[-1.0; ACT_DIM], &[1.0; ACT_DIM], 0) {
         Ok(a) => a,
         Err(_) => return 0.0,
@@ -45,7 +50,9 @@ pub fn ddpg_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_se
     for _ in 0..10_000 {
         let o: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
         let o2: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
-        let a: Vec<f32> = (0..ACT_DIM).map(|_| rng.uniform_range(-1.0, 1.0) as f32).collect();
+        let a: Vec<f32> = (0..ACT_DIM)
+            .map(|_| rng.uniform_range(-1.0, 1.0) as f32)
+            .collect();
         agent.observe(&o, &a, rng.normal() as f32, &o2, rng.uniform() < 0.01, 1.0);
     }
     time_updates(
@@ -58,7 +65,12 @@ pub fn ddpg_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_se
 
 /// Double-DQN gradient updates per second (replay sampling included).
 pub fn dqn_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_seconds: f64) -> f64 {
-    let cfg = DqnConfig { engine, batch_size: batch, hidden: hidden.to_vec(), ..Default::default() };
+    let cfg = DqnConfig {
+        engine,
+        batch_size: batch,
+        hidden: hidden.to_vec(),
+        ..Default::default()
+    };
     let mut agent = match Dqn::new(cfg, OBS_DIM, NUM_ACTIONS, 0) {
         Ok(a) => a,
         Err(_) => return 0.0,
@@ -67,7 +79,14 @@ pub fn dqn_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_sec
     for _ in 0..10_000 {
         let o: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
         let o2: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
-        agent.observe(&o, rng.below(NUM_ACTIONS) as u32, rng.normal() as f32, &o2, rng.uniform() < 0.01, 1.0);
+        agent.observe(
+            &o,
+            rng.below(NUM_ACTIONS) as u32,
+            rng.normal() as f32,
+            &o2,
+            rng.uniform() < 0.01,
+            1.0,
+        );
     }
     time_updates(
         || {

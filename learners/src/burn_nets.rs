@@ -29,7 +29,10 @@ pub struct BurnMlp {
 impl BurnMlp {
     /// Freshly initialised (burn's default `Linear` init) with widths `[in, hidden..., out]`.
     pub fn new(widths: &[usize], device: &Device) -> Self {
-        let layers = widths.windows(2).map(|w| LinearConfig::new(w[0], w[1]).init(device)).collect();
+        let layers = widths
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .collect();
         Self { layers }
     }
 
@@ -46,9 +49,14 @@ impl BurnMlp {
                         w[k * l.out_dim + j] = l.weight[j * l.in_dim + k];
                     }
                 }
-                let weight = Tensor::<2>::from_data(TensorData::new(w, [l.in_dim, l.out_dim]), device);
-                let bias = Tensor::<1>::from_data(TensorData::new(l.bias.clone(), [l.out_dim]), device);
-                Linear { weight: Param::from_tensor(weight), bias: Some(Param::from_tensor(bias)) }
+                let weight =
+                    Tensor::<2>::from_data(TensorData::new(w, [l.in_dim, l.out_dim]), device);
+                let bias =
+                    Tensor::<1>::from_data(TensorData::new(l.bias.clone(), [l.out_dim]), device);
+                Linear {
+                    weight: Param::from_tensor(weight),
+                    bias: Some(Param::from_tensor(bias)),
+                }
             })
             .collect();
         Self { layers }
@@ -73,11 +81,21 @@ impl BurnMlp {
                     Some(b) => b.val().into_data().try_to_vec::<f32>().unwrap_or_default(),
                     None => vec![0.0; o],
                 };
-                Layer { in_dim: i, out_dim: o, weight, bias }
+                Layer {
+                    in_dim: i,
+                    out_dim: o,
+                    weight,
+                    bias,
+                }
             })
             .collect::<Vec<_>>();
         let out = layers.last().map_or(0, |l: &Layer| l.out_dim);
-        let mut mlp = Mlp { layers, output, out_scale: vec![1.0; out], out_offset: vec![0.0; out] };
+        let mut mlp = Mlp {
+            layers,
+            output,
+            out_scale: vec![1.0; out],
+            out_offset: vec![0.0; out],
+        };
         if let Some((lo, hi)) = low_high {
             mlp.set_bounds(lo, hi);
         }
@@ -107,12 +125,15 @@ pub fn soft_update(target: BurnMlp, online: &BurnMlp, tau: f32) -> BurnMlp {
         .map(|(t, s)| {
             let w = s.weight.val().inner().mul_scalar(tau) + t.weight.val().mul_scalar(1.0 - tau);
             let bias = match (t.bias, &s.bias) {
-                (Some(tb), Some(sb)) => {
-                    Some(Param::from_tensor(sb.val().inner().mul_scalar(tau) + tb.val().mul_scalar(1.0 - tau)))
-                }
+                (Some(tb), Some(sb)) => Some(Param::from_tensor(
+                    sb.val().inner().mul_scalar(tau) + tb.val().mul_scalar(1.0 - tau),
+                )),
                 _ => None,
             };
-            Linear { weight: Param::from_tensor(w), bias }
+            Linear {
+                weight: Param::from_tensor(w),
+                bias,
+            }
         })
         .collect();
     BurnMlp { layers }
@@ -136,7 +157,11 @@ pub struct AdamSettings {
 }
 
 fn adam(s: AdamSettings) -> ModuleOptimizer {
-    AdamConfig::new().with_beta_1(s.beta_1).with_beta_2(s.beta_2).with_epsilon(s.epsilon).init()
+    AdamConfig::new()
+        .with_beta_1(s.beta_1)
+        .with_beta_2(s.beta_2)
+        .with_epsilon(s.epsilon)
+        .init()
 }
 
 /// DDPG's four networks and two optimisers in burn.
@@ -160,7 +185,12 @@ pub struct BurnDdpg {
 
 impl BurnDdpg {
     /// From plain networks (so both paths can start from identical weights).
-    pub fn new(actor: &Mlp, critic: &Mlp, actor_adam: AdamSettings, critic_adam: AdamSettings) -> Self {
+    pub fn new(
+        actor: &Mlp,
+        critic: &Mlp,
+        actor_adam: AdamSettings,
+        critic_adam: AdamSettings,
+    ) -> Self {
         let device = train_device();
         let a = BurnMlp::from_mlp(actor, &device);
         let c = BurnMlp::from_mlp(critic, &device);
@@ -181,8 +211,10 @@ impl BurnDdpg {
 
     fn act(&self, net: &BurnMlp, s: Tensor<2>, device: &Device) -> Tensor<2> {
         let n = self.scale.len();
-        let scale = Tensor::<1>::from_data(TensorData::new(self.scale.clone(), [n]), device).unsqueeze::<2>();
-        let offset = Tensor::<1>::from_data(TensorData::new(self.offset.clone(), [n]), device).unsqueeze::<2>();
+        let scale = Tensor::<1>::from_data(TensorData::new(self.scale.clone(), [n]), device)
+            .unsqueeze::<2>();
+        let offset = Tensor::<1>::from_data(TensorData::new(self.offset.clone(), [n]), device)
+            .unsqueeze::<2>();
         tanh(net.forward(s)) * scale + offset
     }
 
@@ -206,13 +238,17 @@ impl BurnDdpg {
         let closs = (q - y.autodiff()).square().mean();
         let closs_v = closs.clone().inner().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(closs.backward(), &self.critic);
-        self.critic = self.critic_opt.step(f64::from(self.critic_lr), self.critic.clone(), grads);
+        self.critic = self
+            .critic_opt
+            .step(f64::from(self.critic_lr), self.critic.clone(), grads);
         // Actor.
         let a_pi = self.act(&self.actor, s.clone(), &self.device);
         let aloss = -self.critic.forward(Tensor::cat(vec![s, a_pi], 1)).mean();
         let aloss_v = aloss.clone().inner().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(aloss.backward(), &self.actor);
-        self.actor = self.actor_opt.step(f64::from(self.actor_lr), self.actor.clone(), grads);
+        self.actor = self
+            .actor_opt
+            .step(f64::from(self.actor_lr), self.actor.clone(), grads);
         // Targets.
         let at = std::mem::replace(&mut self.actor_target, BurnMlp { layers: vec![] });
         self.actor_target = soft_update(at, &self.actor, tau);
@@ -239,18 +275,35 @@ impl BurnDdpg {
         let mut a = self.actor_target.to_mlp(OutputActivation::Tanh, None);
         a.out_scale = self.scale.clone();
         a.out_offset = self.offset.clone();
-        (a, self.critic_target.to_mlp(OutputActivation::Identity, None))
+        (
+            a,
+            self.critic_target.to_mlp(OutputActivation::Identity, None),
+        )
     }
 
     /// Burn-native (burnpack) files for networks and optimiser state under `dir`.
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
         let e = |x: burn::store::RecordError| x.to_string();
-        self.actor.clone().save_file(dir.join("actor.bpk")).map_err(e)?;
-        self.critic.clone().save_file(dir.join("critic.bpk")).map_err(e)?;
-        self.actor_target.clone().save_file(dir.join("actor_target.bpk")).map_err(e)?;
-        self.critic_target.clone().save_file(dir.join("critic_target.bpk")).map_err(e)?;
+        self.actor
+            .clone()
+            .save_file(dir.join("actor.bpk"))
+            .map_err(e)?;
+        self.critic
+            .clone()
+            .save_file(dir.join("critic.bpk"))
+            .map_err(e)?;
+        self.actor_target
+            .clone()
+            .save_file(dir.join("actor_target.bpk"))
+            .map_err(e)?;
+        self.critic_target
+            .clone()
+            .save_file(dir.join("critic_target.bpk"))
+            .map_err(e)?;
         self.actor_opt.save(dir.join("actor_opt.bpk")).map_err(e)?;
-        self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(e)?;
+        self.critic_opt
+            .save(dir.join("critic_opt.bpk"))
+            .map_err(e)?;
         Ok(())
     }
 }
@@ -271,7 +324,13 @@ impl BurnDqn {
     pub fn new(q: &Mlp, s: AdamSettings) -> Self {
         let device = train_device();
         let q = BurnMlp::from_mlp(q, &device);
-        Self { q_target: q.valid(), q, opt: adam(s), lr: s.lr, device }
+        Self {
+            q_target: q.valid(),
+            q,
+            opt: adam(s),
+            lr: s.lr,
+            device,
+        }
     }
 
     /// One double-DQN update with the Huber loss (delta 1); `b.act` holds action indices.
@@ -285,7 +344,10 @@ impl BurnDqn {
         let y = t2(&b.reward, n, 1, &inner) + t2(&b.discount, n, 1, &inner) * q2;
         let idx: Vec<i64> = b.act.iter().map(|a| *a as i64).collect();
         let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [n, 1]), &self.device);
-        let q = self.q.forward(t2(&b.obs, n, od, &self.device)).gather(1, idx);
+        let q = self
+            .q
+            .forward(t2(&b.obs, n, od, &self.device))
+            .gather(1, idx);
         let d = q - y.autodiff();
         // Huber(d) = 0.5 c^2 + (|d| - c) with c = min(|d|, 1).
         let abs = d.abs();

@@ -18,15 +18,24 @@ use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors};
 
-use crate::mlp::{Layer, Mlp, OutputActivation};
 use crate::Error;
+use crate::mlp::{Layer, Mlp, OutputActivation};
 
 /// Write `bytes` to `path` atomically (temp file in the same directory, fsync, rename).
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let io = |e| Error::Io { path: path.to_path_buf(), source: e };
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let io = |e| Error::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(io)?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
     {
         let mut f = std::fs::File::create(&tmp).map_err(io)?;
@@ -52,11 +61,17 @@ impl TensorMap {
 
     /// Take a tensor, checking its length; the error names `file` and the tensor.
     pub fn take(&mut self, name: &str, len: usize, file: &Path) -> Result<Vec<f32>, Error> {
-        let (_, v) = self.0.remove(name).ok_or_else(|| Error::checkpoint(file, format!("tensor `{name}` is missing")))?;
+        let (_, v) = self
+            .0
+            .remove(name)
+            .ok_or_else(|| Error::checkpoint(file, format!("tensor `{name}` is missing")))?;
         if v.len() != len {
             return Err(Error::checkpoint(
                 file,
-                format!("tensor `{name}` has {} values, expected {len} (network shape or config mismatch)", v.len()),
+                format!(
+                    "tensor `{name}` has {} values, expected {len} (network shape or config mismatch)",
+                    v.len()
+                ),
             ));
         }
         Ok(v)
@@ -67,11 +82,20 @@ impl TensorMap {
         let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = self
             .0
             .iter()
-            .map(|(k, (s, v))| (k.clone(), s.clone(), v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+            .map(|(k, (s, v))| {
+                (
+                    k.clone(),
+                    s.clone(),
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                )
+            })
             .collect();
         let views = bytes
             .iter()
-            .map(|(k, s, b)| safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).map(|v| (k.clone(), v)))
+            .map(|(k, s, b)| {
+                safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b)
+                    .map(|v| (k.clone(), v))
+            })
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| e.to_string())?;
         safetensors::serialize(views, metadata).map_err(|e| e.to_string())
@@ -79,15 +103,27 @@ impl TensorMap {
 
     /// Read a safetensors file (`f32` tensors only) and its metadata.
     pub fn read(path: &Path) -> Result<(Self, HashMap<String, String>), Error> {
-        let bytes = std::fs::read(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
-        let st = SafeTensors::deserialize(&bytes).map_err(|e| Error::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
-        let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| Error::checkpoint(path, e.to_string()))?;
+        let bytes = std::fs::read(path).map_err(|e| Error::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        let st = SafeTensors::deserialize(&bytes)
+            .map_err(|e| Error::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
+        let (_, meta) = SafeTensors::read_metadata(&bytes)
+            .map_err(|e| Error::checkpoint(path, e.to_string()))?;
         let mut map = TensorMap::default();
         for (name, view) in st.tensors() {
             if view.dtype() != Dtype::F32 {
-                return Err(Error::checkpoint(path, format!("tensor `{name}` is {:?}, expected F32", view.dtype())));
+                return Err(Error::checkpoint(
+                    path,
+                    format!("tensor `{name}` is {:?}, expected F32", view.dtype()),
+                ));
             }
-            let data = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let data = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
             map.put(name, view.shape().to_vec(), data);
         }
         Ok((map, meta.metadata().clone().unwrap_or_default()))
@@ -98,22 +134,46 @@ impl TensorMap {
 /// `prefix.0.weight [out, in]`, `prefix.0.bias`, `prefix.2.weight`, ...
 pub fn put_mlp(map: &mut TensorMap, prefix: &str, mlp: &Mlp) {
     for (l, layer) in mlp.layers.iter().enumerate() {
-        map.put(format!("{prefix}.{}.weight", 2 * l), vec![layer.out_dim, layer.in_dim], layer.weight.clone());
-        map.put(format!("{prefix}.{}.bias", 2 * l), vec![layer.out_dim], layer.bias.clone());
+        map.put(
+            format!("{prefix}.{}.weight", 2 * l),
+            vec![layer.out_dim, layer.in_dim],
+            layer.weight.clone(),
+        );
+        map.put(
+            format!("{prefix}.{}.bias", 2 * l),
+            vec![layer.out_dim],
+            layer.bias.clone(),
+        );
     }
 }
 
 /// Read back an MLP stored by [`put_mlp`] with the given widths.
-pub fn take_mlp(map: &mut TensorMap, prefix: &str, widths: &[usize], output: OutputActivation, file: &Path) -> Result<Mlp, Error> {
+pub fn take_mlp(
+    map: &mut TensorMap,
+    prefix: &str,
+    widths: &[usize],
+    output: OutputActivation,
+    file: &Path,
+) -> Result<Mlp, Error> {
     let mut layers = Vec::new();
     for (l, w) in widths.windows(2).enumerate() {
         let (i, o) = (w[0], w[1]);
         let weight = map.take(&format!("{prefix}.{}.weight", 2 * l), i * o, file)?;
         let bias = map.take(&format!("{prefix}.{}.bias", 2 * l), o, file)?;
-        layers.push(Layer { in_dim: i, out_dim: o, weight, bias });
+        layers.push(Layer {
+            in_dim: i,
+            out_dim: o,
+            weight,
+            bias,
+        });
     }
     let out = *widths.last().unwrap_or(&0);
-    Ok(Mlp { layers, output, out_scale: vec![1.0; out], out_offset: vec![0.0; out] })
+    Ok(Mlp {
+        layers,
+        output,
+        out_scale: vec![1.0; out],
+        out_offset: vec![0.0; out],
+    })
 }
 
 /// Everything the export writes besides the weights.
@@ -132,7 +192,12 @@ pub struct ExportMeta {
 /// `format` (`tamp-mlp-v1`), `net`, `widths` (JSON list), `hidden_activation` (`relu`),
 /// `output_activation` (`tanh`/`identity`), `action_scale`, `action_offset` (JSON lists; the
 /// action is `offset + scale * tanh(z)`), `feature_layout`, `config`, `command`.
-pub fn export_safetensors(mlp: &Mlp, net: &str, meta: &ExportMeta, path: &Path) -> Result<(), Error> {
+pub fn export_safetensors(
+    mlp: &Mlp,
+    net: &str,
+    meta: &ExportMeta,
+    path: &Path,
+) -> Result<(), Error> {
     let mut map = TensorMap::default();
     put_mlp(&mut map, net, mlp);
     let j = |v: &dyn erased_json::Json| v.json();
@@ -154,7 +219,9 @@ pub fn export_safetensors(mlp: &Mlp, net: &str, meta: &ExportMeta, path: &Path) 
     md.insert("feature_layout".into(), meta.feature_layout.clone());
     md.insert("config".into(), meta.config_json.clone());
     md.insert("command".into(), meta.command.clone());
-    let bytes = map.to_bytes(Some(md)).map_err(|e| Error::checkpoint(path, e))?;
+    let bytes = map
+        .to_bytes(Some(md))
+        .map_err(|e| Error::checkpoint(path, e))?;
     atomic_write(path, &bytes)
 }
 
@@ -174,29 +241,53 @@ impl Mlp {
     pub fn from_safetensors(path: impl AsRef<Path>) -> Result<Mlp, Error> {
         let path = path.as_ref();
         let (mut map, md) = TensorMap::read(path)?;
-        let get = |k: &str| md.get(k).ok_or_else(|| Error::checkpoint(path, format!("metadata key `{k}` is missing")));
+        let get = |k: &str| {
+            md.get(k)
+                .ok_or_else(|| Error::checkpoint(path, format!("metadata key `{k}` is missing")))
+        };
         let parse = |k: &str| -> Result<Vec<f64>, Error> {
-            serde_json::from_str(get(k)?).map_err(|e| Error::checkpoint(path, format!("metadata `{k}`: {e}")))
+            serde_json::from_str(get(k)?)
+                .map_err(|e| Error::checkpoint(path, format!("metadata `{k}`: {e}")))
         };
         if get("format")? != "tamp-mlp-v1" {
-            return Err(Error::checkpoint(path, format!("unknown format `{}`", get("format")?)));
+            return Err(Error::checkpoint(
+                path,
+                format!("unknown format `{}`", get("format")?),
+            ));
         }
         let net = get("net")?.clone();
         let widths: Vec<usize> = parse("widths")?.into_iter().map(|w| w as usize).collect();
         if widths.len() < 2 {
-            return Err(Error::checkpoint(path, "metadata `widths` needs at least two entries"));
+            return Err(Error::checkpoint(
+                path,
+                "metadata `widths` needs at least two entries",
+            ));
         }
         let output = match get("output_activation")?.as_str() {
             "tanh" => OutputActivation::Tanh,
             "identity" => OutputActivation::Identity,
-            o => return Err(Error::checkpoint(path, format!("unknown output_activation `{o}`"))),
+            o => {
+                return Err(Error::checkpoint(
+                    path,
+                    format!("unknown output_activation `{o}`"),
+                ));
+            }
         };
         let mut mlp = take_mlp(&mut map, &net, &widths, output, path)?;
         let out = mlp.out_dim();
-        let scale: Vec<f32> = parse("action_scale")?.into_iter().map(|v| v as f32).collect();
-        let offset: Vec<f32> = parse("action_offset")?.into_iter().map(|v| v as f32).collect();
+        let scale: Vec<f32> = parse("action_scale")?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect();
+        let offset: Vec<f32> = parse("action_offset")?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect();
         if scale.len() != out || offset.len() != out {
-            return Err(Error::checkpoint(path, "action_scale/action_offset length differs from the output width"));
+            return Err(Error::checkpoint(
+                path,
+                "action_scale/action_offset length differs from the output width",
+            ));
         }
         mlp.out_scale = scale;
         mlp.out_offset = offset;
@@ -206,5 +297,9 @@ impl Mlp {
 
 /// The checkpoint file names inside a checkpoint directory.
 pub fn files(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    (dir.join("state.json"), dir.join("tensors.safetensors"), dir.join("replay.safetensors"))
+    (
+        dir.join("state.json"),
+        dir.join("tensors.safetensors"),
+        dir.join("replay.safetensors"),
+    )
 }

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::Error;
 use crate::burn_nets::{AdamSettings, BurnDdpg};
 use crate::checkpoint::{self, ExportMeta, TensorMap};
 use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
@@ -20,7 +21,6 @@ use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
 use crate::train::{CurveRow, EpisodeStats, Progress, TrainHook, TrainReport};
 use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
-use crate::Error;
 
 /// Which implementation performs the gradient updates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -117,7 +117,12 @@ impl DdpgConfig {
     /// Load from a TOML file (missing keys take the defaults above; unknown keys are errors).
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
         let c: Self = crate::config::load_toml(path.as_ref())?;
-        c.validate().map_err(|m| Error::Config { path: path.as_ref().to_path_buf(), line: None, key: None, message: m })?;
+        c.validate().map_err(|m| Error::Config {
+            path: path.as_ref().to_path_buf(),
+            line: None,
+            key: None,
+            message: m,
+        })?;
         Ok(c)
     }
 
@@ -176,7 +181,9 @@ fn concat_rows(a: &[f32], ad: usize, b: &[f32], bd: usize, n: usize, out: &mut V
 impl FastNets {
     fn update(&mut self, b: &Batch, od: usize, ad: usize, tau: f32) -> (f32, f32) {
         let n = b.reward.len();
-        let [a2, x, q, dq, dx, a_pi] = &mut self.buf[..] else { unreachable!() };
+        let [a2, x, q, dq, dx, a_pi] = &mut self.buf[..] else {
+            unreachable!()
+        };
         // TD target.
         a2.resize(n * ad, 0.0);
         self.actor_t.forward_batch(&b.next_obs, n, a2);
@@ -205,8 +212,11 @@ impl FastNets {
         dq.clear();
         dq.resize(n, -1.0 / n as f32);
         dx.resize(n * (od + ad), 0.0);
-        self.critic.backward(&mut self.cc, dq, &mut self.gc, Some(dx));
-        let da: Vec<f32> = (0..n).flat_map(|r| dx[r * (od + ad) + od..(r + 1) * (od + ad)].to_vec()).collect();
+        self.critic
+            .backward(&mut self.cc, dq, &mut self.gc, Some(dx));
+        let da: Vec<f32> = (0..n)
+            .flat_map(|r| dx[r * (od + ad) + od..(r + 1) * (od + ad)].to_vec())
+            .collect();
         self.actor.backward(&mut self.ca, &da, &mut self.ga, None);
         self.actor_opt.step(&mut self.actor, &self.ga);
         self.actor_t.soft_update_from(&self.actor, tau);
@@ -272,10 +282,25 @@ pub struct Ddpg {
 
 impl Ddpg {
     /// A fresh learner; all randomness derives from `seed`.
-    pub fn new(cfg: DdpgConfig, obs_dim: usize, act_dim: usize, action_low: &[f32], action_high: &[f32], seed: u64) -> Result<Self, Error> {
+    pub fn new(
+        cfg: DdpgConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        action_low: &[f32],
+        action_high: &[f32],
+        seed: u64,
+    ) -> Result<Self, Error> {
         cfg.validate().map_err(Error::InvalidArgument)?;
-        if action_low.len() != act_dim || action_high.len() != act_dim || action_low.iter().zip(action_high).any(|(l, h)| !(l < h)) {
-            return Err(Error::InvalidArgument(format!("action bounds must have {act_dim} entries with low < high")));
+        if action_low.len() != act_dim
+            || action_high.len() != act_dim
+            || action_low
+                .iter()
+                .zip(action_high)
+                .any(|(l, h)| l.partial_cmp(h) != Some(std::cmp::Ordering::Less))
+        {
+            return Err(Error::InvalidArgument(format!(
+                "action bounds must have {act_dim} entries with low < high"
+            )));
         }
         let mut init = Rng::derive(seed, 0xA11CE);
         let mut aw = vec![obs_dim];
@@ -292,7 +317,14 @@ impl Ddpg {
         Ok(Self {
             replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim, act_dim),
             rng: Rng::derive(seed, 1),
-            noise: OuNoise::new(n * act_dim, cfg.ou_theta, cfg.ou_dt, cfg.ou_sigma_start, cfg.ou_sigma_end, cfg.ou_sigma_anneal_steps),
+            noise: OuNoise::new(
+                n * act_dim,
+                cfg.ou_theta,
+                cfg.ou_dt,
+                cfg.ou_sigma_start,
+                cfg.ou_sigma_end,
+                cfg.ou_sigma_anneal_steps,
+            ),
             stats: EpisodeStats::new(n),
             obs: vec![0.0; n * obs_dim],
             cfg,
@@ -313,10 +345,17 @@ impl Ddpg {
     }
 
     fn make_nets(cfg: &DdpgConfig, actor: Mlp, critic: Mlp) -> Nets {
-        let s = |lr| AdamSettings { lr, beta_1: cfg.adam_beta1, beta_2: cfg.adam_beta2, epsilon: cfg.adam_epsilon };
+        let s = |lr| AdamSettings {
+            lr,
+            beta_1: cfg.adam_beta1,
+            beta_2: cfg.adam_beta2,
+            epsilon: cfg.adam_epsilon,
+        };
         match cfg.engine {
             Engine::Fast => {
-                let a = |m: &Mlp, lr| Adam::new(m, lr, cfg.adam_beta1, cfg.adam_beta2, cfg.adam_epsilon);
+                let a = |m: &Mlp, lr| {
+                    Adam::new(m, lr, cfg.adam_beta1, cfg.adam_beta2, cfg.adam_epsilon)
+                };
                 Nets::Fast(Box::new(FastNets {
                     actor_opt: a(&actor, cfg.actor_lr),
                     critic_opt: a(&critic, cfg.critic_lr),
@@ -331,7 +370,12 @@ impl Ddpg {
                     buf: vec![Vec::new(); 6],
                 }))
             }
-            Engine::Burn => Nets::Burn(Box::new(BurnDdpg::new(&actor, &critic, s(cfg.actor_lr), s(cfg.critic_lr)))),
+            Engine::Burn => Nets::Burn(Box::new(BurnDdpg::new(
+                &actor,
+                &critic,
+                s(cfg.actor_lr),
+                s(cfg.critic_lr),
+            ))),
         }
     }
 
@@ -372,15 +416,30 @@ impl Ddpg {
     }
 
     /// Add one transition to the replay buffer (for callers that collect experience themselves).
-    pub fn observe(&mut self, obs: &[f32], act: &[f32], reward: f32, next_obs: &[f32], terminated: bool, duration: f32) {
-        let disc = if terminated { 0.0 } else { self.cfg.gamma.powf(duration) };
+    pub fn observe(
+        &mut self,
+        obs: &[f32],
+        act: &[f32],
+        reward: f32,
+        next_obs: &[f32],
+        terminated: bool,
+        duration: f32,
+    ) {
+        let disc = if terminated {
+            0.0
+        } else {
+            self.cfg.gamma.powf(duration)
+        };
         self.replay.push(obs, act, reward, next_obs, disc);
     }
 
     /// One gradient update from a replay sample; `(critic_loss, actor_loss)`, `None` while the
     /// buffer is empty.
     pub fn update(&mut self) -> Option<(f32, f32)> {
-        if !self.replay.sample(self.cfg.batch_size, &mut self.rng, &mut self.batch) {
+        if !self
+            .replay
+            .sample(self.cfg.batch_size, &mut self.rng, &mut self.batch)
+        {
             return None;
         }
         let b = std::mem::take(&mut self.batch);
@@ -409,7 +468,12 @@ impl Ddpg {
     /// Collect `steps` more environment transitions from `env` (updating as configured), calling
     /// `hook`. The first call resets `env` with the learner's seed; later calls (and resumed
     /// learners) continue the running episodes.
-    pub fn train(&mut self, env: &mut dyn VecEnv, steps: u64, hook: &mut dyn TrainHook) -> Result<TrainReport, Error> {
+    pub fn train(
+        &mut self,
+        env: &mut dyn VecEnv,
+        steps: u64,
+        hook: &mut dyn TrainHook,
+    ) -> Result<TrainReport, Error> {
         let n = env.num_envs();
         if n != self.cfg.num_envs || env.obs_dim() != self.obs_dim {
             return Err(Error::InvalidArgument(format!(
@@ -421,7 +485,11 @@ impl Ddpg {
         }
         match env.action_space() {
             ActionSpace::Continuous { low, high } if low == self.low && high == self.high => {}
-            other => return Err(Error::InvalidArgument(format!("env action space {other:?} differs from the learner's bounds"))),
+            other => {
+                return Err(Error::InvalidArgument(format!(
+                    "env action space {other:?} differs from the learner's bounds"
+                )));
+            }
         }
         if !self.started {
             env.reset(self.seed, &mut self.obs);
@@ -441,7 +509,10 @@ impl Ddpg {
             if self.step < self.cfg.warmup_steps {
                 for (k, a) in act.iter_mut().enumerate() {
                     let d = k % ad;
-                    *a = self.rng.uniform_range(self.low[d] as f64, self.high[d] as f64) as f32;
+                    *a = self
+                        .rng
+                        .uniform_range(self.low[d] as f64, self.high[d] as f64)
+                        as f32;
                 }
             } else {
                 policy.forward_batch(&self.obs, n, &mut act);
@@ -454,8 +525,18 @@ impl Ddpg {
             }
             env.step(Actions::Continuous(&act), &mut out);
             for i in 0..n {
-                let disc = if out.terminated[i] { 0.0 } else { self.cfg.gamma.powf(out.duration[i]) };
-                self.replay.push(&self.obs[i * od..(i + 1) * od], &act[i * ad..(i + 1) * ad], out.reward[i], &out.final_obs[i * od..(i + 1) * od], disc);
+                let disc = if out.terminated[i] {
+                    0.0
+                } else {
+                    self.cfg.gamma.powf(out.duration[i])
+                };
+                self.replay.push(
+                    &self.obs[i * od..(i + 1) * od],
+                    &act[i * ad..(i + 1) * ad],
+                    out.reward[i],
+                    &out.final_obs[i * od..(i + 1) * od],
+                    disc,
+                );
                 if out.terminated[i] || out.truncated[i] {
                     self.noise.reset_env(i, ad);
                 }
@@ -473,7 +554,11 @@ impl Ddpg {
                     if let Some((c, a)) = self.update() {
                         if !c.is_finite() || !a.is_finite() {
                             return Err(Error::NonFinite {
-                                what: if c.is_finite() { "actor loss" } else { "critic loss" },
+                                what: if c.is_finite() {
+                                    "actor loss"
+                                } else {
+                                    "critic loss"
+                                },
                                 step: self.step,
                                 last_checkpoint: self.checkpoint_dir.clone(),
                             });
@@ -530,7 +615,13 @@ impl Ddpg {
     fn tensors(&self) -> TensorMap {
         let mut map = TensorMap::default();
         let (actor, critic, at, ct, moments) = match &self.nets {
-            Nets::Fast(f) => (f.actor.clone(), f.critic.clone(), f.actor_t.clone(), f.critic_t.clone(), Some((&f.actor_opt, &f.critic_opt))),
+            Nets::Fast(f) => (
+                f.actor.clone(),
+                f.critic.clone(),
+                f.actor_t.clone(),
+                f.critic_t.clone(),
+                Some((&f.actor_opt, &f.critic_opt)),
+            ),
             Nets::Burn(b) => {
                 let (at, ct) = b.target_mlps();
                 (b.actor_mlp(), b.critic_mlp(), at, ct, None)
@@ -541,7 +632,12 @@ impl Ddpg {
         checkpoint::put_mlp(&mut map, "actor_target", &at);
         checkpoint::put_mlp(&mut map, "critic_target", &ct);
         if let Some((ao, co)) = moments {
-            for (name, g) in [("actor_adam_m", &ao.m), ("actor_adam_v", &ao.v), ("critic_adam_m", &co.m), ("critic_adam_v", &co.v)] {
+            for (name, g) in [
+                ("actor_adam_m", &ao.m),
+                ("actor_adam_v", &ao.v),
+                ("critic_adam_m", &co.m),
+                ("critic_adam_v", &co.v),
+            ] {
                 for (l, (w, b)) in g.weight.iter().zip(&g.bias).enumerate() {
                     map.put(format!("{name}.{}.weight", 2 * l), vec![w.len()], w.clone());
                     map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
@@ -555,16 +651,22 @@ impl Ddpg {
     /// its presence marks a complete checkpoint). `env`'s state is included when it provides one.
     pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
         if let Nets::Burn(_) = self.nets {
-            return Err(Error::Unsupported("checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into()));
+            return Err(Error::Unsupported(
+                "checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into(),
+            ));
         }
         let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
         let (ao, co) = match &self.nets {
             Nets::Fast(f) => (f.actor_opt.time, f.critic_opt.time),
             Nets::Burn(_) => (0, 0),
         };
-        let bytes = self.tensors().to_bytes(None).map_err(|e| Error::checkpoint(&tensors_p, e))?;
+        let bytes = self
+            .tensors()
+            .to_bytes(None)
+            .map_err(|e| Error::checkpoint(&tensors_p, e))?;
         checkpoint::atomic_write(&tensors_p, &bytes)?;
-        let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
+        let bytes = crate::replay_io::to_bytes(&self.replay)
+            .map_err(|e| Error::checkpoint(&replay_p, e))?;
         checkpoint::atomic_write(&replay_p, &bytes)?;
         let st = State {
             format: "tamp-learners-checkpoint-v1".into(),
@@ -590,7 +692,8 @@ impl Ddpg {
             replay_len: self.replay.len,
             env_state: env.and_then(|e| e.save_state()),
         };
-        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let json = serde_json::to_vec_pretty(&st)
+            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         checkpoint::atomic_write(&state_p, &json)
     }
 
@@ -598,15 +701,33 @@ impl Ddpg {
     /// the checkpoint holds one.
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
         let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
-        let text = std::fs::read(&state_p).map_err(|e| Error::Io { path: state_p.clone(), source: e })?;
-        let v: serde_json::Value = serde_json::from_slice(&text).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        let (format, algo) = (v["format"].as_str().unwrap_or("?"), v["algo"].as_str().unwrap_or("?"));
+        let text = std::fs::read(&state_p).map_err(|e| Error::Io {
+            path: state_p.clone(),
+            source: e,
+        })?;
+        let v: serde_json::Value = serde_json::from_slice(&text)
+            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+        let (format, algo) = (
+            v["format"].as_str().unwrap_or("?"),
+            v["algo"].as_str().unwrap_or("?"),
+        );
         if format != "tamp-learners-checkpoint-v1" || algo != "ddpg" {
-            return Err(Error::checkpoint(&state_p, format!("not a DDPG checkpoint (format `{format}`, algo `{algo}`)")));
+            return Err(Error::checkpoint(
+                &state_p,
+                format!("not a DDPG checkpoint (format `{format}`, algo `{algo}`)"),
+            ));
         }
-        let st: State = serde_json::from_value(v).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        let mut me = Self::new(st.config.clone(), st.obs_dim, st.act_dim, &st.low, &st.high, st.seed)
-            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let st: State = serde_json::from_value(v)
+            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+        let mut me = Self::new(
+            st.config.clone(),
+            st.obs_dim,
+            st.act_dim,
+            &st.low,
+            &st.high,
+            st.seed,
+        )
+        .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         let (mut map, _) = TensorMap::read(&tensors_p)?;
         let mut aw = vec![st.obs_dim];
         aw.extend(&st.config.hidden);
@@ -616,19 +737,37 @@ impl Ddpg {
         cw.push(1);
         let f = &tensors_p;
         let mut actor = checkpoint::take_mlp(&mut map, "actor", &aw, OutputActivation::Tanh, f)?;
-        let mut actor_t = checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
+        let mut actor_t =
+            checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
         actor.set_bounds(&st.low, &st.high);
         actor_t.set_bounds(&st.low, &st.high);
         let critic = checkpoint::take_mlp(&mut map, "critic", &cw, OutputActivation::Identity, f)?;
-        let critic_t = checkpoint::take_mlp(&mut map, "critic_target", &cw, OutputActivation::Identity, f)?;
+        let critic_t = checkpoint::take_mlp(
+            &mut map,
+            "critic_target",
+            &cw,
+            OutputActivation::Identity,
+            f,
+        )?;
         let Nets::Fast(fast) = &mut me.nets else {
-            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
+            return Err(Error::checkpoint(
+                &state_p,
+                "checkpoint engine is not `fast`",
+            ));
         };
         let mut take_moments = |name: &str, like: &Mlp| -> Result<Grads, Error> {
             let mut g = Grads::zeros_like(like);
             for l in 0..like.layers.len() {
-                g.weight[l] = map.take(&format!("{name}.{}.weight", 2 * l), like.layers[l].weight.len(), f)?;
-                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), like.layers[l].bias.len(), f)?;
+                g.weight[l] = map.take(
+                    &format!("{name}.{}.weight", 2 * l),
+                    like.layers[l].weight.len(),
+                    f,
+                )?;
+                g.bias[l] = map.take(
+                    &format!("{name}.{}.bias", 2 * l),
+                    like.layers[l].bias.len(),
+                    f,
+                )?;
             }
             Ok(g)
         };
@@ -642,9 +781,13 @@ impl Ddpg {
         fast.actor_t = actor_t;
         fast.critic = critic;
         fast.critic_t = critic_t;
-        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+        me.replay =
+            crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
         if st.obs.len() != me.obs.len() {
-            return Err(Error::checkpoint(&state_p, "observation buffer length differs from num_envs * obs_dim"));
+            return Err(Error::checkpoint(
+                &state_p,
+                "observation buffer length differs from num_envs * obs_dim",
+            ));
         }
         me.step = st.step;
         me.updates = st.updates;
@@ -656,13 +799,19 @@ impl Ddpg {
         me.stats = st.stats;
         me.last_loss = st.last_loss;
         if let (Some(env), Some(es)) = (env, &st.env_state) {
-            env.load_state(es).map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
+            env.load_state(es)
+                .map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
         }
         Ok(me)
     }
 
     /// Export the actor to `path` (see [`checkpoint::export_safetensors`]).
-    pub fn export_actor(&self, path: &Path, feature_layout: &str, command: &str) -> Result<(), Error> {
+    pub fn export_actor(
+        &self,
+        path: &Path,
+        feature_layout: &str,
+        command: &str,
+    ) -> Result<(), Error> {
         let meta = ExportMeta {
             feature_layout: feature_layout.into(),
             command: command.into(),

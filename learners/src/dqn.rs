@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::Error;
 use crate::burn_nets::{AdamSettings, BurnDqn};
 use crate::checkpoint::{self, ExportMeta, TensorMap};
 use crate::ddpg::Engine;
@@ -19,7 +20,6 @@ use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
 use crate::train::{CurveRow, EpisodeStats, Progress, TrainHook, TrainReport};
 use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
-use crate::Error;
 
 /// Exploration rule.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -115,7 +115,12 @@ impl DqnConfig {
     /// Load from a TOML file (missing keys take the defaults; unknown keys are errors).
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
         let c: Self = crate::config::load_toml(path.as_ref())?;
-        c.validate().map_err(|m| Error::Config { path: path.as_ref().to_path_buf(), line: None, key: None, message: m })?;
+        c.validate().map_err(|m| Error::Config {
+            path: path.as_ref().to_path_buf(),
+            line: None,
+            key: None,
+            message: m,
+        })?;
         Ok(c)
     }
 
@@ -177,7 +182,8 @@ impl FastNets {
         self.q2t.resize(n * na, 0.0);
         self.q.forward_batch(&b.next_obs, n, &mut self.q2);
         self.q_t.forward_batch(&b.next_obs, n, &mut self.q2t);
-        self.q.forward_train(&b.obs, n, &mut self.cache, &mut self.qv);
+        self.q
+            .forward_train(&b.obs, n, &mut self.cache, &mut self.qv);
         self.dq.clear();
         self.dq.resize(n * na, 0.0);
         let mut loss = 0.0;
@@ -190,7 +196,8 @@ impl FastNets {
             loss += 0.5 * c * c + (d.abs() - c);
             self.dq[i * na + a] = d.clamp(-1.0, 1.0) / n as f32;
         }
-        self.q.backward(&mut self.cache, &self.dq, &mut self.grads, None);
+        self.q
+            .backward(&mut self.cache, &self.dq, &mut self.grads, None);
         self.opt.step(&mut self.q, &self.grads);
         loss / n as f32
     }
@@ -245,10 +252,17 @@ pub struct Dqn {
 
 impl Dqn {
     /// A fresh learner over `num_actions` discrete actions; all randomness derives from `seed`.
-    pub fn new(cfg: DqnConfig, obs_dim: usize, num_actions: usize, seed: u64) -> Result<Self, Error> {
+    pub fn new(
+        cfg: DqnConfig,
+        obs_dim: usize,
+        num_actions: usize,
+        seed: u64,
+    ) -> Result<Self, Error> {
         cfg.validate().map_err(Error::InvalidArgument)?;
         if num_actions == 0 {
-            return Err(Error::InvalidArgument("num_actions must be positive".into()));
+            return Err(Error::InvalidArgument(
+                "num_actions must be positive".into(),
+            ));
         }
         let mut init = Rng::derive(seed, 0xA11CE);
         let mut w = vec![obs_dim];
@@ -292,7 +306,12 @@ impl Dqn {
             })),
             Engine::Burn => Nets::Burn(Box::new(BurnDqn::new(
                 &q,
-                AdamSettings { lr: cfg.lr, beta_1: cfg.adam_beta1, beta_2: cfg.adam_beta2, epsilon: cfg.adam_epsilon },
+                AdamSettings {
+                    lr: cfg.lr,
+                    beta_1: cfg.adam_beta1,
+                    beta_2: cfg.adam_beta2,
+                    epsilon: cfg.adam_epsilon,
+                },
             ))),
         }
     }
@@ -326,14 +345,30 @@ impl Dqn {
     }
 
     /// Add one transition (`action` index) to the replay buffer.
-    pub fn observe(&mut self, obs: &[f32], action: u32, reward: f32, next_obs: &[f32], terminated: bool, duration: f32) {
-        let disc = if terminated { 0.0 } else { self.cfg.gamma.powf(duration) };
-        self.replay.push(obs, &[action as f32], reward, next_obs, disc);
+    pub fn observe(
+        &mut self,
+        obs: &[f32],
+        action: u32,
+        reward: f32,
+        next_obs: &[f32],
+        terminated: bool,
+        duration: f32,
+    ) {
+        let disc = if terminated {
+            0.0
+        } else {
+            self.cfg.gamma.powf(duration)
+        };
+        self.replay
+            .push(obs, &[action as f32], reward, next_obs, disc);
     }
 
     /// One update from a replay sample (`None` while the buffer is empty).
     pub fn update(&mut self) -> Option<f32> {
-        if !self.replay.sample(self.cfg.batch_size, &mut self.rng, &mut self.batch) {
+        if !self
+            .replay
+            .sample(self.cfg.batch_size, &mut self.rng, &mut self.batch)
+        {
             return None;
         }
         let b = std::mem::take(&mut self.batch);
@@ -379,7 +414,12 @@ impl Dqn {
     }
 
     /// Collect `steps` more transitions from `env`, updating as configured (see [`crate::Ddpg::train`]).
-    pub fn train(&mut self, env: &mut dyn VecEnv, steps: u64, hook: &mut dyn TrainHook) -> Result<TrainReport, Error> {
+    pub fn train(
+        &mut self,
+        env: &mut dyn VecEnv,
+        steps: u64,
+        hook: &mut dyn TrainHook,
+    ) -> Result<TrainReport, Error> {
         let n = env.num_envs();
         if n != self.cfg.num_envs || env.obs_dim() != self.obs_dim {
             return Err(Error::InvalidArgument(format!(
@@ -390,7 +430,11 @@ impl Dqn {
             )));
         }
         if env.action_space() != ActionSpace::Discrete(self.num_actions) {
-            return Err(Error::InvalidArgument(format!("env action space {:?} is not Discrete({})", env.action_space(), self.num_actions)));
+            return Err(Error::InvalidArgument(format!(
+                "env action space {:?} is not Discrete({})",
+                env.action_space(),
+                self.num_actions
+            )));
         }
         if !self.started {
             env.reset(self.seed, &mut self.obs);
@@ -411,9 +455,9 @@ impl Dqn {
             } else {
                 policy.forward_batch(&self.obs, n, &mut qv);
                 let eps = self.epsilon();
-                for i in 0..n {
+                for (i, act_i) in act.iter_mut().enumerate() {
                     let row = &qv[i * na..(i + 1) * na];
-                    act[i] = match self.cfg.exploration {
+                    *act_i = match self.cfg.exploration {
                         Exploration::EpsilonGreedy => {
                             if self.rng.uniform() < eps {
                                 self.rng.below(na) as u32
@@ -424,7 +468,8 @@ impl Dqn {
                         Exploration::Boltzmann => {
                             let t = self.cfg.temperature as f64;
                             let m = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-                            let w: Vec<f64> = row.iter().map(|q| ((*q as f64 - m) / t).exp()).collect();
+                            let w: Vec<f64> =
+                                row.iter().map(|q| ((*q as f64 - m) / t).exp()).collect();
                             let mut u = self.rng.uniform() * w.iter().sum::<f64>();
                             let mut pick = na - 1;
                             for (k, wk) in w.iter().enumerate() {
@@ -440,9 +485,19 @@ impl Dqn {
                 }
             }
             env.step(Actions::Discrete(&act), &mut out);
-            for i in 0..n {
-                let disc = if out.terminated[i] { 0.0 } else { self.cfg.gamma.powf(out.duration[i]) };
-                self.replay.push(&self.obs[i * od..(i + 1) * od], &[act[i] as f32], out.reward[i], &out.final_obs[i * od..(i + 1) * od], disc);
+            for (i, a) in act.iter().enumerate() {
+                let disc = if out.terminated[i] {
+                    0.0
+                } else {
+                    self.cfg.gamma.powf(out.duration[i])
+                };
+                self.replay.push(
+                    &self.obs[i * od..(i + 1) * od],
+                    &[*a as f32],
+                    out.reward[i],
+                    &out.final_obs[i * od..(i + 1) * od],
+                    disc,
+                );
             }
             self.stats.record(&out, hook);
             std::mem::swap(&mut self.obs, &mut out.obs);
@@ -458,7 +513,11 @@ impl Dqn {
                     self.credit -= 1.0;
                     if let Some(l) = self.update() {
                         if !l.is_finite() {
-                            return Err(Error::NonFinite { what: "Q loss", step: self.step, last_checkpoint: self.checkpoint_dir.clone() });
+                            return Err(Error::NonFinite {
+                                what: "Q loss",
+                                step: self.step,
+                                last_checkpoint: self.checkpoint_dir.clone(),
+                            });
                         }
                         self.last_loss = l;
                         updated = true;
@@ -516,7 +575,9 @@ impl Dqn {
     /// Write a resumable checkpoint into `dir` (fast engine).
     pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
         let Nets::Fast(f) = &self.nets else {
-            return Err(Error::Unsupported("checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into()));
+            return Err(Error::Unsupported(
+                "checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into(),
+            ));
         };
         let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
         let mut map = TensorMap::default();
@@ -528,9 +589,12 @@ impl Dqn {
                 map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
             }
         }
-        let bytes = map.to_bytes(None).map_err(|e| Error::checkpoint(&tensors_p, e))?;
+        let bytes = map
+            .to_bytes(None)
+            .map_err(|e| Error::checkpoint(&tensors_p, e))?;
         checkpoint::atomic_write(&tensors_p, &bytes)?;
-        let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
+        let bytes = crate::replay_io::to_bytes(&self.replay)
+            .map_err(|e| Error::checkpoint(&replay_p, e))?;
         checkpoint::atomic_write(&replay_p, &bytes)?;
         let st = State {
             format: "tamp-learners-checkpoint-v1".into(),
@@ -552,21 +616,34 @@ impl Dqn {
             replay_len: self.replay.len,
             env_state: env.and_then(|e| e.save_state()),
         };
-        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let json = serde_json::to_vec_pretty(&st)
+            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         checkpoint::atomic_write(&state_p, &json)
     }
 
     /// Load a checkpoint written by [`Dqn::save_checkpoint`] (and restore `env`'s state).
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
         let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
-        let text = std::fs::read(&state_p).map_err(|e| Error::Io { path: state_p.clone(), source: e })?;
-        let v: serde_json::Value = serde_json::from_slice(&text).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        let (format, algo) = (v["format"].as_str().unwrap_or("?"), v["algo"].as_str().unwrap_or("?"));
+        let text = std::fs::read(&state_p).map_err(|e| Error::Io {
+            path: state_p.clone(),
+            source: e,
+        })?;
+        let v: serde_json::Value = serde_json::from_slice(&text)
+            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+        let (format, algo) = (
+            v["format"].as_str().unwrap_or("?"),
+            v["algo"].as_str().unwrap_or("?"),
+        );
         if format != "tamp-learners-checkpoint-v1" || algo != "dqn" {
-            return Err(Error::checkpoint(&state_p, format!("not a DQN checkpoint (format `{format}`, algo `{algo}`)")));
+            return Err(Error::checkpoint(
+                &state_p,
+                format!("not a DQN checkpoint (format `{format}`, algo `{algo}`)"),
+            ));
         }
-        let st: State = serde_json::from_value(v).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        let mut me = Self::new(st.config.clone(), st.obs_dim, st.num_actions, st.seed).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let st: State = serde_json::from_value(v)
+            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+        let mut me = Self::new(st.config.clone(), st.obs_dim, st.num_actions, st.seed)
+            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         let (mut map, _) = TensorMap::read(&tensors_p)?;
         let mut w = vec![st.obs_dim];
         w.extend(&st.config.hidden);
@@ -575,20 +652,32 @@ impl Dqn {
         let q = checkpoint::take_mlp(&mut map, "q", &w, OutputActivation::Identity, f)?;
         let q_t = checkpoint::take_mlp(&mut map, "q_target", &w, OutputActivation::Identity, f)?;
         let Nets::Fast(fast) = &mut me.nets else {
-            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
+            return Err(Error::checkpoint(
+                &state_p,
+                "checkpoint engine is not `fast`",
+            ));
         };
         for (name, g) in [("adam_m", &mut fast.opt.m), ("adam_v", &mut fast.opt.v)] {
             for l in 0..q.layers.len() {
-                g.weight[l] = map.take(&format!("{name}.{}.weight", 2 * l), q.layers[l].weight.len(), f)?;
-                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), q.layers[l].bias.len(), f)?;
+                g.weight[l] = map.take(
+                    &format!("{name}.{}.weight", 2 * l),
+                    q.layers[l].weight.len(),
+                    f,
+                )?;
+                g.bias[l] =
+                    map.take(&format!("{name}.{}.bias", 2 * l), q.layers[l].bias.len(), f)?;
             }
         }
         fast.opt.time = st.adam_time;
         fast.q = q;
         fast.q_t = q_t;
-        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+        me.replay =
+            crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
         if st.obs.len() != me.obs.len() {
-            return Err(Error::checkpoint(&state_p, "observation buffer length differs from num_envs * obs_dim"));
+            return Err(Error::checkpoint(
+                &state_p,
+                "observation buffer length differs from num_envs * obs_dim",
+            ));
         }
         me.step = st.step;
         me.updates = st.updates;
@@ -599,7 +688,8 @@ impl Dqn {
         me.stats = st.stats;
         me.last_loss = st.last_loss;
         if let (Some(env), Some(es)) = (env, &st.env_state) {
-            env.load_state(es).map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
+            env.load_state(es)
+                .map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
         }
         Ok(me)
     }

@@ -86,6 +86,9 @@ pub enum Error {
 
 impl Error {
     pub(crate) fn checkpoint(path: &Path, message: impl Into<String>) -> Self {
-        Error::Checkpoint { path: path.to_path_buf(), message: message.into() }
+        Error::Checkpoint {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
     }
 }

@@ -58,13 +58,25 @@ impl Mlp {
             .map(|w| {
                 let (i, o) = (w[0], w[1]);
                 let k = 1.0 / (i as f64).sqrt();
-                let weight = (0..i * o).map(|_| rng.uniform_range(-k, k) as f32).collect();
+                let weight = (0..i * o)
+                    .map(|_| rng.uniform_range(-k, k) as f32)
+                    .collect();
                 let bias = (0..o).map(|_| rng.uniform_range(-k, k) as f32).collect();
-                Layer { in_dim: i, out_dim: o, weight, bias }
+                Layer {
+                    in_dim: i,
+                    out_dim: o,
+                    weight,
+                    bias,
+                }
             })
             .collect();
         let out = *widths.last().unwrap_or(&0);
-        Self { layers, output, out_scale: vec![1.0; out], out_offset: vec![0.0; out] }
+        Self {
+            layers,
+            output,
+            out_scale: vec![1.0; out],
+            out_offset: vec![0.0; out],
+        }
     }
 
     /// Set the tanh output's affine map so that outputs span `[low, high]`.
@@ -92,7 +104,10 @@ impl Mlp {
 
     /// Total number of parameters.
     pub fn num_params(&self) -> usize {
-        self.layers.iter().map(|l| l.weight.len() + l.bias.len()).sum()
+        self.layers
+            .iter()
+            .map(|l| l.weight.len() + l.bias.len())
+            .sum()
     }
 
     fn finish(&self, z: &mut [f32]) {
@@ -121,10 +136,17 @@ impl Mlp {
         let (mut cur, mut nxt) = (&mut bufa[..], &mut bufb[..]);
         let n = self.layers.len();
         for (l, layer) in self.layers.iter().enumerate() {
-            let input: &[f32] = if l == 0 { &x[..layer.in_dim] } else { &cur[..layer.in_dim] };
+            let input: &[f32] = if l == 0 {
+                &x[..layer.in_dim]
+            } else {
+                &cur[..layer.in_dim]
+            };
             let last = l + 1 == n;
             for (j, (o, b)) in nxt[..layer.out_dim].iter_mut().zip(&layer.bias).enumerate() {
-                let s = b + dot(&layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim], input);
+                let s = b + dot(
+                    &layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim],
+                    input,
+                );
                 *o = if last { s } else { s.max(0.0) };
             }
             std::mem::swap(&mut cur, &mut nxt);
@@ -182,7 +204,11 @@ fn affine(layer: &Layer, x: &[f32], n: usize, out: &mut Vec<f32>, relu: bool) {
     out.clear();
     out.resize(n * o, 0.0);
     for (xb, ob) in x.chunks_exact(i).zip(out.chunks_exact_mut(o)).take(n) {
-        for ((v, w_j), b) in ob.iter_mut().zip(layer.weight.chunks_exact(i)).zip(&layer.bias) {
+        for ((v, w_j), b) in ob
+            .iter_mut()
+            .zip(layer.weight.chunks_exact(i))
+            .zip(&layer.bias)
+        {
             let s = b + dot(w_j, xb);
             *v = if relu { s.max(0.0) } else { s };
         }
@@ -202,7 +228,11 @@ impl Grads {
     /// Zeros shaped like `mlp`.
     pub fn zeros_like(mlp: &Mlp) -> Self {
         Self {
-            weight: mlp.layers.iter().map(|l| vec![0.0; l.weight.len()]).collect(),
+            weight: mlp
+                .layers
+                .iter()
+                .map(|l| vec![0.0; l.weight.len()])
+                .collect(),
             bias: mlp.layers.iter().map(|l| vec![0.0; l.bias.len()]).collect(),
         }
     }
@@ -247,7 +277,13 @@ impl Mlp {
 
     /// Backpropagate `dout = dL/dy [n, out]` through the last [`Mlp::forward_train`]: overwrites
     /// `grads` with `dL/dparams` and, if given, writes `dL/dx [n, in]` into `dx`.
-    pub fn backward(&self, cache: &mut Cache, dout: &[f32], grads: &mut Grads, dx: Option<&mut [f32]>) {
+    pub fn backward(
+        &self,
+        cache: &mut Cache,
+        dout: &[f32],
+        grads: &mut Grads,
+        dx: Option<&mut [f32]>,
+    ) {
         let n = cache.n;
         let nl = self.layers.len();
         let o = self.out_dim();
@@ -339,7 +375,15 @@ pub struct Adam {
 impl Adam {
     /// Fresh state for `mlp`.
     pub fn new(mlp: &Mlp, lr: f32, beta_1: f32, beta_2: f32, epsilon: f32) -> Self {
-        Self { lr, beta_1, beta_2, epsilon, time: 0, m: Grads::zeros_like(mlp), v: Grads::zeros_like(mlp) }
+        Self {
+            lr,
+            beta_1,
+            beta_2,
+            epsilon,
+            time: 0,
+            m: Grads::zeros_like(mlp),
+            v: Grads::zeros_like(mlp),
+        }
     }
 
     /// One step on `mlp` with gradients `g`.
@@ -358,8 +402,18 @@ impl Adam {
             }
         };
         for (l, layer) in mlp.layers.iter_mut().enumerate() {
-            upd(&mut layer.weight, &g.weight[l], &mut self.m.weight[l], &mut self.v.weight[l]);
-            upd(&mut layer.bias, &g.bias[l], &mut self.m.bias[l], &mut self.v.bias[l]);
+            upd(
+                &mut layer.weight,
+                &g.weight[l],
+                &mut self.m.weight[l],
+                &mut self.v.weight[l],
+            );
+            upd(
+                &mut layer.bias,
+                &g.bias[l],
+                &mut self.m.bias[l],
+                &mut self.v.bias[l],
+            );
         }
     }
 }
@@ -371,7 +425,10 @@ mod tests {
     fn loss(mlp: &Mlp, x: &[f32], n: usize, w: &[f32]) -> f64 {
         let mut out = vec![0.0; n * mlp.out_dim()];
         mlp.forward_batch(x, n, &mut out);
-        out.iter().zip(w).map(|(a, b)| (*a as f64) * (*b as f64)).sum()
+        out.iter()
+            .zip(w)
+            .map(|(a, b)| (*a as f64) * (*b as f64))
+            .sum()
     }
 
     #[test]
@@ -397,7 +454,11 @@ mod tests {
                     let mut m = mlp.clone();
                     m.layers[l].weight[k] -= h;
                     let num = (loss(&p, &x, n, &w) - loss(&m, &x, n, &w)) / (2.0 * h as f64);
-                    assert!((num - g.weight[l][k] as f64).abs() < 2e-2 * (1.0 + num.abs()), "w{l}[{k}] {num} vs {}", g.weight[l][k]);
+                    assert!(
+                        (num - g.weight[l][k] as f64).abs() < 2e-2 * (1.0 + num.abs()),
+                        "w{l}[{k}] {num} vs {}",
+                        g.weight[l][k]
+                    );
                 }
                 for k in 0..mlp.layers[l].bias.len() {
                     let mut p = mlp.clone();
@@ -433,10 +494,19 @@ mod tests {
             mlp.forward(xs, &mut one);
             let (l0, l1) = (&mlp.layers[0], &mlp.layers[1]);
             let h: Vec<f64> = (0..9)
-                .map(|j| (l0.bias[j] as f64 + (0..5).map(|k| l0.weight[j * 5 + k] as f64 * xs[k] as f64).sum::<f64>()).max(0.0))
+                .map(|j| {
+                    (l0.bias[j] as f64
+                        + (0..5)
+                            .map(|k| l0.weight[j * 5 + k] as f64 * xs[k] as f64)
+                            .sum::<f64>())
+                    .max(0.0)
+                })
                 .collect();
             for j in 0..3 {
-                let z = l1.bias[j] as f64 + (0..9).map(|k| l1.weight[j * 9 + k] as f64 * h[k]).sum::<f64>();
+                let z = l1.bias[j] as f64
+                    + (0..9)
+                        .map(|k| l1.weight[j * 9 + k] as f64 * h[k])
+                        .sum::<f64>();
                 let y = mlp.out_offset[j] as f64 + mlp.out_scale[j] as f64 * z.tanh();
                 assert!((y - one[j] as f64).abs() < 1e-5);
                 assert!((y - batch[3 * s + j] as f64).abs() < 1e-5);

@@ -26,8 +26,23 @@ pub struct OuNoise {
 
 impl OuNoise {
     /// Zero-initialised processes for `n` values.
-    pub fn new(n: usize, theta: f64, dt: f64, sigma_start: f64, sigma_end: f64, anneal_steps: u64) -> Self {
-        Self { theta, mu: 0.0, dt, sigma_start, sigma_end, anneal_steps, x: vec![0.0; n] }
+    pub fn new(
+        n: usize,
+        theta: f64,
+        dt: f64,
+        sigma_start: f64,
+        sigma_end: f64,
+        anneal_steps: u64,
+    ) -> Self {
+        Self {
+            theta,
+            mu: 0.0,
+            dt,
+            sigma_start,
+            sigma_end,
+            anneal_steps,
+            x: vec![0.0; n],
+        }
     }
 
     /// Sigma at global step `t`.

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
+use crate::Error;
 use crate::checkpoint::TensorMap;
 use crate::replay::ReplayBuffer;
-use crate::Error;
 
 pub(crate) fn to_bytes(rb: &ReplayBuffer) -> Result<Vec<u8>, String> {
     let mut m = TensorMap::default();
@@ -20,11 +20,22 @@ pub(crate) fn to_bytes(rb: &ReplayBuffer) -> Result<Vec<u8>, String> {
     m.to_bytes(None)
 }
 
-pub(crate) fn from_file(path: &Path, head: usize, len: usize, like: &ReplayBuffer) -> Result<ReplayBuffer, Error> {
+pub(crate) fn from_file(
+    path: &Path,
+    head: usize,
+    len: usize,
+    like: &ReplayBuffer,
+) -> Result<ReplayBuffer, Error> {
     let (mut m, _) = TensorMap::read(path)?;
     let mut rb = ReplayBuffer::new(like.capacity, like.obs_dim, like.act_dim);
     if len > rb.capacity || head >= rb.capacity {
-        return Err(Error::checkpoint(path, format!("replay len {len} / head {head} exceed the capacity {}", rb.capacity)));
+        return Err(Error::checkpoint(
+            path,
+            format!(
+                "replay len {len} / head {head} exceed the capacity {}",
+                rb.capacity
+            ),
+        ));
     }
     let (o, a) = (rb.obs_dim, rb.act_dim);
     rb.obs[..len * o].copy_from_slice(&m.take("obs", len * o, path)?);

@@ -40,7 +40,14 @@ fn stats(v: &[f64]) -> (f64, f64) {
 
 /// Train DDPG on `cfg.num_envs` pendulums for `steps` steps, then evaluate `episodes` episodes
 /// (evaluation seeds are disjoint from training's). Pass threshold: -200 (rl-zoo: -152 +/- 94).
-pub fn ddpg_pendulum(cfg: &DdpgConfig, steps: u64, episodes: usize, seed: u64, threshold: f64, hook: &mut dyn TrainHook) -> Result<CheckResult, Error> {
+pub fn ddpg_pendulum(
+    cfg: &DdpgConfig,
+    steps: u64,
+    episodes: usize,
+    seed: u64,
+    threshold: f64,
+    hook: &mut dyn TrainHook,
+) -> Result<CheckResult, Error> {
     let mut env = Pendulum::new(cfg.num_envs);
     let (lo, hi) = match env.action_space() {
         crate::ActionSpace::Continuous { low, high } => (low, high),
@@ -53,7 +60,13 @@ pub fn ddpg_pendulum(cfg: &DdpgConfig, steps: u64, episodes: usize, seed: u64, t
     let actor = agent.actor_mlp();
     let f = |o: &[f32], n: usize, a: &mut [f32]| actor.forward_batch(o, n, a);
     let mut eval = Pendulum::new(episodes);
-    let r = evaluate(&mut eval, Policy::Continuous(&f), 1, seed.wrapping_add(1_000_003), 10_000);
+    let r = evaluate(
+        &mut eval,
+        Policy::Continuous(&f),
+        1,
+        seed.wrapping_add(1_000_003),
+        10_000,
+    );
     let (mean_return, std_return) = stats(&r);
     Ok(CheckResult {
         name: "ddpg_pendulum",
@@ -70,7 +83,14 @@ pub fn ddpg_pendulum(cfg: &DdpgConfig, steps: u64, episodes: usize, seed: u64, t
 
 /// Train double DQN on `cfg.num_envs` cart-poles for `steps` steps, then evaluate greedily over
 /// `episodes` episodes. Pass threshold: 475 (rl-zoo: 500 at 50k steps).
-pub fn dqn_cartpole(cfg: &DqnConfig, steps: u64, episodes: usize, seed: u64, threshold: f64, hook: &mut dyn TrainHook) -> Result<CheckResult, Error> {
+pub fn dqn_cartpole(
+    cfg: &DqnConfig,
+    steps: u64,
+    episodes: usize,
+    seed: u64,
+    threshold: f64,
+    hook: &mut dyn TrainHook,
+) -> Result<CheckResult, Error> {
     let mut env = CartPole::new(cfg.num_envs);
     let mut agent = Dqn::new(cfg.clone(), 4, 2, seed)?;
     let t0 = Instant::now();
@@ -78,7 +98,13 @@ pub fn dqn_cartpole(cfg: &DqnConfig, steps: u64, episodes: usize, seed: u64, thr
     let train_seconds = t0.elapsed().as_secs_f64();
     let f = |o: &[f32], n: usize, a: &mut [u32]| agent.act_greedy(o, n, a);
     let mut eval = CartPole::new(episodes);
-    let r = evaluate(&mut eval, Policy::Discrete(&f), 1, seed.wrapping_add(1_000_003), 10_000);
+    let r = evaluate(
+        &mut eval,
+        Policy::Discrete(&f),
+        1,
+        seed.wrapping_add(1_000_003),
+        10_000,
+    );
     let (mean_return, std_return) = stats(&r);
     Ok(CheckResult {
         name: "dqn_cartpole",

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::vec_env::{Actions, StepOut, VecEnv};
 use crate::Error;
+use crate::vec_env::{Actions, StepOut, VecEnv};
 
 /// A snapshot of training progress passed to hooks.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -75,10 +75,19 @@ pub struct TrainReport {
 pub fn write_curve_csv(rows: &[CurveRow], path: &Path) -> Result<(), Error> {
     let mut s = String::from("step,updates,episodes,recent_return,loss,actor_loss\n");
     for r in rows {
-        s.push_str(&format!("{},{},{},{},{},{}\n", r.step, r.updates, r.episodes, r.recent_return, r.loss, r.actor_loss));
+        s.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            r.step, r.updates, r.episodes, r.recent_return, r.loss, r.actor_loss
+        ));
     }
-    let mut f = std::fs::File::create(path).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })?;
-    f.write_all(s.as_bytes()).map_err(|e| Error::Io { path: path.to_path_buf(), source: e })
+    let mut f = std::fs::File::create(path).map_err(|e| Error::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    f.write_all(s.as_bytes()).map_err(|e| Error::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })
 }
 
 /// Episode bookkeeping for `N` environments.
@@ -92,7 +101,12 @@ pub(crate) struct EpisodeStats {
 
 impl EpisodeStats {
     pub fn new(n: usize) -> Self {
-        Self { ret: vec![0.0; n], len: vec![0; n], recent: Default::default(), episodes: 0 }
+        Self {
+            ret: vec![0.0; n],
+            len: vec![0; n],
+            recent: Default::default(),
+            episodes: 0,
+        }
     }
     /// Account for one step's rewards; returns the environments whose episode ended.
     pub fn record(&mut self, out: &StepOut, hook: &mut dyn TrainHook) {
@@ -112,21 +126,33 @@ impl EpisodeStats {
         }
     }
     pub fn recent_mean(&self) -> Option<f64> {
-        (!self.recent.is_empty()).then(|| self.recent.iter().sum::<f64>() / self.recent.len() as f64)
+        (!self.recent.is_empty())
+            .then(|| self.recent.iter().sum::<f64>() / self.recent.len() as f64)
     }
 }
+
+/// `(obs [n, obs_dim], n, actions [n, act_dim])`.
+pub type ContinuousPolicyFn<'a> = dyn Fn(&[f32], usize, &mut [f32]) + 'a;
+/// `(obs [n, obs_dim], n, action indices [n])`.
+pub type DiscretePolicyFn<'a> = dyn Fn(&[f32], usize, &mut [u32]) + 'a;
 
 /// A policy for evaluation: writes actions for `n` observation rows.
 pub enum Policy<'a> {
     /// Continuous actions `[n, act_dim]` from observations `[n, obs_dim]`.
-    Continuous(&'a dyn Fn(&[f32], usize, &mut [f32])),
+    Continuous(&'a ContinuousPolicyFn<'a>),
     /// Discrete actions `[n]` from observations.
-    Discrete(&'a dyn Fn(&[f32], usize, &mut [u32])),
+    Discrete(&'a DiscretePolicyFn<'a>),
 }
 
 /// Run the first episode of every environment in `env` (reset with `seed`) under `policy` and
 /// return the `N` undiscounted returns. Use an env with `N` = number of evaluation episodes.
-pub fn evaluate(env: &mut dyn VecEnv, policy: Policy<'_>, act_dim: usize, seed: u64, max_steps: u64) -> Vec<f64> {
+pub fn evaluate(
+    env: &mut dyn VecEnv,
+    policy: Policy<'_>,
+    act_dim: usize,
+    seed: u64,
+    max_steps: u64,
+) -> Vec<f64> {
     let n = env.num_envs();
     let od = env.obs_dim();
     let mut obs = vec![0.0; n * od];

@@ -12,7 +12,12 @@ use burn::tensor::{Tensor, TensorData};
 fn max_diff(a: &Mlp, b: &Mlp) -> f32 {
     let mut m = 0.0f32;
     for (x, y) in a.layers.iter().zip(&b.layers) {
-        for (p, q) in x.weight.iter().zip(&y.weight).chain(x.bias.iter().zip(&y.bias)) {
+        for (p, q) in x
+            .weight
+            .iter()
+            .zip(&y.weight)
+            .chain(x.bias.iter().zip(&y.bias))
+        {
             m = m.max((p - q).abs());
         }
     }
@@ -24,11 +29,16 @@ fn exported_mlp_matches_burn_forward_within_1e5() {
     let device = train_device().inner();
     for widths in [vec![3usize, 32, 1], vec![7, 256, 64, 4]] {
         let net = BurnMlp::new(&widths, &device);
-        let (lo, hi) = (vec![-2.0f32; widths[widths.len() - 1]], vec![3.0f32; widths[widths.len() - 1]]);
+        let (lo, hi) = (
+            vec![-2.0f32; widths[widths.len() - 1]],
+            vec![3.0f32; widths[widths.len() - 1]],
+        );
         let mlp = net.to_mlp(OutputActivation::Tanh, Some((&lo, &hi)));
         let n = 17;
         let mut rng = Rng::new(4);
-        let x: Vec<f32> = (0..n * widths[0]).map(|_| 2.0 * rng.normal() as f32).collect();
+        let x: Vec<f32> = (0..n * widths[0])
+            .map(|_| 2.0 * rng.normal() as f32)
+            .collect();
         let xt = Tensor::<2>::from_data(TensorData::new(x.clone(), [n, widths[0]]), &device);
         let o = *widths.last().unwrap();
         let z = tanh(net.forward(xt));
@@ -45,7 +55,8 @@ fn exported_mlp_matches_burn_forward_within_1e5() {
             assert!((one[j] - got[j]).abs() < 1e-6);
         }
         // Round trip burn -> mlp -> burn.
-        let back = BurnMlp::from_mlp(&mlp, &device).to_mlp(OutputActivation::Tanh, Some((&lo, &hi)));
+        let back =
+            BurnMlp::from_mlp(&mlp, &device).to_mlp(OutputActivation::Tanh, Some((&lo, &hi)));
         assert_eq!(back, mlp);
     }
 }
@@ -59,35 +70,77 @@ fn batch(rng: &mut Rng, n: usize, od: usize, ad: usize, discrete: Option<usize>)
         Some(na) => (0..n).map(|i| (i % na) as f32).collect(),
         None => v(n * ad).into_iter().map(|a| a.clamp(-2.0, 2.0)).collect(),
     };
-    let discount = (0..n).map(|i| if i % 5 == 0 { 0.0 } else { 0.99 }).collect();
-    Batch { obs, act, reward, next_obs, discount }
+    let discount = (0..n)
+        .map(|i| if i % 5 == 0 { 0.0 } else { 0.99 })
+        .collect();
+    Batch {
+        obs,
+        act,
+        reward,
+        next_obs,
+        discount,
+    }
 }
 
 #[test]
 fn fast_ddpg_updates_match_burn() {
     let (od, ad, n) = (3, 2, 32);
     // tau = 0.1 so that the target networks move visibly.
-    let cfg = DdpgConfig { hidden: vec![16, 8], tau: 0.1, ..Default::default() };
+    let cfg = DdpgConfig {
+        hidden: vec![16, 8],
+        tau: 0.1,
+        ..Default::default()
+    };
     let mut fast = Ddpg::new(cfg.clone(), od, ad, &[-2.0, -1.0], &[2.0, 1.0], 11).unwrap();
-    let s = |lr| AdamSettings { lr, beta_1: 0.9, beta_2: 0.999, epsilon: 1e-8 };
-    let mut reference = BurnDdpg::new(&fast.actor_mlp(), &fast.critic_mlp(), s(cfg.actor_lr), s(cfg.critic_lr));
+    let s = |lr| AdamSettings {
+        lr,
+        beta_1: 0.9,
+        beta_2: 0.999,
+        epsilon: 1e-8,
+    };
+    let mut reference = BurnDdpg::new(
+        &fast.actor_mlp(),
+        &fast.critic_mlp(),
+        s(cfg.actor_lr),
+        s(cfg.critic_lr),
+    );
     let mut rng = Rng::new(3);
     for k in 0..5 {
         let b = batch(&mut rng, n, od, ad, None);
         let (c1, a1) = fast.update_on(&b);
         let (c2, a2) = reference.update(&b, false, cfg.tau);
-        assert!((c1 - c2).abs() < 1e-4 * (1.0 + c2.abs()), "update {k}: critic loss {c1} vs {c2}");
-        assert!((a1 - a2).abs() < 1e-4 * (1.0 + a2.abs()), "update {k}: actor loss {a1} vs {a2}");
+        assert!(
+            (c1 - c2).abs() < 1e-4 * (1.0 + c2.abs()),
+            "update {k}: critic loss {c1} vs {c2}"
+        );
+        assert!(
+            (a1 - a2).abs() < 1e-4 * (1.0 + a2.abs()),
+            "update {k}: actor loss {a1} vs {a2}"
+        );
         let da = max_diff(&fast.actor_mlp(), &reference.actor_mlp());
         let dc = max_diff(&fast.critic_mlp(), &reference.critic_mlp());
-        assert!(da < 1e-5 && dc < 1e-5, "update {k}: actor diff {da}, critic diff {dc}");
+        assert!(
+            da < 1e-5 && dc < 1e-5,
+            "update {k}: actor diff {da}, critic diff {dc}"
+        );
     }
     // The updates did move the weights (so the comparison is not vacuous).
     let fresh = Ddpg::new(cfg.clone(), od, ad, &[-2.0, -1.0], &[2.0, 1.0], 11).unwrap();
     assert!(max_diff(&fresh.actor_mlp(), &fast.actor_mlp()) > 1e-3);
     assert!(max_diff(&fresh.critic_mlp(), &fast.critic_mlp()) > 1e-3);
     // And the burn engine behind the same public API agrees too.
-    let mut via_burn = Ddpg::new(DdpgConfig { engine: Engine::Burn, ..cfg.clone() }, od, ad, &[-2.0, -1.0], &[2.0, 1.0], 11).unwrap();
+    let mut via_burn = Ddpg::new(
+        DdpgConfig {
+            engine: Engine::Burn,
+            ..cfg.clone()
+        },
+        od,
+        ad,
+        &[-2.0, -1.0],
+        &[2.0, 1.0],
+        11,
+    )
+    .unwrap();
     let mut fast2 = Ddpg::new(cfg, od, ad, &[-2.0, -1.0], &[2.0, 1.0], 11).unwrap();
     let mut rng = Rng::new(8);
     for _ in 0..3 {
@@ -101,9 +154,20 @@ fn fast_ddpg_updates_match_burn() {
 #[test]
 fn fast_double_dqn_updates_match_burn() {
     let (od, na, n) = (4, 3, 32);
-    let cfg = DqnConfig { hidden: vec![16], ..Default::default() };
+    let cfg = DqnConfig {
+        hidden: vec![16],
+        ..Default::default()
+    };
     let mut fast = Dqn::new(cfg.clone(), od, na, 5).unwrap();
-    let mut reference = BurnDqn::new(&fast.q_mlp(), AdamSettings { lr: cfg.lr, beta_1: 0.9, beta_2: 0.999, epsilon: 1e-8 });
+    let mut reference = BurnDqn::new(
+        &fast.q_mlp(),
+        AdamSettings {
+            lr: cfg.lr,
+            beta_1: 0.9,
+            beta_2: 0.999,
+            epsilon: 1e-8,
+        },
+    );
     let mut rng = Rng::new(2);
     for k in 0..6 {
         // Large rewards put some TD errors in the Huber loss's linear part.
@@ -113,7 +177,10 @@ fn fast_double_dqn_updates_match_burn() {
         }
         let l1 = fast.update_on(&b);
         let l2 = reference.update(&b);
-        assert!((l1 - l2).abs() < 1e-4 * (1.0 + l2.abs()), "update {k}: {l1} vs {l2}");
+        assert!(
+            (l1 - l2).abs() < 1e-4 * (1.0 + l2.abs()),
+            "update {k}: {l1} vs {l2}"
+        );
         let d = max_diff(&fast.q_mlp(), &reference.q_mlp());
         assert!(d < 1e-5, "update {k}: q diff {d}");
         if k == 2 {

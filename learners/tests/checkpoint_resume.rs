@@ -12,8 +12,22 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+fn fail<T>(r: Result<T, Error>) -> Error {
+    match r {
+        Ok(_) => panic!("must fail"),
+        Err(e) => e,
+    }
+}
+
 fn ddpg_cfg() -> DdpgConfig {
-    DdpgConfig { hidden: vec![16], warmup_steps: 100, replay_capacity: 500, num_envs: 2, log_every: 50, ..Default::default() }
+    DdpgConfig {
+        hidden: vec![16],
+        warmup_steps: 100,
+        replay_capacity: 500,
+        num_envs: 2,
+        log_every: 50,
+        ..Default::default()
+    }
 }
 
 #[test]
@@ -37,7 +51,11 @@ fn ddpg_resume_is_bitwise_identical() {
     assert_eq!(c.steps(), a.steps());
     assert_eq!(c.updates(), a.updates());
     assert_eq!(c.actor_mlp(), a.actor_mlp(), "actor differs after resume");
-    assert_eq!(c.critic_mlp(), a.critic_mlp(), "critic differs after resume");
+    assert_eq!(
+        c.critic_mlp(),
+        a.critic_mlp(),
+        "critic differs after resume"
+    );
     assert_eq!(env2.save_state(), env.save_state());
     // A different seed gives a different result (the comparison can fail).
     let mut env3 = Pendulum::new(2);
@@ -49,7 +67,13 @@ fn ddpg_resume_is_bitwise_identical() {
 
 #[test]
 fn dqn_resume_is_bitwise_identical() {
-    let cfg = DqnConfig { hidden: vec![16], warmup_steps: 100, target_update_every: 50, num_envs: 3, ..Default::default() };
+    let cfg = DqnConfig {
+        hidden: vec![16],
+        warmup_steps: 100,
+        target_update_every: 50,
+        num_envs: 3,
+        ..Default::default()
+    };
     let mut env = CartPole::new(3);
     let mut a = Dqn::new(cfg.clone(), 4, 2, 7).unwrap();
     a.train(&mut env, 900, &mut ()).unwrap();
@@ -74,27 +98,47 @@ fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
     a.train(&mut env, 150, &mut ()).unwrap();
     a.save_checkpoint(&dir, Some(&env)).unwrap();
     // DQN cannot load a DDPG checkpoint.
-    let e = Dqn::load_checkpoint(&dir, None).err().expect("must fail");
-    assert!(e.to_string().contains("not a DQN checkpoint") && e.to_string().contains("state.json"), "{e}");
+    let e = fail(Dqn::load_checkpoint(&dir, None));
+    assert!(
+        e.to_string().contains("not a DQN checkpoint") && e.to_string().contains("state.json"),
+        "{e}"
+    );
     // Truncated tensors file.
     let t = dir.join("tensors.safetensors");
     let bytes = std::fs::read(&t).unwrap();
     std::fs::write(&t, &bytes[..bytes.len() / 2]).unwrap();
-    let e = Ddpg::load_checkpoint(&dir, None).err().expect("must fail");
-    assert!(matches!(e, Error::Checkpoint { .. }) && e.to_string().contains("tensors.safetensors"), "{e}");
+    let e = fail(Ddpg::load_checkpoint(&dir, None));
+    assert!(
+        matches!(e, Error::Checkpoint { .. }) && e.to_string().contains("tensors.safetensors"),
+        "{e}"
+    );
     // Shape mismatch: state says hidden [8] but the tensors hold [16].
     std::fs::write(&t, &bytes).unwrap();
     let s = dir.join("state.json");
     let text = std::fs::read_to_string(&s).unwrap();
-    std::fs::write(&s, text.replacen("\"hidden\": [\n      16\n    ]", "\"hidden\": [\n      8\n    ]", 1)).unwrap();
-    let e = Ddpg::load_checkpoint(&dir, None).err().expect("must fail");
-    assert!(e.to_string().contains("expected") && e.to_string().contains("actor.0.weight"), "{e}");
+    std::fs::write(
+        &s,
+        text.replacen(
+            "\"hidden\": [\n      16\n    ]",
+            "\"hidden\": [\n      8\n    ]",
+            1,
+        ),
+    )
+    .unwrap();
+    let e = fail(Ddpg::load_checkpoint(&dir, None));
+    assert!(
+        e.to_string().contains("expected") && e.to_string().contains("actor.0.weight"),
+        "{e}"
+    );
     // Garbage state.
     std::fs::write(&s, "{ not json").unwrap();
-    let e = Ddpg::load_checkpoint(&dir, None).err().expect("must fail");
+    let e = fail(Ddpg::load_checkpoint(&dir, None));
     assert!(e.to_string().contains("corrupt state"), "{e}");
     // Missing directory.
-    assert!(matches!(Ddpg::load_checkpoint(&dir.join("nope"), None), Err(Error::Io { .. })));
+    assert!(matches!(
+        Ddpg::load_checkpoint(&dir.join("nope"), None),
+        Err(Error::Io { .. })
+    ));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -105,19 +149,24 @@ fn export_round_trips_and_reproduces_actions() {
     let mut a = Ddpg::new(ddpg_cfg(), 3, 1, &[-2.0], &[2.0], 3).unwrap();
     a.train(&mut env, 300, &mut ()).unwrap();
     let f = dir.join("actor.safetensors");
-    a.export_actor(&f, "cos_theta,sin_theta,theta_dot", "test").unwrap();
+    a.export_actor(&f, "cos_theta,sin_theta,theta_dot", "test")
+        .unwrap();
     let m = Mlp::from_safetensors(&f).unwrap();
     assert_eq!(m, a.actor_mlp());
     // Garbage file.
     std::fs::write(&f, b"garbage").unwrap();
-    let e = Mlp::from_safetensors(&f).err().expect("must fail");
+    let e = fail(Mlp::from_safetensors(&f));
     assert!(e.to_string().contains("actor.safetensors"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn python_numpy_forward_reproduces_the_exported_actions() {
-    let ok = std::process::Command::new("python3").args(["-c", "import safetensors, numpy"]).status().map(|s| s.success()).unwrap_or(false);
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import safetensors, numpy"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
     if !ok {
         eprintln!("skipped: python3 with safetensors + numpy not available");
         return;
@@ -125,10 +174,15 @@ fn python_numpy_forward_reproduces_the_exported_actions() {
     let dir = tmp("python");
     std::fs::create_dir_all(&dir).unwrap();
     let mut rng = Rng::new(9);
-    let mut mlp = Mlp::new_random(&[5, 32, 16, 2], tamp_learners::OutputActivation::Tanh, &mut rng);
+    let mut mlp = Mlp::new_random(
+        &[5, 32, 16, 2],
+        tamp_learners::OutputActivation::Tanh,
+        &mut rng,
+    );
     mlp.set_bounds(&[-2.0, 0.0], &[2.0, 3.0]);
     let f = dir.join("p.safetensors");
-    tamp_learners::export_safetensors(&mlp, "actor", &tamp_learners::ExportMeta::default(), &f).unwrap();
+    tamp_learners::export_safetensors(&mlp, "actor", &tamp_learners::ExportMeta::default(), &f)
+        .unwrap();
     let x: Vec<f32> = (0..40).map(|_| 2.0 * rng.normal() as f32).collect();
     let mut want = vec![0.0; 16];
     mlp.forward_batch(&x, 8, &mut want);
@@ -154,9 +208,19 @@ print(" ".join(repr(float(v)) for v in y.ravel()))
         f = f.display(),
         xs = xs.join(",")
     );
-    let out = std::process::Command::new("python3").args(["-c", &script]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let got: Vec<f64> = String::from_utf8_lossy(&out.stdout).split_whitespace().map(|v| v.parse().unwrap()).collect();
+    let out = std::process::Command::new("python3")
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
     assert_eq!(got.len(), want.len());
     for (g, w) in got.iter().zip(&want) {
         assert!((g - *w as f64).abs() < 1e-5, "{g} vs {w}");
@@ -170,18 +234,27 @@ fn config_errors_name_file_key_and_line() {
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("bad.toml");
     std::fs::write(&f, "gamma = 0.9\n\nbatch_sise = 32\n").unwrap();
-    let e = DdpgConfig::from_toml_file(&f).err().expect("must fail").to_string();
-    assert!(e.contains("bad.toml") && e.contains(":3") && e.contains("batch_sise"), "{e}");
+    let e = fail(DdpgConfig::from_toml_file(&f)).to_string();
+    assert!(
+        e.contains("bad.toml") && e.contains(":3") && e.contains("batch_sise"),
+        "{e}"
+    );
     std::fs::write(&f, "tau = \"fast\"\n").unwrap();
-    let e = DdpgConfig::from_toml_file(&f).err().expect("must fail").to_string();
+    let e = fail(DdpgConfig::from_toml_file(&f)).to_string();
     assert!(e.contains("bad.toml:1") && e.contains("tau"), "{e}");
     std::fs::write(&f, "batch_size = 0\n").unwrap();
-    let e = DqnConfig::from_toml_file(&f).err().expect("must fail").to_string();
+    let e = fail(DqnConfig::from_toml_file(&f)).to_string();
     assert!(e.contains("batch_size"), "{e}");
     // The shipped configs parse, and the paper ones equal the defaults.
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/learners");
-    assert_eq!(DdpgConfig::from_toml_file(root.join("ddpg.toml")).unwrap(), DdpgConfig::default());
-    assert_eq!(DqnConfig::from_toml_file(root.join("dqn.toml")).unwrap(), DqnConfig::default());
+    assert_eq!(
+        DdpgConfig::from_toml_file(root.join("ddpg.toml")).unwrap(),
+        DdpgConfig::default()
+    );
+    assert_eq!(
+        DqnConfig::from_toml_file(root.join("dqn.toml")).unwrap(),
+        DqnConfig::default()
+    );
     DdpgConfig::from_toml_file(root.join("ddpg_pendulum.toml")).unwrap();
     DqnConfig::from_toml_file(root.join("dqn_cartpole.toml")).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
@@ -217,9 +290,15 @@ fn non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
     a.train(&mut env, 200, &mut ()).unwrap();
     let before = std::fs::read(dir.join("tensors.safetensors")).unwrap();
     let mut bad = Exploding(env);
-    let e = a.train(&mut bad, 400, &mut ()).err().expect("must stop");
-    assert!(matches!(e, Error::NonFinite { .. }) && e.to_string().contains("critic loss"), "{e}");
-    assert_eq!(std::fs::read(dir.join("tensors.safetensors")).unwrap(), before);
+    let e = fail(a.train(&mut bad, 400, &mut ()));
+    assert!(
+        matches!(e, Error::NonFinite { .. }) && e.to_string().contains("critic loss"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("tensors.safetensors")).unwrap(),
+        before
+    );
     assert!(Ddpg::load_checkpoint(&dir, None).is_ok());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -85,7 +85,15 @@ pub struct CartPole {
 impl CartPole {
     /// `n` cart-poles (call [`VecEnv::reset`] before stepping).
     pub fn new(n: usize) -> Self {
-        Self { envs: (0..n).map(|_| One { s: [0.0; 4], t: 0, rng: Rng::new(0) }).collect() }
+        Self {
+            envs: (0..n)
+                .map(|_| One {
+                    s: [0.0; 4],
+                    t: 0,
+                    rng: Rng::new(0),
+                })
+                .collect(),
+        }
     }
 }
 
@@ -131,7 +139,11 @@ impl VecEnv for CartPole {
     fn load_state(&mut self, state: &Value) -> Result<(), String> {
         let envs: Vec<One> = serde_json::from_value(state.clone()).map_err(|e| e.to_string())?;
         if envs.len() != self.envs.len() {
-            return Err(format!("state has {} cart-poles, env has {}", envs.len(), self.envs.len()));
+            return Err(format!(
+                "state has {} cart-poles, env has {}",
+                envs.len(),
+                self.envs.len()
+            ));
         }
         self.envs = envs;
         Ok(())
@@ -152,8 +164,16 @@ mod tests {
         assert!(!done);
         assert_eq!(s[0], 0.0);
         assert_eq!(s[2], 0.0);
-        assert!((s[1] - 0.02 * 9.756_097_560_975_61).abs() < 1e-12, "{}", s[1]);
-        assert!((s[3] - 0.02 * -14.634_146_341_463_41).abs() < 1e-12, "{}", s[3]);
+        assert!(
+            (s[1] - 0.02 * 9.756_097_560_975_61).abs() < 1e-12,
+            "{}",
+            s[1]
+        );
+        assert!(
+            (s[3] - 0.02 * -14.634_146_341_463_41).abs() < 1e-12,
+            "{}",
+            s[3]
+        );
         // A tilted, moving state: theta = 0.1, theta_dot = 0.5, x_dot = 1, action 0.
         let (s, _) = cartpole_step([0.1, 1.0, 0.1, 0.5], 0);
         let (sin, cos) = (0.099_833_416_646_828_15_f64, 0.995_004_165_278_025_8_f64);

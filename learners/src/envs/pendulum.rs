@@ -55,7 +55,9 @@ struct One {
 
 impl One {
     fn reset(&mut self) {
-        self.th = self.rng.uniform_range(-std::f64::consts::PI, std::f64::consts::PI);
+        self.th = self
+            .rng
+            .uniform_range(-std::f64::consts::PI, std::f64::consts::PI);
         self.thdot = self.rng.uniform_range(-1.0, 1.0);
         self.t = 0;
     }
@@ -75,7 +77,14 @@ pub struct Pendulum {
 impl Pendulum {
     /// `n` pendulums (call [`VecEnv::reset`] before stepping).
     pub fn new(n: usize) -> Self {
-        let envs = (0..n).map(|_| One { th: 0.0, thdot: 0.0, t: 0, rng: Rng::new(0) }).collect();
+        let envs = (0..n)
+            .map(|_| One {
+                th: 0.0,
+                thdot: 0.0,
+                t: 0,
+                rng: Rng::new(0),
+            })
+            .collect();
         Self { envs }
     }
 }
@@ -88,7 +97,10 @@ impl VecEnv for Pendulum {
         3
     }
     fn action_space(&self) -> ActionSpace {
-        ActionSpace::Continuous { low: vec![-MAX_TORQUE as f32], high: vec![MAX_TORQUE as f32] }
+        ActionSpace::Continuous {
+            low: vec![-MAX_TORQUE as f32],
+            high: vec![MAX_TORQUE as f32],
+        }
     }
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         for (i, e) in self.envs.iter_mut().enumerate() {
@@ -123,7 +135,11 @@ impl VecEnv for Pendulum {
     fn load_state(&mut self, state: &Value) -> Result<(), String> {
         let envs: Vec<One> = serde_json::from_value(state.clone()).map_err(|e| e.to_string())?;
         if envs.len() != self.envs.len() {
-            return Err(format!("state has {} pendulums, env has {}", envs.len(), self.envs.len()));
+            return Err(format!(
+                "state has {} pendulums, env has {}",
+                envs.len(),
+                self.envs.len()
+            ));
         }
         self.envs = envs;
         Ok(())
@@ -150,7 +166,10 @@ mod tests {
         // th = 1 + 2 pi: 7.9 + (15 sin 1 + 3 * 2) * 0.05 = 8.83 > 8; the cost sees th = 1.
         let (_, thdot, r) = pendulum_step(1.0 + 2.0 * std::f64::consts::PI, 7.9, 100.0);
         assert_eq!(thdot, 8.0);
-        assert!((r + (1.0 + 0.1 * 7.9 * 7.9 + 0.001 * 4.0)).abs() < 1e-9, "{r}");
+        assert!(
+            (r + (1.0 + 0.1 * 7.9 * 7.9 + 0.001 * 4.0)).abs() < 1e-9,
+            "{r}"
+        );
     }
 
     #[test]
