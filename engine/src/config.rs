@@ -229,10 +229,16 @@ impl EngineConfig {
         }
         let r = &self.road;
         if !(r.cross_x > r.stop_region_length && r.cross_x + 2.0 * r.lane_width < r.main_end) {
-            return bad("road.cross_x", "the intersection must lie inside the main road section");
+            return bad(
+                "road.cross_x",
+                "the intersection must lie inside the main road section",
+            );
         }
         if !(r.cross_start < -r.stop_region_length && r.cross_end > 2.0 * r.lane_width) {
-            return bad("road.cross_start", "the intersection must lie inside the cross road section");
+            return bad(
+                "road.cross_start",
+                "the intersection must lie inside the cross road section",
+            );
         }
         if self.vehicle.rear_overhang < 0.0 || self.vehicle.rear_overhang >= self.vehicle.length {
             return bad("vehicle.rear_overhang", "must be in [0, length)");
@@ -309,7 +315,9 @@ impl ScenarioConfig {
         if !(0.0..=1.0).contains(&self.stopped_car_probability) {
             return bad("stopped_car_probability", "must be in [0, 1]".into());
         }
-        if !(self.ego_x[0] <= self.ego_x[1]) {
+        if self.ego_x[0].partial_cmp(&self.ego_x[1]) == Some(std::cmp::Ordering::Greater)
+            || self.ego_x.iter().any(|x| !x.is_finite())
+        {
             return bad("ego_x", format!("need min <= max, got {:?}", self.ego_x));
         }
         if self.spawn_tries == 0 {

@@ -64,12 +64,23 @@ mod tests {
 
     #[test]
     fn euler_converges_to_the_closed_form_arc_at_first_order() {
-        let x0 = Pose { px: 3.0, py: -1.0, theta: 0.3, v: 8.0, psi: 0.2 };
+        let x0 = Pose {
+            px: 3.0,
+            py: -1.0,
+            theta: 0.3,
+            v: 8.0,
+            psi: 0.2,
+        };
         let l = 2.5;
         let t_end = 2.0;
         let mut errors = Vec::new();
         for dt in [0.01f32, 0.001] {
-            let m = Model { dt, wheelbase: l, v_max: 15.0, psi_max: 0.5 };
+            let m = Model {
+                dt,
+                wheelbase: l,
+                v_max: 15.0,
+                psi_max: 0.5,
+            };
             let mut x = x0;
             let n = (t_end / dt as f64).round() as usize;
             for _ in 0..n {
@@ -77,7 +88,12 @@ mod tests {
             }
             let (ex, ey, et) = arc(x0, t_end, l as f64);
             let err = ((x.px as f64 - ex).powi(2) + (x.py as f64 - ey).powi(2)).sqrt();
-            assert!((x.theta as f64 - et).abs() < 1e-3, "heading {} vs {}", x.theta, et);
+            assert!(
+                (x.theta as f64 - et).abs() < 1e-3,
+                "heading {} vs {}",
+                x.theta,
+                et
+            );
             errors.push(err);
         }
         // First order: ten times smaller step, about ten times smaller error.
@@ -88,8 +104,19 @@ mod tests {
 
     #[test]
     fn speed_and_steering_are_clamped() {
-        let m = Model { dt: 0.1, wheelbase: 2.5, v_max: 15.0, psi_max: 0.5 };
-        let x = Pose { px: 0.0, py: 0.0, theta: 0.0, v: 0.05, psi: 0.45 };
+        let m = Model {
+            dt: 0.1,
+            wheelbase: 2.5,
+            v_max: 15.0,
+            psi_max: 0.5,
+        };
+        let x = Pose {
+            px: 0.0,
+            py: 0.0,
+            theta: 0.0,
+            v: 0.05,
+            psi: 0.45,
+        };
         let y = step(x, -2.0, 1.0, &m);
         assert_eq!(y.v, 0.0, "no reverse");
         assert_eq!(y.psi, 0.5);

@@ -59,7 +59,10 @@ impl Layout {
             section: [[0.0, r.main_end], [r.cross_start, r.cross_end]],
             surface_lat: [[0.0, 2.0 * w], [-box_x[1], -box_x[0]]],
             stop_region: [main_stop, cross_stop],
-            stop_point: [0.5 * (main_stop[0] + main_stop[1]), 0.5 * (cross_stop[0] + cross_stop[1])],
+            stop_point: [
+                0.5 * (main_stop[0] + main_stop[1]),
+                0.5 * (cross_stop[0] + cross_stop[1]),
+            ],
             box_s: [box_x, box_y],
             centre_offset: 0.5 * cfg.vehicle.length - cfg.vehicle.rear_overhang,
             half_length: 0.5 * cfg.vehicle.length,
@@ -108,9 +111,16 @@ impl Layout {
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn obb_overlap(
-    ax: f32, ay: f32, ac: f32, as_: f32,
-    bx: f32, by: f32, bc: f32, bs: f32,
-    hl: f32, hw: f32,
+    ax: f32,
+    ay: f32,
+    ac: f32,
+    as_: f32,
+    bx: f32,
+    by: f32,
+    bc: f32,
+    bs: f32,
+    hl: f32,
+    hw: f32,
 ) -> bool {
     let dx = bx - ax;
     let dy = by - ay;
@@ -132,8 +142,14 @@ pub fn obb_overlap(
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn obb_overlaps_aabb(
-    x: f32, y: f32, c: f32, s: f32, hl: f32, hw: f32,
-    box_x: [f32; 2], box_y: [f32; 2],
+    x: f32,
+    y: f32,
+    c: f32,
+    s: f32,
+    hl: f32,
+    hw: f32,
+    box_x: [f32; 2],
+    box_y: [f32; 2],
 ) -> bool {
     let bhx = 0.5 * (box_x[1] - box_x[0]);
     let bhy = 0.5 * (box_y[1] - box_y[0]);
@@ -183,8 +199,23 @@ mod tests {
         let mut checked = 0;
         for _ in 0..400 {
             let a = (0.0, 0.0, rng.range_f32(-3.2, 3.2));
-            let b = (rng.range_f32(-5.0, 5.0), rng.range_f32(-5.0, 5.0), rng.range_f32(-3.2, 3.2));
-            let sat = obb_overlap(a.0, a.1, a.2.cos(), a.2.sin(), b.0, b.1, b.2.cos(), b.2.sin(), hl, hw);
+            let b = (
+                rng.range_f32(-5.0, 5.0),
+                rng.range_f32(-5.0, 5.0),
+                rng.range_f32(-3.2, 3.2),
+            );
+            let sat = obb_overlap(
+                a.0,
+                a.1,
+                a.2.cos(),
+                a.2.sin(),
+                b.0,
+                b.1,
+                b.2.cos(),
+                b.2.sin(),
+                hl,
+                hw,
+            );
             // Shrunk and grown copies bracket the grid's resolution: only decide clear cases.
             let grown = sampled_overlap(a, b, hl + 0.1, hw + 0.1);
             let shrunk = sampled_overlap(a, b, hl - 0.1, hw - 0.1);
@@ -201,7 +232,11 @@ mod tests {
         // A 6 x 6 box is an OBB with equal half extents 3 x 3 when heading 0.
         let mut rng = crate::rng::Rng::new(5);
         for _ in 0..2000 {
-            let (x, y, th) = (rng.range_f32(40.0, 56.0), rng.range_f32(-5.0, 11.0), rng.range_f32(-3.2, 3.2));
+            let (x, y, th) = (
+                rng.range_f32(40.0, 56.0),
+                rng.range_f32(-5.0, 11.0),
+                rng.range_f32(-3.2, 3.2),
+            );
             let got = obb_overlaps_aabb(x, y, th.cos(), th.sin(), 2.0, 0.9, [45.0, 51.0], [0.0, 6.0]);
             // Reference: sample points of the vehicle rectangle.
             let mut hit = false;
@@ -236,8 +271,14 @@ mod tests {
         assert_eq!(l.lane_centre_lat(Road::Main, 0), 1.5);
         assert_eq!(l.lane_centre_lat(Road::Main, 1), 4.5);
         // Cross road lane 0 (right lane when driving +y) is at x = 49.5.
-        assert_eq!(Layout::to_world(Road::Cross, 0.0, l.lane_centre_lat(Road::Cross, 0)).0, 49.5);
-        assert_eq!(Layout::to_world(Road::Cross, 0.0, l.lane_centre_lat(Road::Cross, 1)).0, 46.5);
+        assert_eq!(
+            Layout::to_world(Road::Cross, 0.0, l.lane_centre_lat(Road::Cross, 0)).0,
+            49.5
+        );
+        assert_eq!(
+            Layout::to_world(Road::Cross, 0.0, l.lane_centre_lat(Road::Cross, 1)).0,
+            46.5
+        );
         assert_eq!(l.centre_offset, 1.25);
     }
 }

@@ -8,6 +8,10 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map.
 
+// Struct-of-arrays code indexes several arrays by the same slot and lane; index loops say
+// that more plainly than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod dynamics;
 pub mod features;

@@ -35,10 +35,7 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
     // Quadrants 1 and 2 negate sin; quadrants 2 and 3 negate cos.
     let sin_neg = qi & 2 != 0;
     let cos_neg = (qi.wrapping_add(1)) & 2 != 0;
-    (
-        if sin_neg { -sv } else { sv },
-        if cos_neg { -cv } else { cv },
-    )
+    (if sin_neg { -sv } else { sv }, if cos_neg { -cv } else { cv })
 }
 
 /// tan x for |x| < pi/2 (the steering angle), as sin/cos.
@@ -54,17 +51,26 @@ pub fn wrap_angle(x: f32) -> f32 {
     x - TAU * round_nearest(x * (1.0 / TAU))
 }
 
-/// `x` clamped to [lo, hi] with plain min/max (vectorises; NaN-free inputs assumed).
+/// `x` clamped to [lo, hi] with plain compare-and-select, which compiles to one min and one
+/// max instruction (`f32::clamp`'s NaN rules cost extra instructions per call). A NaN stays
+/// NaN: callers sanitise external inputs first.
 #[inline(always)]
 pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
-    x.max(lo).min(hi)
+    let x = if x < lo { lo } else { x };
+    if x > hi { hi } else { x }
 }
 
 /// Distance response of the features: sign(d) max(0, 1 - |d| / h).
 #[inline(always)]
 pub fn horizon_response(d: f32, inv_h: f32) -> f32 {
     let m = (1.0 - d.abs() * inv_h).max(0.0);
-    if d < 0.0 { -m } else if d > 0.0 { m } else { 1.0 }
+    if d < 0.0 {
+        -m
+    } else if d > 0.0 {
+        m
+    } else {
+        1.0
+    }
 }
 
 /// Half-turn constant re-exported for callers that wrap headings.
@@ -81,7 +87,9 @@ mod tests {
         while x < 50.0 {
             let (s, c) = sin_cos(x);
             let xd = x as f64;
-            worst = worst.max((s as f64 - xd.sin()).abs()).max((c as f64 - xd.cos()).abs());
+            worst = worst
+                .max((s as f64 - xd.sin()).abs())
+                .max((c as f64 - xd.cos()).abs());
             x += 0.000_731;
         }
         assert!(worst < 4e-7, "worst abs error {worst}");

@@ -22,7 +22,9 @@ pub const fn mix64(mut z: u64) -> u64 {
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Rng { state: mix64(seed ^ 0x5EED_0F_7A_3D) }
+        Rng {
+            state: mix64(seed ^ 0x005E_ED0F_7A3D),
+        }
     }
 
     /// The generator for one world's episode; independent streams for distinct triples.
@@ -79,9 +81,18 @@ mod tests {
     fn streams_differ_and_repeat() {
         let a: Vec<u64> = (0..4).map(|_| Rng::for_world(1, 2, 3).next_u64()).collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
-        assert_ne!(Rng::for_world(1, 2, 3).next_u64(), Rng::for_world(1, 3, 3).next_u64());
-        assert_ne!(Rng::for_world(1, 2, 3).next_u64(), Rng::for_world(1, 2, 4).next_u64());
-        assert_ne!(Rng::for_world(1, 2, 3).next_u64(), Rng::for_world(2, 2, 3).next_u64());
+        assert_ne!(
+            Rng::for_world(1, 2, 3).next_u64(),
+            Rng::for_world(1, 3, 3).next_u64()
+        );
+        assert_ne!(
+            Rng::for_world(1, 2, 3).next_u64(),
+            Rng::for_world(1, 2, 4).next_u64()
+        );
+        assert_ne!(
+            Rng::for_world(1, 2, 3).next_u64(),
+            Rng::for_world(2, 2, 3).next_u64()
+        );
     }
 
     #[test]

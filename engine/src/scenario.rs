@@ -6,10 +6,10 @@
 //! outside the engine (the options library); `TrafficScenario` covers the paper's test and
 //! training environments.
 
+use crate::SLOTS;
 use crate::config::{EngineConfig, ScenarioConfig};
 use crate::layout::{Layout, Road};
 use crate::rng::Rng;
-use crate::SLOTS;
 
 /// What a vehicle is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -91,7 +91,10 @@ impl WorldSpec {
     }
 
     pub fn set_ego(&mut self, ego: VehicleSpec) {
-        self.vehicles[0] = Some(VehicleSpec { kind: Kind::Ego, ..ego });
+        self.vehicles[0] = Some(VehicleSpec {
+            kind: Kind::Ego,
+            ..ego
+        });
         self.reference_lane = ego.lane;
     }
 
@@ -112,7 +115,10 @@ impl WorldSpec {
 
     /// Every vehicle with its slot.
     pub fn iter(&self) -> impl Iterator<Item = (usize, &VehicleSpec)> {
-        self.vehicles.iter().enumerate().filter_map(|(i, v)| v.as_ref().map(|v| (i, v)))
+        self.vehicles
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| v.as_ref().map(|v| (i, v)))
     }
 
     /// Number of non-ego vehicles.
@@ -246,7 +252,10 @@ mod tests {
                             continue;
                         }
                         let exempt = a.kind == Kind::Ego && b.kind == Kind::Parked;
-                        assert!(exempt || feasible_gap(&cfg, a, b), "{name} world {i}: {a:?} -> {b:?}");
+                        assert!(
+                            exempt || feasible_gap(&cfg, a, b),
+                            "{name} world {i}: {a:?} -> {b:?}"
+                        );
                     }
                     if a.kind == Kind::Parked {
                         parked += 1;

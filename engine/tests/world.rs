@@ -11,7 +11,9 @@ use tamp_engine::{
 };
 
 fn scenario(name: &str) -> Arc<TrafficScenario> {
-    Arc::new(TrafficScenario::new(ScenarioSet::default().get(name).unwrap().clone()))
+    Arc::new(TrafficScenario::new(
+        ScenarioSet::default().get(name).unwrap().clone(),
+    ))
 }
 
 fn batch(name: &str, n: usize, seed: u64, mode: AutoReset) -> WorldBatch {
@@ -79,7 +81,10 @@ fn hand_computed_predicate_table() {
     let ego = ego_at(42.5, 0, 0.0);
     let crossing = VehicleSpec::new(Kind::Traffic, Road::Cross, 0, 3.0, 5.0);
     let speeding = VehicleSpec::new(Kind::Traffic, Road::Main, 1, 10.0, 12.0);
-    let waiting = VehicleSpec { stopped_for: Some(2.0), ..VehicleSpec::new(Kind::Traffic, Road::Cross, 1, -2.5, 0.0) };
+    let waiting = VehicleSpec {
+        stopped_for: Some(2.0),
+        ..VehicleSpec::new(Kind::Traffic, Road::Cross, 1, -2.5, 0.0)
+    };
     let b = placed(&cfg, &spec_of(ego, &[crossing, speeding, waiting]));
     let m = |k: usize| b.vehicle(0, k).unwrap().mask;
     let bits = |ps: &[P]| ps.iter().fold(0u32, |a, p| a | p.bit());
@@ -88,17 +93,37 @@ fn hand_computed_predicate_table() {
     // reference lane is lane 0 (in it); not inside lane 1.
     assert_eq!(
         m(0),
-        bits(&[P::InStopRegion, P::HasEnteredStopRegion, P::HasStoppedInStopRegion, P::OnRoute, P::InInitialLane])
+        bits(&[
+            P::InStopRegion,
+            P::HasEnteredStopRegion,
+            P::HasStoppedInStopRegion,
+            P::OnRoute,
+            P::InInitialLane
+        ])
     );
     // Crossing car: in the box, not in its stop region; the box is "clear" for it (no other
     // vehicle inside).
-    assert_eq!(m(1), bits(&[P::NotInStopRegion, P::InIntersection, P::OnRoute, P::IntersectionIsClear]));
+    assert_eq!(
+        m(1),
+        bits(&[
+            P::NotInStopRegion,
+            P::InIntersection,
+            P::OnRoute,
+            P::IntersectionIsClear
+        ])
+    );
     // Speeding car: over the limit, far from everything.
     assert_eq!(m(2), bits(&[P::NotInStopRegion, P::OverSpeedLimit, P::OnRoute]));
     // Waiting cross car: stopped earliest, so it has priority (box not clear for it).
     assert_eq!(
         m(3),
-        bits(&[P::InStopRegion, P::HasEnteredStopRegion, P::HasStoppedInStopRegion, P::OnRoute, P::HigherPriority])
+        bits(&[
+            P::InStopRegion,
+            P::HasEnteredStopRegion,
+            P::HasStoppedInStopRegion,
+            P::OnRoute,
+            P::HigherPriority
+        ])
     );
 }
 
@@ -111,12 +136,24 @@ fn ego_lane_predicates_track_a_lane_change() {
     let ego = |b: &WorldBatch| b.vehicle(0, 0).unwrap();
     assert!(ego(&b).holds(P::InInitialLane) && !ego(&b).holds(P::InTargetLane));
     // Move fully into lane 1 by hand-placing it there (same reference lane).
-    let mut spec1 = spec_of(VehicleSpec { lat_offset: 3.0, ..ego_at(5.0, 0, 8.0) }, &[]);
+    let mut spec1 = spec_of(
+        VehicleSpec {
+            lat_offset: 3.0,
+            ..ego_at(5.0, 0, 8.0)
+        },
+        &[],
+    );
     spec1.reference_lane = 0;
     b.load_world(0, &spec1);
     assert!(!ego(&b).holds(P::InInitialLane) && ego(&b).holds(P::InTargetLane));
     // Straddling the lane line: in neither.
-    let mut spec2 = spec_of(VehicleSpec { lat_offset: 1.6, ..ego_at(5.0, 0, 8.0) }, &[]);
+    let mut spec2 = spec_of(
+        VehicleSpec {
+            lat_offset: 1.6,
+            ..ego_at(5.0, 0, 8.0)
+        },
+        &[],
+    );
     spec2.reference_lane = 0;
     b.load_world(0, &spec2);
     assert!(!ego(&b).holds(P::InInitialLane) && !ego(&b).holds(P::InTargetLane));
@@ -162,7 +199,10 @@ fn lone_actors_stop_halfway_through_their_stop_region_then_cross() {
         }
         let (along, v) = stopped_at.expect("the actor stopped");
         let mid = if road == Road::Main { 42.5 } else { -2.5 };
-        assert!((along - mid).abs() < 0.3, "{road:?}: stopped at {along}, region middle {mid}");
+        assert!(
+            (along - mid).abs() < 0.3,
+            "{road:?}: stopped at {along}, region middle {mid}"
+        );
         assert!(v <= cfg.vehicle.stop_speed);
         assert!(crossed, "{road:?}: it went on through the intersection");
         assert!(b.vehicle(0, 1).is_none(), "{road:?}: and left the section");
@@ -178,7 +218,18 @@ struct RuleLog {
 
 fn footprint_overlap(a: &VehicleView, b: &VehicleView, cfg: &EngineConfig) -> bool {
     let (hl, hw) = (cfg.vehicle.length / 2.0, cfg.vehicle.width / 2.0);
-    obb_overlap(a.cx, a.cy, a.theta.cos(), a.theta.sin(), b.cx, b.cy, b.theta.cos(), b.theta.sin(), hl, hw)
+    obb_overlap(
+        a.cx,
+        a.cy,
+        a.theta.cos(),
+        a.theta.sin(),
+        b.cx,
+        b.cy,
+        b.theta.cos(),
+        b.theta.sin(),
+        hl,
+        hw,
+    )
 }
 
 #[test]
@@ -193,7 +244,10 @@ fn traffic_rules_hold_over_ten_thousand_random_worlds() {
         for tick in 0..600i64 {
             b.step(None);
             let f = b.features();
-            assert!(f.iter().all(|x| (-1.0..=1.0).contains(x)), "{env}: feature outside [-1, 1]");
+            assert!(
+                f.iter().all(|x| (-1.0..=1.0).contains(x)),
+                "{env}: feature outside [-1, 1]"
+            );
             for w in 0..n {
                 if b.status(w).done && b.reasons()[w] == Reason::Running {
                     continue; // frozen since an earlier step
@@ -246,11 +300,17 @@ fn traffic_rules_hold_over_ten_thousand_random_worlds() {
             let want: Vec<usize> = by_stop.iter().map(|e| e.0).collect();
             assert_eq!(order, want, "{env} world {w}: entries {:?}", log.entries);
         }
-        eprintln!("{env}: outcomes by reason (running, goal, collision, violation, off-road, timeout) {outcomes:?}");
+        eprintln!(
+            "{env}: outcomes by reason (running, goal, collision, violation, off-road, timeout) {outcomes:?}"
+        );
         let ended = outcomes[1..].iter().sum::<usize>();
         assert_eq!(ended, n, "{env}: every world ends within 60 s");
         if env == "no-stopped-car" {
-            assert_eq!(outcomes[Reason::Goal as usize], n, "{env}: the manual ego always finishes");
+            assert_eq!(
+                outcomes[Reason::Goal as usize],
+                n,
+                "{env}: the manual ego always finishes"
+            );
         }
     }
 }
@@ -262,12 +322,19 @@ fn state_bits(b: &WorldBatch, w: usize) -> Vec<u32> {
         v.push(x.mask);
     }
     v.push(b.status(w).episode_return.to_bits());
-    v.extend(b.features()[w * FEATURES..(w + 1) * FEATURES].iter().map(|x| x.to_bits()));
+    v.extend(
+        b.features()[w * FEATURES..(w + 1) * FEATURES]
+            .iter()
+            .map(|x| x.to_bits()),
+    );
     v
 }
 
 fn run_bits(n: usize, threads: usize, mode: AutoReset) -> Vec<Vec<u32>> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let mut b = batch("full-task", n, 99, mode);
         for t in 0..600 {
@@ -275,7 +342,9 @@ fn run_bits(n: usize, threads: usize, mode: AutoReset) -> Vec<Vec<u32>> {
             if t % 2 == 0 {
                 b.step(None);
             } else {
-                let u: Vec<[f32; 2]> = (0..n).map(|w| [((w * 7 + t) % 5) as f32 * 0.5 - 1.0, 0.0]).collect();
+                let u: Vec<[f32; 2]> = (0..n)
+                    .map(|w| [((w * 7 + t) % 5) as f32 * 0.5 - 1.0, 0.0])
+                    .collect();
                 b.step(Some(&u));
             }
         }
@@ -310,11 +379,17 @@ fn rollout_equals_stepping() {
     // With a policy: brake in odd worlds, accelerate gently in even ones.
     let policy = |first: usize, _f: &[f32], u: &mut [[f32; 2]]| {
         for (l, c) in u.iter_mut().enumerate() {
-            *c = if (first + l) % 2 == 1 { [-1.0, 0.0] } else { [0.5, 0.0] };
+            *c = if (first + l) % 2 == 1 {
+                [-1.0, 0.0]
+            } else {
+                [0.5, 0.0]
+            };
         }
     };
     for _ in 0..50 {
-        let u: Vec<[f32; 2]> = (0..19).map(|w| if w % 2 == 1 { [-1.0, 0.0] } else { [0.5, 0.0] }).collect();
+        let u: Vec<[f32; 2]> = (0..19)
+            .map(|w| if w % 2 == 1 { [-1.0, 0.0] } else { [0.5, 0.0] })
+            .collect();
         a.step(Some(&u));
     }
     b.rollout(50, Some(&policy));
@@ -332,7 +407,10 @@ fn snapshot_restore_forks_a_world() {
     let mut other = batch("no-stopped-car", 10, 1, AutoReset::Disabled);
     other.restore(7, &snap);
     assert_eq!(other.snapshot(7), snap);
-    assert_eq!(&a.features()[3 * FEATURES..4 * FEATURES], &other.features()[7 * FEATURES..8 * FEATURES]);
+    assert_eq!(
+        &a.features()[3 * FEATURES..4 * FEATURES],
+        &other.features()[7 * FEATURES..8 * FEATURES]
+    );
     for _ in 0..100 {
         a.step(None);
         other.step(None);
@@ -344,7 +422,10 @@ fn snapshot_restore_forks_a_world() {
 fn auto_reset_modes() {
     // A world that ends at once: the ego is placed over the stopped car.
     let cfg = EngineConfig::default();
-    let crash = spec_of(ego_at(20.0, 0, 5.0), &[VehicleSpec::new(Kind::Parked, Road::Main, 0, 22.0, 0.0)]);
+    let crash = spec_of(
+        ego_at(20.0, 0, 5.0),
+        &[VehicleSpec::new(Kind::Parked, Road::Main, 0, 22.0, 0.0)],
+    );
     for mode in [AutoReset::Disabled, AutoReset::NextStep, AutoReset::SameStep] {
         let mut b = WorldBatch::new(&cfg, scenario("no-stopped-car"), 2, 4, mode).unwrap();
         b.load_world(0, &crash);
@@ -356,8 +437,12 @@ fn auto_reset_modes() {
             AutoReset::SameStep => {
                 // The terminal features (ego speed after one braking tick from 5 m/s) moved
                 // to final_features; features show the next episode.
-                let v_after = (5.0 + cfg.vehicle.accel_min.max(-cfg.traffic.max_brake) * cfg.time.dt) / cfg.vehicle.v_max;
-                assert!(b.final_features()[0] <= 5.0 / cfg.vehicle.v_max && b.final_features()[0] >= v_after - 1e-6);
+                let v_after = (5.0 + cfg.vehicle.accel_min.max(-cfg.traffic.max_brake) * cfg.time.dt)
+                    / cfg.vehicle.v_max;
+                assert!(
+                    b.final_features()[0] <= 5.0 / cfg.vehicle.v_max
+                        && b.final_features()[0] >= v_after - 1e-6
+                );
                 assert_ne!(&b.final_features()[..FEATURES], &b.features()[..FEATURES]);
                 assert_eq!(b.status(0).episode, 1);
                 assert!(!b.status(0).done);
@@ -399,11 +484,14 @@ fn running_the_stop_sign_is_a_violation() {
     let (reason, x) = end(&cfg);
     assert_eq!(reason, Reason::Violation);
     let front = x + cfg.vehicle.length / 2.0;
-    assert!(front >= 45.0 && front < 45.0 + 1.2, "rejected when the box is entered: front {front}");
+    assert!(
+        (45.0..45.0 + 1.2).contains(&front),
+        "rejected when the box is entered: front {front}"
+    );
     // With only the stop rule, it is rejected when the centre leaves the stop region.
     let mut stop_only = cfg.clone();
     stop_only.rules.global.truncate(1);
     let (reason, x) = end(&stop_only);
     assert_eq!(reason, Reason::Violation);
-    assert!(x > 45.0 && x < 45.0 + 1.2, "rejected on leaving the region: centre {x}");
+    assert!(x > 45.0 && x < 46.2, "rejected on leaving the region: centre {x}");
 }

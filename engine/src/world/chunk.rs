@@ -58,6 +58,9 @@ macro_rules! soa {
             pub cy: [[f32; LANES]; SLOTS],
             pub cos: [[f32; LANES]; SLOTS],
             pub sin: [[f32; LANES]; SLOTS],
+            /// Footprint centre in the vehicle's own road frame (see `layout`).
+            pub along: [[f32; LANES]; SLOTS],
+            pub lat: [[f32; LANES]; SLOTS],
         }
 
         /// The complete state of one world, copied out of (and back into) a chunk lane:
@@ -77,6 +80,8 @@ macro_rules! soa {
                     cy: [[0.0; LANES]; SLOTS],
                     cos: [[1.0; LANES]; SLOTS],
                     sin: [[0.0; LANES]; SLOTS],
+                    along: [[0.0; LANES]; SLOTS],
+                    lat: [[0.0; LANES]; SLOTS],
                 }
             }
 
@@ -191,12 +196,23 @@ impl Chunk {
     /// Recomputes the derived centre and heading arrays of every slot of lane `l`.
     pub fn refresh_lane(&mut self, l: usize, layout: &Layout) {
         for k in 0..SLOTS {
-            let (s, c) = sin_cos(self.theta[k][l]);
-            self.cos[k][l] = c;
-            self.sin[k][l] = s;
-            self.cx[k][l] = self.px[k][l] + layout.centre_offset * c;
-            self.cy[k][l] = self.py[k][l] + layout.centre_offset * s;
+            self.refresh_vehicle(k, l, layout);
         }
+    }
+
+    /// Derived centre, heading and road-frame arrays of one vehicle.
+    #[inline(always)]
+    fn refresh_vehicle(&mut self, k: usize, l: usize, layout: &Layout) {
+        let (s, c) = sin_cos(self.theta[k][l]);
+        let cx = self.px[k][l] + layout.centre_offset * c;
+        let cy = self.py[k][l] + layout.centre_offset * s;
+        let cross = self.road[k][l] != 0;
+        self.cos[k][l] = c;
+        self.sin[k][l] = s;
+        self.cx[k][l] = cx;
+        self.cy[k][l] = cy;
+        self.along[k][l] = if cross { cy } else { cx };
+        self.lat[k][l] = if cross { -cx } else { cy };
     }
 
     /// Writes a generated world into lane `l` (tick 0), labels it and starts its monitors.
@@ -338,13 +354,13 @@ impl Chunk {
         }
         if let EgoControl::Given(u) = ego {
             lanes(|l| {
-                let [a, psi_dot] = u[l];
+                // A NaN control (a broken policy) would poison the world: treat it as zero.
+                let [a, psi_dot] = u[l].map(|x| if x.is_nan() { 0.0 } else { x });
                 acc[0][l] = clamp(a, p.accel_min, p.accel_max);
                 steer[0][l] = clamp(psi_dot, -p.psi_dot_max, p.psi_dot_max);
             });
         }
-        // Parked vehicles never move. (A NaN control needs no scrubbing: `clamp` is built
-        // from f32::max/min, which return the non-NaN operand, so NaN maps to the lower bound.)
+        // Parked vehicles never move.
         for k in 1..SLOTS {
             lanes(|l| {
                 if self.kind[k][l] == Kind::Parked as u8 {
@@ -363,15 +379,7 @@ impl Chunk {
         let lay = &p.layout;
         let mut acc = [0.0f32; LANES];
         let mut steer = [0.0f32; LANES];
-        // Road-frame coordinates of every vehicle as seen from i's road.
-        let mut s_i = [0.0f32; LANES];
-        let mut lat_i = [0.0f32; LANES];
-        lanes(|l| {
-            let cross = self.road[i][l] != 0;
-            s_i[l] = if cross { self.cy[i][l] } else { self.cx[i][l] };
-            lat_i[l] = if cross { -self.cx[i][l] } else { self.cy[i][l] };
-        });
-        // Nearest leader: same road, ahead, laterally overlapping.
+        // Nearest leader: same road (so the same road frame), ahead, laterally overlapping.
         let mut gap = [f32::INFINITY; LANES];
         let mut v_lead = [0.0f32; LANES];
         for j in 0..SLOTS {
@@ -379,42 +387,52 @@ impl Chunk {
                 continue;
             }
             lanes(|l| {
-                let same = self.alive[j][l] && self.road[j][l] == self.road[i][l];
-                let cross = self.road[i][l] != 0;
-                let s_j = if cross { self.cy[j][l] } else { self.cx[j][l] };
-                let lat_j = if cross { -self.cx[j][l] } else { self.cy[j][l] };
-                let ds = s_j - s_i[l];
+                let same = self.alive[j][l] & (self.road[j][l] == self.road[i][l]);
+                let ds = self.along[j][l] - self.along[i][l];
                 let g = ds - p.length;
-                let cand = same && ds > 0.0 && (lat_j - lat_i[l]).abs() < p.follow_band && g < gap[l];
-                if cand {
-                    gap[l] = g;
-                    v_lead[l] = self.v[j][l];
-                }
+                let beside = (self.lat[j][l] - self.lat[i][l]).abs() < p.follow_band;
+                let cand = same & (ds > 0.0) & beside & (g < gap[l]);
+                gap[l] = if cand { g } else { gap[l] };
+                v_lead[l] = if cand { self.v[j][l] } else { v_lead[l] };
             });
         }
+        let s_i = self.along[i];
+        let lat_i = self.lat[i];
         let sqrt_ab2 = 2.0 * (p.idm_a * p.idm_b).sqrt();
         lanes(|l| {
             let v = self.v[i][l];
-            let r = self.road[i][l] as usize;
+            let cross = self.road[i][l] != 0;
             let vr = v / p.speed_limit;
             let free = 1.0 - (vr * vr) * (vr * vr);
             // Leader term.
             let dv = v - v_lead[l];
             let s_star = p.min_gap + (v * p.time_headway + v * dv / sqrt_ab2).max(0.0);
             let g = gap[l].max(0.05);
-            let lead = if gap[l].is_finite() { (s_star / g) * (s_star / g) } else { 0.0 };
+            let lead = if gap[l].is_finite() {
+                (s_star / g) * (s_star / g)
+            } else {
+                0.0
+            };
             // IDM alone brakes late and hard when closing fast (its braking can exceed the
             // brake bound and then undershoot the gap); cap it with the constant deceleration
             // that closes the speed difference exactly at the minimum gap, once that needs at
             // least the comfortable deceleration.
             let closing = (v - v_lead[l]).max(0.0);
             let need_lead = closing * closing / (2.0 * (gap[l] - p.min_gap).max(1e-3));
-            let safe = if gap[l].is_finite() && need_lead >= p.idm_b { -need_lead } else { f32::INFINITY };
+            let safe = if gap[l].is_finite() && need_lead >= p.idm_b {
+                -need_lead
+            } else {
+                f32::INFINITY
+            };
             // The stop point, until released or past the box: brake on the constant
             // deceleration profile that ends exactly there once it needs at least the
             // comfortable deceleration; hold with the brake when at (or past) the point.
             let holding = !self.released[i][l] && !self.cleared[i][l];
-            let d = lay.stop_point[r] - s_i[l];
+            let d = if cross {
+                lay.stop_point[1]
+            } else {
+                lay.stop_point[0]
+            } - s_i[l];
             let need = v * v / (2.0 * d.max(1e-3));
             let stop = if !holding {
                 f32::INFINITY
@@ -426,14 +444,27 @@ impl Chunk {
                 f32::INFINITY
             };
             let a = (p.idm_a * (free - lead)).min(stop).min(safe);
-            acc[l] = clamp(a, -p.max_brake, p.idm_a).max(p.accel_min).min(p.accel_max);
+            acc[l] = clamp(clamp(a, -p.max_brake, p.idm_a), p.accel_min, p.accel_max);
             // Lane keeping.
-            let lane_lat = lay.surface_lat[r][0] + (self.lane[i][l] as f32 + 0.5) * lay.lane_width;
+            let surface_lo = if cross {
+                lay.surface_lat[1][0]
+            } else {
+                lay.surface_lat[0][0]
+            };
+            let lane_lat = surface_lo + (self.lane[i][l] as f32 + 0.5) * lay.lane_width;
             let e_lat = lat_i[l] - lane_lat;
-            let road_dir = if r == 0 { 0.0 } else { std::f32::consts::FRAC_PI_2 };
+            let road_dir = if cross { std::f32::consts::FRAC_PI_2 } else { 0.0 };
             let e_th = wrap_angle(self.theta[i][l] - road_dir);
-            let psi_des = clamp(-(p.lateral_gain * e_lat + p.heading_gain * e_th), -p.psi_max, p.psi_max);
-            steer[l] = clamp(p.steer_gain * (psi_des - self.psi[i][l]), -p.psi_dot_max, p.psi_dot_max);
+            let psi_des = clamp(
+                -(p.lateral_gain * e_lat + p.heading_gain * e_th),
+                -p.psi_max,
+                p.psi_max,
+            );
+            steer[l] = clamp(
+                p.steer_gain * (psi_des - self.psi[i][l]),
+                -p.psi_dot_max,
+                p.psi_dot_max,
+            );
         });
         (acc, steer)
     }
@@ -448,7 +479,10 @@ impl Chunk {
     ) {
         for k in 0..SLOTS {
             lanes(|l| {
-                let model = Model { dt: p.dt * act[l], ..p.model };
+                let model = Model {
+                    dt: p.dt * act[l],
+                    ..p.model
+                };
                 let x = Pose {
                     px: self.px[k][l],
                     py: self.py[k][l],
@@ -474,23 +508,18 @@ impl Chunk {
     fn refresh_and_remove(&mut self, p: &Params, active: &[bool; LANES]) {
         let lay = &p.layout;
         for k in 0..SLOTS {
-            lanes(|l| {
-                let (s, c) = sin_cos(self.theta[k][l]);
-                self.cos[k][l] = c;
-                self.sin[k][l] = s;
-                self.cx[k][l] = self.px[k][l] + lay.centre_offset * c;
-                self.cy[k][l] = self.py[k][l] + lay.centre_offset * s;
-            });
+            lanes(|l| self.refresh_vehicle(k, l, lay));
             if k == 0 {
                 continue; // the ego's exit is the goal, handled in `ego_outcome`
             }
             lanes(|l| {
-                let cross = self.road[k][l] != 0;
-                let along = if cross { self.cy[k][l] } else { self.cx[k][l] };
-                let end = lay.section[cross as usize][1];
-                if active[l] && along > end {
-                    self.alive[k][l] = false;
-                }
+                let end = if self.road[k][l] != 0 {
+                    lay.section[1][1]
+                } else {
+                    lay.section[0][1]
+                };
+                let gone = active[l] & (self.along[k][l] > end);
+                self.alive[k][l] &= !gone;
             });
         }
     }
@@ -518,52 +547,56 @@ impl Chunk {
                 n_box[l] += b as u32;
             });
         }
-        // Region predicates, stop bookkeeping, box entry and exit.
+        // Region predicates, stop bookkeeping, box entry and exit; branch-free so the
+        // lane loop vectorises.
+        const STICKY: u32 = P::HasEnteredStopRegion.bit() | P::HasStoppedInStopRegion.bit();
+        let bit = |b: bool, p: P| (b as u32) << (p as u32);
         for k in 0..SLOTS {
             lanes(|l| {
-                if !self.alive[k][l] {
-                    self.mask[k][l] = 0;
-                    return;
-                }
+                let alive = self.alive[k][l];
                 let cross = self.road[k][l] != 0;
-                let r = cross as usize;
-                let along = if cross { self.cy[k][l] } else { self.cx[k][l] };
-                let lat = if cross { -self.cx[k][l] } else { self.cy[k][l] };
-                let on_surface = lat >= lay.surface_lat[r][0] && lat <= lay.surface_lat[r][1];
-                let in_stop = on_surface && along >= lay.stop_region[r][0] && along <= lay.stop_region[r][1];
-                let forward = if cross { self.sin[k][l] } else { self.cos[k][l] } > 0.0;
-                let on_route = on_surface && forward && along >= lay.section[r][0] - lay.half_length;
-                let old = self.mask[k][l];
-                let mut m = old & (P::HasEnteredStopRegion.bit() | P::HasStoppedInStopRegion.bit());
-                if in_stop {
-                    m |= P::InStopRegion.bit() | P::HasEnteredStopRegion.bit();
-                    if self.v[k][l] <= p.stop_speed {
-                        if !P::HasStoppedInStopRegion.holds(old) && active[l] {
-                            self.stop_tick[k][l] = self.tick[l] as i32;
-                        }
-                        if active[l] || P::HasStoppedInStopRegion.holds(old) {
-                            m |= P::HasStoppedInStopRegion.bit();
-                        }
-                    }
+                let (along, lat) = (self.along[k][l], self.lat[k][l]);
+                let surface = if cross {
+                    lay.surface_lat[1]
                 } else {
-                    m |= P::NotInStopRegion.bit();
-                }
-                if in_box[k][l] {
-                    m |= P::InIntersection.bit();
-                    self.entered_box[k][l] = true;
-                } else if self.entered_box[k][l] {
-                    self.cleared[k][l] = true;
-                }
-                if self.v[k][l] > p.speed_limit {
-                    m |= P::OverSpeedLimit.bit();
-                }
-                if on_route {
-                    m |= P::OnRoute.bit();
-                }
-                if n_box[l] - in_box[k][l] as u32 == 0 {
-                    m |= P::IntersectionIsClear.bit();
-                }
-                self.mask[k][l] = m;
+                    lay.surface_lat[0]
+                };
+                let region = if cross {
+                    lay.stop_region[1]
+                } else {
+                    lay.stop_region[0]
+                };
+                let start = if cross {
+                    lay.section[1][0]
+                } else {
+                    lay.section[0][0]
+                };
+                let on_surface = (lat >= surface[0]) & (lat <= surface[1]);
+                let in_stop = on_surface & (along >= region[0]) & (along <= region[1]);
+                let forward = if cross { self.sin[k][l] } else { self.cos[k][l] } > 0.0;
+                let on_route = on_surface & forward & (along >= start - lay.half_length);
+                let old = self.mask[k][l];
+                let had_stopped = P::HasStoppedInStopRegion.holds(old);
+                let stops_now = in_stop & (self.v[k][l] <= p.stop_speed) & active[l];
+                self.stop_tick[k][l] = if stops_now & !had_stopped {
+                    self.tick[l] as i32
+                } else {
+                    self.stop_tick[k][l]
+                };
+                let inside = in_box[k][l];
+                let entered = self.entered_box[k][l] | inside;
+                self.entered_box[k][l] = entered;
+                self.cleared[k][l] |= entered & !inside;
+                let m = (old & STICKY)
+                    | bit(in_stop, P::InStopRegion)
+                    | bit(!in_stop, P::NotInStopRegion)
+                    | bit(in_stop, P::HasEnteredStopRegion)
+                    | bit(stops_now, P::HasStoppedInStopRegion)
+                    | bit(inside, P::InIntersection)
+                    | bit(self.v[k][l] > p.speed_limit, P::OverSpeedLimit)
+                    | bit(on_route, P::OnRoute)
+                    | bit(n_box[l] == inside as u32, P::IntersectionIsClear);
+                self.mask[k][l] = if alive { m } else { 0 };
             });
         }
         // First come, first served: the earliest stop (ties: lower slot) among the vehicles
@@ -681,7 +714,10 @@ impl Chunk {
             let x = self.cx[0][l];
             let lat = self.cy[0][l];
             let v = self.v[0][l];
-            let nearest = lay.lane_centre_lat(crate::layout::Road::Main, lay.nearest_lane(crate::layout::Road::Main, lat));
+            let nearest = lay.lane_centre_lat(
+                crate::layout::Road::Main,
+                lay.nearest_lane(crate::layout::Road::Main, lat),
+            );
             let stopped = P::HasStoppedInStopRegion.holds(mask);
             let v_ref = p.v_ref(x, stopped);
             let a = self.acc[0][l];
@@ -708,7 +744,9 @@ impl Chunk {
                 r += p.stop_bonus;
             }
             // Termination, most severe first.
-            let off_road = lat < lay.surface_lat[0][0] || lat > lay.surface_lat[0][1] || x < lay.section[0][0] - lay.half_length;
+            let off_road = lat < lay.surface_lat[0][0]
+                || lat > lay.surface_lat[0][1]
+                || x < lay.section[0][0] - lay.half_length;
             let reason = if hit[l] {
                 r += p.collision_penalty;
                 Reason::Collision

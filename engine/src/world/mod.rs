@@ -15,8 +15,8 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-pub use chunk::{EgoControl, REWARD_TERMS, WorldSnapshot};
 use chunk::{Chunk, StepCtx};
+pub use chunk::{EgoControl, REWARD_TERMS, WorldSnapshot};
 pub use rules::{MonitorTable, RuleError, Rules};
 
 use crate::config::{ConfigError, EngineConfig};
@@ -244,18 +244,26 @@ impl Outputs {
             .zip(self.reason.par_chunks_mut(LANES))
             .zip(self.episode_return.par_chunks_mut(LANES))
             .zip(self.ticks.par_chunks_mut(LANES))
-            .map(|(((((((features, final_features), reward), terminated), truncated), reason), episode_return), ticks)| {
-                StepOut {
-                    features,
-                    final_features,
-                    reward,
-                    terminated,
-                    truncated,
-                    reason,
-                    episode_return,
+            .map(
+                |(
+                    (
+                        (((((features, final_features), reward), terminated), truncated), reason),
+                        episode_return,
+                    ),
                     ticks,
-                }
-            })
+                )| {
+                    StepOut {
+                        features,
+                        final_features,
+                        reward,
+                        terminated,
+                        truncated,
+                        reason,
+                        episode_return,
+                        ticks,
+                    }
+                },
+            )
     }
 
     fn chunk(&mut self, c: usize) -> StepOut<'_> {
@@ -483,8 +491,13 @@ impl WorldBatch {
         let padded: Vec<[f32; 2]>;
         // The last chunk may be partial: pad its controls (not per step in the common case).
         let u: Option<&[[f32; 2]]> = match ego {
-            Some(u) if n % LANES != 0 => {
-                padded = u.iter().copied().chain(std::iter::repeat([0.0, 0.0])).take(self.chunks.len() * LANES).collect();
+            Some(u) if !n.is_multiple_of(LANES) => {
+                padded = u
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat([0.0, 0.0]))
+                    .take(self.chunks.len() * LANES)
+                    .collect();
                 Some(&padded)
             }
             other => other,

@@ -149,7 +149,10 @@ impl Rules {
                 max: MAX_GLOBAL_RULES,
             });
         }
-        let global = global.iter().map(|f| MonitorTable::compile(f)).collect::<Result<_, _>>()?;
+        let global = global
+            .iter()
+            .map(|f| MonitorTable::compile(f))
+            .collect::<Result<_, _>>()?;
         Ok(Rules {
             global,
             options: Vec::new(),

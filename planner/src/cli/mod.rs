@@ -7,9 +7,15 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod export;
 mod ltl;
+mod sim;
+mod world_args;
 
 #[derive(Parser, Debug)]
-#[command(name = "tamp", version, about = "Task and motion planning with learned options, LTL rules and tree search")]
+#[command(
+    name = "tamp",
+    version,
+    about = "Task and motion planning with learned options, LTL rules and tree search"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -17,6 +23,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Drive worlds with the manual ego policy and print each world's outcome.
+    Sim(sim::SimArgs),
     /// LTL formulas: verdicts over a trace, HOA export, formula checks.
     Ltl(ltl::LtlArgs),
     /// Export a training checkpoint to safetensors (PyTorch layout) with metadata.
@@ -36,6 +44,7 @@ pub fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Sim(args) => sim::run(args),
         Command::Ltl(args) => ltl::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),
@@ -55,5 +64,9 @@ pub fn main() -> ExitCode {
 pub struct BadInput(pub String);
 
 fn exit_code_of(e: &anyhow::Error) -> u8 {
-    if e.chain().any(|c| c.is::<BadInput>()) { 2 } else { 1 }
+    if e.chain().any(|c| c.is::<BadInput>()) {
+        2
+    } else {
+        1
+    }
 }

@@ -4,6 +4,7 @@ use clap::{Args, Subcommand};
 
 mod learn;
 mod ltl;
+mod sim;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -13,6 +14,8 @@ pub struct BenchArgs {
 
 #[derive(Subcommand, Debug)]
 enum Which {
+    /// Batched world steps; last line `world_steps_per_s: N`.
+    Sim(sim::SimBenchArgs),
     /// LTL monitor steps for many worlds x formulas; last line `formula_steps_per_s: N`.
     Ltl(ltl::LtlBenchArgs),
     /// DDPG / DQN update throughput; last line `ddpg_updates_per_s: N`.
@@ -21,6 +24,7 @@ enum Which {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.which {
+        Which::Sim(a) => sim::run(a),
         Which::Ltl(a) => ltl::run(a),
         Which::Learn(a) => learn::run(a),
     }
