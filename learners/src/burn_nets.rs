@@ -49,10 +49,8 @@ impl BurnMlp {
                         w[k * l.out_dim + j] = l.weight[j * l.in_dim + k];
                     }
                 }
-                let weight =
-                    Tensor::<2>::from_data(TensorData::new(w, [l.in_dim, l.out_dim]), device);
-                let bias =
-                    Tensor::<1>::from_data(TensorData::new(l.bias.clone(), [l.out_dim]), device);
+                let weight = Tensor::<2>::from_data(TensorData::new(w, [l.in_dim, l.out_dim]), device);
+                let bias = Tensor::<1>::from_data(TensorData::new(l.bias.clone(), [l.out_dim]), device);
                 Linear {
                     weight: Param::from_tensor(weight),
                     bias: Some(Param::from_tensor(bias)),
@@ -180,21 +178,26 @@ pub struct BurnDdpg {
     critic_lr: f32,
     scale: Vec<f32>,
     offset: Vec<f32>,
+    /// `(scale, offset)` as `[1, act_dim]` tensors on the autodiff and the inner device.
+    affine: [(Tensor<2>, Tensor<2>); 2],
     device: Device,
 }
 
 impl BurnDdpg {
     /// From plain networks (so both paths can start from identical weights).
-    pub fn new(
-        actor: &Mlp,
-        critic: &Mlp,
-        actor_adam: AdamSettings,
-        critic_adam: AdamSettings,
-    ) -> Self {
+    pub fn new(actor: &Mlp, critic: &Mlp, actor_adam: AdamSettings, critic_adam: AdamSettings) -> Self {
         let device = train_device();
         let a = BurnMlp::from_mlp(actor, &device);
         let c = BurnMlp::from_mlp(critic, &device);
+        let k = actor.out_scale.len();
+        let row = |v: &[f32], d: &Device| t2(v, 1, k, d);
+        let inner = device.clone().inner();
+        let affine = [
+            (row(&actor.out_scale, &device), row(&actor.out_offset, &device)),
+            (row(&actor.out_scale, &inner), row(&actor.out_offset, &inner)),
+        ];
         Self {
+            affine,
             actor_target: a.valid(),
             critic_target: c.valid(),
             actor: a,
@@ -209,26 +212,21 @@ impl BurnDdpg {
         }
     }
 
-    fn act(&self, net: &BurnMlp, s: Tensor<2>, device: &Device) -> Tensor<2> {
-        let n = self.scale.len();
-        let scale = Tensor::<1>::from_data(TensorData::new(self.scale.clone(), [n]), device)
-            .unsqueeze::<2>();
-        let offset = Tensor::<1>::from_data(TensorData::new(self.offset.clone(), [n]), device)
-            .unsqueeze::<2>();
+    fn act(&self, net: &BurnMlp, s: Tensor<2>, inner: bool) -> Tensor<2> {
+        let (scale, offset) = self.affine[inner as usize].clone();
         tanh(net.forward(s)) * scale + offset
     }
 
     /// One DDPG update (critic, then actor against the updated critic, then both soft target
     /// updates). Returns `(critic_loss, actor_loss)`.
-    pub fn update(&mut self, b: &Batch, gamma_free_discount: bool, tau: f32) -> (f32, f32) {
-        let _ = gamma_free_discount;
+    pub fn update(&mut self, b: &Batch, tau: f32) -> (f32, f32) {
         let n = b.reward.len();
         let od = b.obs.len() / n.max(1);
         let ad = b.act.len() / n.max(1);
         let inner = self.device.clone().inner();
         // TD target without autodiff.
         let s2 = t2(&b.next_obs, n, od, &inner);
-        let a2 = self.act(&self.actor_target, s2.clone(), &inner);
+        let a2 = self.act(&self.actor_target, s2.clone(), true);
         let q2 = self.critic_target.forward(Tensor::cat(vec![s2, a2], 1));
         let y = t2(&b.reward, n, 1, &inner) + t2(&b.discount, n, 1, &inner) * q2;
         // Critic.
@@ -242,7 +240,7 @@ impl BurnDdpg {
             .critic_opt
             .step(f64::from(self.critic_lr), self.critic.clone(), grads);
         // Actor.
-        let a_pi = self.act(&self.actor, s.clone(), &self.device);
+        let a_pi = self.act(&self.actor, s.clone(), false);
         let aloss = -self.critic.forward(Tensor::cat(vec![s, a_pi], 1)).mean();
         let aloss_v = aloss.clone().inner().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(aloss.backward(), &self.actor);
@@ -275,23 +273,14 @@ impl BurnDdpg {
         let mut a = self.actor_target.to_mlp(OutputActivation::Tanh, None);
         a.out_scale = self.scale.clone();
         a.out_offset = self.offset.clone();
-        (
-            a,
-            self.critic_target.to_mlp(OutputActivation::Identity, None),
-        )
+        (a, self.critic_target.to_mlp(OutputActivation::Identity, None))
     }
 
     /// Burn-native (burnpack) files for networks and optimiser state under `dir`.
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
         let e = |x: burn::store::RecordError| x.to_string();
-        self.actor
-            .clone()
-            .save_file(dir.join("actor.bpk"))
-            .map_err(e)?;
-        self.critic
-            .clone()
-            .save_file(dir.join("critic.bpk"))
-            .map_err(e)?;
+        self.actor.clone().save_file(dir.join("actor.bpk")).map_err(e)?;
+        self.critic.clone().save_file(dir.join("critic.bpk")).map_err(e)?;
         self.actor_target
             .clone()
             .save_file(dir.join("actor_target.bpk"))
@@ -301,9 +290,7 @@ impl BurnDdpg {
             .save_file(dir.join("critic_target.bpk"))
             .map_err(e)?;
         self.actor_opt.save(dir.join("actor_opt.bpk")).map_err(e)?;
-        self.critic_opt
-            .save(dir.join("critic_opt.bpk"))
-            .map_err(e)?;
+        self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(e)?;
         Ok(())
     }
 }
@@ -344,10 +331,7 @@ impl BurnDqn {
         let y = t2(&b.reward, n, 1, &inner) + t2(&b.discount, n, 1, &inner) * q2;
         let idx: Vec<i64> = b.act.iter().map(|a| *a as i64).collect();
         let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [n, 1]), &self.device);
-        let q = self
-            .q
-            .forward(t2(&b.obs, n, od, &self.device))
-            .gather(1, idx);
+        let q = self.q.forward(t2(&b.obs, n, od, &self.device)).gather(1, idx);
         let d = q - y.autodiff();
         // Huber(d) = 0.5 c^2 + (|d| - c) with c = min(|d|, 1).
         let abs = d.abs();

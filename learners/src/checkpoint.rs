@@ -93,8 +93,7 @@ impl TensorMap {
         let views = bytes
             .iter()
             .map(|(k, s, b)| {
-                safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b)
-                    .map(|v| (k.clone(), v))
+                safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).map(|v| (k.clone(), v))
             })
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| e.to_string())?;
@@ -109,8 +108,8 @@ impl TensorMap {
         })?;
         let st = SafeTensors::deserialize(&bytes)
             .map_err(|e| Error::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
-        let (_, meta) = SafeTensors::read_metadata(&bytes)
-            .map_err(|e| Error::checkpoint(path, e.to_string()))?;
+        let (_, meta) =
+            SafeTensors::read_metadata(&bytes).map_err(|e| Error::checkpoint(path, e.to_string()))?;
         let mut map = TensorMap::default();
         for (name, view) in st.tensors() {
             if view.dtype() != Dtype::F32 {
@@ -192,12 +191,7 @@ pub struct ExportMeta {
 /// `format` (`tamp-mlp-v1`), `net`, `widths` (JSON list), `hidden_activation` (`relu`),
 /// `output_activation` (`tanh`/`identity`), `action_scale`, `action_offset` (JSON lists; the
 /// action is `offset + scale * tanh(z)`), `feature_layout`, `config`, `command`.
-pub fn export_safetensors(
-    mlp: &Mlp,
-    net: &str,
-    meta: &ExportMeta,
-    path: &Path,
-) -> Result<(), Error> {
+pub fn export_safetensors(mlp: &Mlp, net: &str, meta: &ExportMeta, path: &Path) -> Result<(), Error> {
     let mut map = TensorMap::default();
     put_mlp(&mut map, net, mlp);
     let j = |v: &dyn erased_json::Json| v.json();
@@ -219,9 +213,7 @@ pub fn export_safetensors(
     md.insert("feature_layout".into(), meta.feature_layout.clone());
     md.insert("config".into(), meta.config_json.clone());
     md.insert("command".into(), meta.command.clone());
-    let bytes = map
-        .to_bytes(Some(md))
-        .map_err(|e| Error::checkpoint(path, e))?;
+    let bytes = map.to_bytes(Some(md)).map_err(|e| Error::checkpoint(path, e))?;
     atomic_write(path, &bytes)
 }
 
@@ -246,8 +238,7 @@ impl Mlp {
                 .ok_or_else(|| Error::checkpoint(path, format!("metadata key `{k}` is missing")))
         };
         let parse = |k: &str| -> Result<Vec<f64>, Error> {
-            serde_json::from_str(get(k)?)
-                .map_err(|e| Error::checkpoint(path, format!("metadata `{k}`: {e}")))
+            serde_json::from_str(get(k)?).map_err(|e| Error::checkpoint(path, format!("metadata `{k}`: {e}")))
         };
         if get("format")? != "tamp-mlp-v1" {
             return Err(Error::checkpoint(
@@ -275,14 +266,8 @@ impl Mlp {
         };
         let mut mlp = take_mlp(&mut map, &net, &widths, output, path)?;
         let out = mlp.out_dim();
-        let scale: Vec<f32> = parse("action_scale")?
-            .into_iter()
-            .map(|v| v as f32)
-            .collect();
-        let offset: Vec<f32> = parse("action_offset")?
-            .into_iter()
-            .map(|v| v as f32)
-            .collect();
+        let scale: Vec<f32> = parse("action_scale")?.into_iter().map(|v| v as f32).collect();
+        let offset: Vec<f32> = parse("action_offset")?.into_iter().map(|v| v as f32).collect();
         if scale.len() != out || offset.len() != out {
             return Err(Error::checkpoint(
                 path,

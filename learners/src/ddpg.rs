@@ -212,8 +212,7 @@ impl FastNets {
         dq.clear();
         dq.resize(n, -1.0 / n as f32);
         dx.resize(n * (od + ad), 0.0);
-        self.critic
-            .backward(&mut self.cc, dq, &mut self.gc, Some(dx));
+        self.critic.backward(&mut self.cc, dq, &mut self.gc, Some(dx));
         let da: Vec<f32> = (0..n)
             .flat_map(|r| dx[r * (od + ad) + od..(r + 1) * (od + ad)].to_vec())
             .collect();
@@ -353,9 +352,7 @@ impl Ddpg {
         };
         match cfg.engine {
             Engine::Fast => {
-                let a = |m: &Mlp, lr| {
-                    Adam::new(m, lr, cfg.adam_beta1, cfg.adam_beta2, cfg.adam_epsilon)
-                };
+                let a = |m: &Mlp, lr| Adam::new(m, lr, cfg.adam_beta1, cfg.adam_beta2, cfg.adam_epsilon);
                 Nets::Fast(Box::new(FastNets {
                     actor_opt: a(&actor, cfg.actor_lr),
                     critic_opt: a(&critic, cfg.critic_lr),
@@ -453,7 +450,7 @@ impl Ddpg {
         self.updates += 1;
         match &mut self.nets {
             Nets::Fast(f) => f.update(b, self.obs_dim, self.act_dim, self.cfg.tau),
-            Nets::Burn(n) => n.update(b, false, self.cfg.tau),
+            Nets::Burn(n) => n.update(b, self.cfg.tau),
         }
     }
 
@@ -509,10 +506,7 @@ impl Ddpg {
             if self.step < self.cfg.warmup_steps {
                 for (k, a) in act.iter_mut().enumerate() {
                     let d = k % ad;
-                    *a = self
-                        .rng
-                        .uniform_range(self.low[d] as f64, self.high[d] as f64)
-                        as f32;
+                    *a = self.rng.uniform_range(self.low[d] as f64, self.high[d] as f64) as f32;
                 }
             } else {
                 policy.forward_batch(&self.obs, n, &mut act);
@@ -665,8 +659,7 @@ impl Ddpg {
             .to_bytes(None)
             .map_err(|e| Error::checkpoint(&tensors_p, e))?;
         checkpoint::atomic_write(&tensors_p, &bytes)?;
-        let bytes = crate::replay_io::to_bytes(&self.replay)
-            .map_err(|e| Error::checkpoint(&replay_p, e))?;
+        let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
         checkpoint::atomic_write(&replay_p, &bytes)?;
         let st = State {
             format: "tamp-learners-checkpoint-v1".into(),
@@ -692,8 +685,7 @@ impl Ddpg {
             replay_len: self.replay.len,
             env_state: env.and_then(|e| e.save_state()),
         };
-        let json = serde_json::to_vec_pretty(&st)
-            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         checkpoint::atomic_write(&state_p, &json)
     }
 
@@ -737,23 +729,13 @@ impl Ddpg {
         cw.push(1);
         let f = &tensors_p;
         let mut actor = checkpoint::take_mlp(&mut map, "actor", &aw, OutputActivation::Tanh, f)?;
-        let mut actor_t =
-            checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
+        let mut actor_t = checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
         actor.set_bounds(&st.low, &st.high);
         actor_t.set_bounds(&st.low, &st.high);
         let critic = checkpoint::take_mlp(&mut map, "critic", &cw, OutputActivation::Identity, f)?;
-        let critic_t = checkpoint::take_mlp(
-            &mut map,
-            "critic_target",
-            &cw,
-            OutputActivation::Identity,
-            f,
-        )?;
+        let critic_t = checkpoint::take_mlp(&mut map, "critic_target", &cw, OutputActivation::Identity, f)?;
         let Nets::Fast(fast) = &mut me.nets else {
-            return Err(Error::checkpoint(
-                &state_p,
-                "checkpoint engine is not `fast`",
-            ));
+            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
         };
         let mut take_moments = |name: &str, like: &Mlp| -> Result<Grads, Error> {
             let mut g = Grads::zeros_like(like);
@@ -763,11 +745,7 @@ impl Ddpg {
                     like.layers[l].weight.len(),
                     f,
                 )?;
-                g.bias[l] = map.take(
-                    &format!("{name}.{}.bias", 2 * l),
-                    like.layers[l].bias.len(),
-                    f,
-                )?;
+                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), like.layers[l].bias.len(), f)?;
             }
             Ok(g)
         };
@@ -781,8 +759,7 @@ impl Ddpg {
         fast.actor_t = actor_t;
         fast.critic = critic;
         fast.critic_t = critic_t;
-        me.replay =
-            crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
         if st.obs.len() != me.obs.len() {
             return Err(Error::checkpoint(
                 &state_p,
@@ -806,12 +783,7 @@ impl Ddpg {
     }
 
     /// Export the actor to `path` (see [`checkpoint::export_safetensors`]).
-    pub fn export_actor(
-        &self,
-        path: &Path,
-        feature_layout: &str,
-        command: &str,
-    ) -> Result<(), Error> {
+    pub fn export_actor(&self, path: &Path, feature_layout: &str, command: &str) -> Result<(), Error> {
         let meta = ExportMeta {
             feature_layout: feature_layout.into(),
             command: command.into(),

@@ -182,8 +182,7 @@ impl FastNets {
         self.q2t.resize(n * na, 0.0);
         self.q.forward_batch(&b.next_obs, n, &mut self.q2);
         self.q_t.forward_batch(&b.next_obs, n, &mut self.q2t);
-        self.q
-            .forward_train(&b.obs, n, &mut self.cache, &mut self.qv);
+        self.q.forward_train(&b.obs, n, &mut self.cache, &mut self.qv);
         self.dq.clear();
         self.dq.resize(n * na, 0.0);
         let mut loss = 0.0;
@@ -196,8 +195,7 @@ impl FastNets {
             loss += 0.5 * c * c + (d.abs() - c);
             self.dq[i * na + a] = d.clamp(-1.0, 1.0) / n as f32;
         }
-        self.q
-            .backward(&mut self.cache, &self.dq, &mut self.grads, None);
+        self.q.backward(&mut self.cache, &self.dq, &mut self.grads, None);
         self.opt.step(&mut self.q, &self.grads);
         loss / n as f32
     }
@@ -252,17 +250,10 @@ pub struct Dqn {
 
 impl Dqn {
     /// A fresh learner over `num_actions` discrete actions; all randomness derives from `seed`.
-    pub fn new(
-        cfg: DqnConfig,
-        obs_dim: usize,
-        num_actions: usize,
-        seed: u64,
-    ) -> Result<Self, Error> {
+    pub fn new(cfg: DqnConfig, obs_dim: usize, num_actions: usize, seed: u64) -> Result<Self, Error> {
         cfg.validate().map_err(Error::InvalidArgument)?;
         if num_actions == 0 {
-            return Err(Error::InvalidArgument(
-                "num_actions must be positive".into(),
-            ));
+            return Err(Error::InvalidArgument("num_actions must be positive".into()));
         }
         let mut init = Rng::derive(seed, 0xA11CE);
         let mut w = vec![obs_dim];
@@ -359,8 +350,7 @@ impl Dqn {
         } else {
             self.cfg.gamma.powf(duration)
         };
-        self.replay
-            .push(obs, &[action as f32], reward, next_obs, disc);
+        self.replay.push(obs, &[action as f32], reward, next_obs, disc);
     }
 
     /// One update from a replay sample (`None` while the buffer is empty).
@@ -468,8 +458,7 @@ impl Dqn {
                         Exploration::Boltzmann => {
                             let t = self.cfg.temperature as f64;
                             let m = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-                            let w: Vec<f64> =
-                                row.iter().map(|q| ((*q as f64 - m) / t).exp()).collect();
+                            let w: Vec<f64> = row.iter().map(|q| ((*q as f64 - m) / t).exp()).collect();
                             let mut u = self.rng.uniform() * w.iter().sum::<f64>();
                             let mut pick = na - 1;
                             for (k, wk) in w.iter().enumerate() {
@@ -589,12 +578,9 @@ impl Dqn {
                 map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
             }
         }
-        let bytes = map
-            .to_bytes(None)
-            .map_err(|e| Error::checkpoint(&tensors_p, e))?;
+        let bytes = map.to_bytes(None).map_err(|e| Error::checkpoint(&tensors_p, e))?;
         checkpoint::atomic_write(&tensors_p, &bytes)?;
-        let bytes = crate::replay_io::to_bytes(&self.replay)
-            .map_err(|e| Error::checkpoint(&replay_p, e))?;
+        let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
         checkpoint::atomic_write(&replay_p, &bytes)?;
         let st = State {
             format: "tamp-learners-checkpoint-v1".into(),
@@ -616,8 +602,7 @@ impl Dqn {
             replay_len: self.replay.len,
             env_state: env.and_then(|e| e.save_state()),
         };
-        let json = serde_json::to_vec_pretty(&st)
-            .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         checkpoint::atomic_write(&state_p, &json)
     }
 
@@ -652,27 +637,18 @@ impl Dqn {
         let q = checkpoint::take_mlp(&mut map, "q", &w, OutputActivation::Identity, f)?;
         let q_t = checkpoint::take_mlp(&mut map, "q_target", &w, OutputActivation::Identity, f)?;
         let Nets::Fast(fast) = &mut me.nets else {
-            return Err(Error::checkpoint(
-                &state_p,
-                "checkpoint engine is not `fast`",
-            ));
+            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
         };
         for (name, g) in [("adam_m", &mut fast.opt.m), ("adam_v", &mut fast.opt.v)] {
             for l in 0..q.layers.len() {
-                g.weight[l] = map.take(
-                    &format!("{name}.{}.weight", 2 * l),
-                    q.layers[l].weight.len(),
-                    f,
-                )?;
-                g.bias[l] =
-                    map.take(&format!("{name}.{}.bias", 2 * l), q.layers[l].bias.len(), f)?;
+                g.weight[l] = map.take(&format!("{name}.{}.weight", 2 * l), q.layers[l].weight.len(), f)?;
+                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), q.layers[l].bias.len(), f)?;
             }
         }
         fast.opt.time = st.adam_time;
         fast.q = q;
         fast.q_t = q_t;
-        me.replay =
-            crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
         if st.obs.len() != me.obs.len() {
             return Err(Error::checkpoint(
                 &state_p,

@@ -58,9 +58,7 @@ impl Mlp {
             .map(|w| {
                 let (i, o) = (w[0], w[1]);
                 let k = 1.0 / (i as f64).sqrt();
-                let weight = (0..i * o)
-                    .map(|_| rng.uniform_range(-k, k) as f32)
-                    .collect();
+                let weight = (0..i * o).map(|_| rng.uniform_range(-k, k) as f32).collect();
                 let bias = (0..o).map(|_| rng.uniform_range(-k, k) as f32).collect();
                 Layer {
                     in_dim: i,
@@ -104,10 +102,7 @@ impl Mlp {
 
     /// Total number of parameters.
     pub fn num_params(&self) -> usize {
-        self.layers
-            .iter()
-            .map(|l| l.weight.len() + l.bias.len())
-            .sum()
+        self.layers.iter().map(|l| l.weight.len() + l.bias.len()).sum()
     }
 
     fn finish(&self, z: &mut [f32]) {
@@ -143,10 +138,7 @@ impl Mlp {
             };
             let last = l + 1 == n;
             for (j, (o, b)) in nxt[..layer.out_dim].iter_mut().zip(&layer.bias).enumerate() {
-                let s = b + dot(
-                    &layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim],
-                    input,
-                );
+                let s = b + dot(&layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim], input);
                 *o = if last { s } else { s.max(0.0) };
             }
             std::mem::swap(&mut cur, &mut nxt);
@@ -203,17 +195,80 @@ fn affine(layer: &Layer, x: &[f32], n: usize, out: &mut Vec<f32>, relu: bool) {
     let (i, o) = (layer.in_dim, layer.out_dim);
     out.clear();
     out.resize(n * o, 0.0);
+    affine_k(&layer.weight, &layer.bias, i, o, x, n, out, relu);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn affine_body(
+    w: &[f32],
+    bias: &[f32],
+    i: usize,
+    o: usize,
+    x: &[f32],
+    n: usize,
+    out: &mut [f32],
+    relu: bool,
+) {
     for (xb, ob) in x.chunks_exact(i).zip(out.chunks_exact_mut(o)).take(n) {
-        for ((v, w_j), b) in ob
-            .iter_mut()
-            .zip(layer.weight.chunks_exact(i))
-            .zip(&layer.bias)
-        {
+        for ((v, w_j), b) in ob.iter_mut().zip(w.chunks_exact(i)).zip(bias) {
             let s = b + dot(w_j, xb);
             *v = if relu { s.max(0.0) } else { s };
         }
     }
 }
+
+/// `gw[j, :] += sum_b delta[b, j] x[b, :]`, `gb[j] += sum_b delta[b, j]`.
+#[inline(always)]
+fn grad_w_body(x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]) {
+    for (xb, db) in x.chunks_exact(i).zip(delta.chunks_exact(o)).take(n) {
+        for ((gw_j, gb_j), d) in gw.chunks_exact_mut(i).zip(gb.iter_mut()).zip(db) {
+            *gb_j += d;
+            axpy(gw_j, *d, xb);
+        }
+    }
+}
+
+/// `prev[b, :] += sum_j delta[b, j] W[j, :]`.
+#[inline(always)]
+fn grad_x_body(w: &[f32], delta: &[f32], i: usize, o: usize, prev: &mut [f32]) {
+    for (pb, db) in prev.chunks_exact_mut(i).zip(delta.chunks_exact(o)) {
+        for (w_j, d) in w.chunks_exact(i).zip(db) {
+            axpy(pb, *d, w_j);
+        }
+    }
+}
+
+/// Runtime CPU dispatch: the kernels are `#[inline(always)]` bodies; on x86-64 CPUs with AVX2
+/// they are compiled a second time inside an AVX2-enabled function (8-wide vectors instead of
+/// SSE2's 4). The arithmetic has an explicit accumulation order and no fused multiply-adds, so
+/// results are bitwise identical with and without AVX2.
+macro_rules! dispatch {
+    ($name:ident, $avx:ident, $body:ident, ($($a:ident: $t:ty),*)) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        fn $avx($($a: $t),*) {
+            $body($($a),*)
+        }
+
+        #[allow(clippy::too_many_arguments)]
+        fn $name($($a: $t),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2 (checked just above).
+                    return unsafe { $avx($($a),*) };
+                }
+            }
+            $body($($a),*)
+        }
+    };
+}
+
+dispatch!(affine_k, affine_avx2, affine_body, (w: &[f32], bias: &[f32], i: usize, o: usize, x: &[f32], n: usize, out: &mut [f32], relu: bool));
+dispatch!(grad_w_k, grad_w_avx2, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]));
+dispatch!(grad_x_k, grad_x_avx2, grad_x_body, (w: &[f32], delta: &[f32], i: usize, o: usize, prev: &mut [f32]));
 
 /// Gradients (or Adam moments) shaped like an [`Mlp`]'s parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -228,11 +283,7 @@ impl Grads {
     /// Zeros shaped like `mlp`.
     pub fn zeros_like(mlp: &Mlp) -> Self {
         Self {
-            weight: mlp
-                .layers
-                .iter()
-                .map(|l| vec![0.0; l.weight.len()])
-                .collect(),
+            weight: mlp.layers.iter().map(|l| vec![0.0; l.weight.len()]).collect(),
             bias: mlp.layers.iter().map(|l| vec![0.0; l.bias.len()]).collect(),
         }
     }
@@ -277,13 +328,7 @@ impl Mlp {
 
     /// Backpropagate `dout = dL/dy [n, out]` through the last [`Mlp::forward_train`]: overwrites
     /// `grads` with `dL/dparams` and, if given, writes `dL/dx [n, in]` into `dx`.
-    pub fn backward(
-        &self,
-        cache: &mut Cache,
-        dout: &[f32],
-        grads: &mut Grads,
-        dx: Option<&mut [f32]>,
-    ) {
+    pub fn backward(&self, cache: &mut Cache, dout: &[f32], grads: &mut Grads, dx: Option<&mut [f32]>) {
         let n = cache.n;
         let nl = self.layers.len();
         let o = self.out_dim();
@@ -306,22 +351,13 @@ impl Mlp {
             let gb = &mut grads.bias[l];
             gw.fill(0.0);
             gb.fill(0.0);
-            for (xb, db) in input.chunks_exact(i).zip(delta.chunks_exact(o)).take(n) {
-                for ((gw_j, gb_j), d) in gw.chunks_exact_mut(i).zip(gb.iter_mut()).zip(db) {
-                    *gb_j += d;
-                    axpy(gw_j, *d, xb);
-                }
-            }
+            grad_w_k(input, &delta, i, o, n, gw, gb);
             if l == 0 && !want_dx {
                 break;
             }
             prev.clear();
             prev.resize(n * i, 0.0);
-            for (pb, db) in prev.chunks_exact_mut(i).zip(delta.chunks_exact(o)) {
-                for (w_j, d) in layer.weight.chunks_exact(i).zip(db) {
-                    axpy(pb, *d, w_j);
-                }
-            }
+            grad_x_k(&layer.weight, &delta, i, o, &mut prev);
             if l > 0 {
                 // ReLU: the derivative is 1 where the post-activation is positive.
                 for (p, a) in prev.iter_mut().zip(input) {
@@ -425,10 +461,7 @@ mod tests {
     fn loss(mlp: &Mlp, x: &[f32], n: usize, w: &[f32]) -> f64 {
         let mut out = vec![0.0; n * mlp.out_dim()];
         mlp.forward_batch(x, n, &mut out);
-        out.iter()
-            .zip(w)
-            .map(|(a, b)| (*a as f64) * (*b as f64))
-            .sum()
+        out.iter().zip(w).map(|(a, b)| (*a as f64) * (*b as f64)).sum()
     }
 
     #[test]
@@ -503,14 +536,37 @@ mod tests {
                 })
                 .collect();
             for j in 0..3 {
-                let z = l1.bias[j] as f64
-                    + (0..9)
-                        .map(|k| l1.weight[j * 9 + k] as f64 * h[k])
-                        .sum::<f64>();
+                let z = l1.bias[j] as f64 + (0..9).map(|k| l1.weight[j * 9 + k] as f64 * h[k]).sum::<f64>();
                 let y = mlp.out_offset[j] as f64 + mlp.out_scale[j] as f64 * z.tanh();
                 assert!((y - one[j] as f64).abs() < 1e-5);
                 assert!((y - batch[3 * s + j] as f64).abs() < 1e-5);
             }
         }
+    }
+
+    #[test]
+    fn simd_dispatch_is_bitwise_identical_to_the_baseline_kernels() {
+        let mut rng = Rng::new(12);
+        let (i, o, n) = (37, 19, 9);
+        let v = |k: usize, rng: &mut Rng| (0..k).map(|_| rng.normal() as f32).collect::<Vec<_>>();
+        let (w, b, x, d) = (
+            v(o * i, &mut rng),
+            v(o, &mut rng),
+            v(n * i, &mut rng),
+            v(n * o, &mut rng),
+        );
+        let (mut o1, mut o2) = (vec![0.0; n * o], vec![0.0; n * o]);
+        affine_k(&w, &b, i, o, &x, n, &mut o1, true);
+        affine_body(&w, &b, i, o, &x, n, &mut o2, true);
+        assert_eq!(o1, o2);
+        let (mut g1, mut g2, mut b1, mut b2) =
+            (vec![0.0; o * i], vec![0.0; o * i], vec![0.0; o], vec![0.0; o]);
+        grad_w_k(&x, &d, i, o, n, &mut g1, &mut b1);
+        grad_w_body(&x, &d, i, o, n, &mut g2, &mut b2);
+        assert_eq!((g1, b1), (g2, b2));
+        let (mut p1, mut p2) = (vec![0.0; n * i], vec![0.0; n * i]);
+        grad_x_k(&w, &d, i, o, &mut p1);
+        grad_x_body(&w, &d, i, o, &mut p2);
+        assert_eq!(p1, p2);
     }
 }

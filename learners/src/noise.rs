@@ -26,14 +26,7 @@ pub struct OuNoise {
 
 impl OuNoise {
     /// Zero-initialised processes for `n` values.
-    pub fn new(
-        n: usize,
-        theta: f64,
-        dt: f64,
-        sigma_start: f64,
-        sigma_end: f64,
-        anneal_steps: u64,
-    ) -> Self {
+    pub fn new(n: usize, theta: f64, dt: f64, sigma_start: f64, sigma_end: f64, anneal_steps: u64) -> Self {
         Self {
             theta,
             mu: 0.0,

@@ -132,10 +132,7 @@ mod tests {
         for r in &b1.reward {
             counts[*r as usize] += 1;
         }
-        assert!(
-            counts[2..].iter().all(|&c| (200..300).contains(&c)),
-            "{counts:?}"
-        );
+        assert!(counts[2..].iter().all(|&c| (200..300).contains(&c)), "{counts:?}");
         assert!(!ReplayBuffer::new(3, 1, 1).sample(2, &mut Rng::new(0), &mut b1));
     }
 }

@@ -126,8 +126,7 @@ impl EpisodeStats {
         }
     }
     pub fn recent_mean(&self) -> Option<f64> {
-        (!self.recent.is_empty())
-            .then(|| self.recent.iter().sum::<f64>() / self.recent.len() as f64)
+        (!self.recent.is_empty()).then(|| self.recent.iter().sum::<f64>() / self.recent.len() as f64)
     }
 }
 

@@ -12,12 +12,7 @@ use burn::tensor::{Tensor, TensorData};
 fn max_diff(a: &Mlp, b: &Mlp) -> f32 {
     let mut m = 0.0f32;
     for (x, y) in a.layers.iter().zip(&b.layers) {
-        for (p, q) in x
-            .weight
-            .iter()
-            .zip(&y.weight)
-            .chain(x.bias.iter().zip(&y.bias))
-        {
+        for (p, q) in x.weight.iter().zip(&y.weight).chain(x.bias.iter().zip(&y.bias)) {
             m = m.max((p - q).abs());
         }
     }
@@ -36,9 +31,7 @@ fn exported_mlp_matches_burn_forward_within_1e5() {
         let mlp = net.to_mlp(OutputActivation::Tanh, Some((&lo, &hi)));
         let n = 17;
         let mut rng = Rng::new(4);
-        let x: Vec<f32> = (0..n * widths[0])
-            .map(|_| 2.0 * rng.normal() as f32)
-            .collect();
+        let x: Vec<f32> = (0..n * widths[0]).map(|_| 2.0 * rng.normal() as f32).collect();
         let xt = Tensor::<2>::from_data(TensorData::new(x.clone(), [n, widths[0]]), &device);
         let o = *widths.last().unwrap();
         let z = tanh(net.forward(xt));
@@ -55,8 +48,7 @@ fn exported_mlp_matches_burn_forward_within_1e5() {
             assert!((one[j] - got[j]).abs() < 1e-6);
         }
         // Round trip burn -> mlp -> burn.
-        let back =
-            BurnMlp::from_mlp(&mlp, &device).to_mlp(OutputActivation::Tanh, Some((&lo, &hi)));
+        let back = BurnMlp::from_mlp(&mlp, &device).to_mlp(OutputActivation::Tanh, Some((&lo, &hi)));
         assert_eq!(back, mlp);
     }
 }
@@ -70,9 +62,7 @@ fn batch(rng: &mut Rng, n: usize, od: usize, ad: usize, discrete: Option<usize>)
         Some(na) => (0..n).map(|i| (i % na) as f32).collect(),
         None => v(n * ad).into_iter().map(|a| a.clamp(-2.0, 2.0)).collect(),
     };
-    let discount = (0..n)
-        .map(|i| if i % 5 == 0 { 0.0 } else { 0.99 })
-        .collect();
+    let discount = (0..n).map(|i| if i % 5 == 0 { 0.0 } else { 0.99 }).collect();
     Batch {
         obs,
         act,
@@ -108,7 +98,7 @@ fn fast_ddpg_updates_match_burn() {
     for k in 0..5 {
         let b = batch(&mut rng, n, od, ad, None);
         let (c1, a1) = fast.update_on(&b);
-        let (c2, a2) = reference.update(&b, false, cfg.tau);
+        let (c2, a2) = reference.update(&b, cfg.tau);
         assert!(
             (c1 - c2).abs() < 1e-4 * (1.0 + c2.abs()),
             "update {k}: critic loss {c1} vs {c2}"

@@ -51,11 +51,7 @@ fn ddpg_resume_is_bitwise_identical() {
     assert_eq!(c.steps(), a.steps());
     assert_eq!(c.updates(), a.updates());
     assert_eq!(c.actor_mlp(), a.actor_mlp(), "actor differs after resume");
-    assert_eq!(
-        c.critic_mlp(),
-        a.critic_mlp(),
-        "critic differs after resume"
-    );
+    assert_eq!(c.critic_mlp(), a.critic_mlp(), "critic differs after resume");
     assert_eq!(env2.save_state(), env.save_state());
     // A different seed gives a different result (the comparison can fail).
     let mut env3 = Pendulum::new(2);
@@ -174,15 +170,10 @@ fn python_numpy_forward_reproduces_the_exported_actions() {
     let dir = tmp("python");
     std::fs::create_dir_all(&dir).unwrap();
     let mut rng = Rng::new(9);
-    let mut mlp = Mlp::new_random(
-        &[5, 32, 16, 2],
-        tamp_learners::OutputActivation::Tanh,
-        &mut rng,
-    );
+    let mut mlp = Mlp::new_random(&[5, 32, 16, 2], tamp_learners::OutputActivation::Tanh, &mut rng);
     mlp.set_bounds(&[-2.0, 0.0], &[2.0, 3.0]);
     let f = dir.join("p.safetensors");
-    tamp_learners::export_safetensors(&mlp, "actor", &tamp_learners::ExportMeta::default(), &f)
-        .unwrap();
+    tamp_learners::export_safetensors(&mlp, "actor", &tamp_learners::ExportMeta::default(), &f).unwrap();
     let x: Vec<f32> = (0..40).map(|_| 2.0 * rng.normal() as f32).collect();
     let mut want = vec![0.0; 16];
     mlp.forward_batch(&x, 8, &mut want);
@@ -212,11 +203,7 @@ print(" ".join(repr(float(v)) for v in y.ravel()))
         .args(["-c", &script])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let got: Vec<f64> = String::from_utf8_lossy(&out.stdout)
         .split_whitespace()
         .map(|v| v.parse().unwrap())
@@ -295,10 +282,7 @@ fn non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
         matches!(e, Error::NonFinite { .. }) && e.to_string().contains("critic loss"),
         "{e}"
     );
-    assert_eq!(
-        std::fs::read(dir.join("tensors.safetensors")).unwrap(),
-        before
-    );
+    assert_eq!(std::fs::read(dir.join("tensors.safetensors")).unwrap(), before);
     assert!(Ddpg::load_checkpoint(&dir, None).is_ok());
     let _ = std::fs::remove_dir_all(&dir);
 }

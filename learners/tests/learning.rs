@@ -16,11 +16,7 @@ fn ddpg_learns_pendulum_in_8k_steps() {
     let cfg = DdpgConfig::from_toml_file(configs().join("ddpg_pendulum.toml")).unwrap();
     let r = ddpg_pendulum(&cfg, 8_000, 50, 0, -400.0, &mut ()).unwrap();
     eprintln!("{r:?}");
-    assert!(
-        r.passed,
-        "DDPG Pendulum mean return {:.1} < -400",
-        r.mean_return
-    );
+    assert!(r.passed, "DDPG Pendulum mean return {:.1} < -400", r.mean_return);
 }
 
 #[test]
@@ -32,11 +28,7 @@ fn double_dqn_learns_cartpole_with_a_small_network() {
     };
     let r = dqn_cartpole(&cfg, 50_000, 50, 0, 300.0, &mut ()).unwrap();
     eprintln!("{r:?}");
-    assert!(
-        r.passed,
-        "DQN CartPole mean return {:.1} < 300",
-        r.mean_return
-    );
+    assert!(r.passed, "DQN CartPole mean return {:.1} < 300", r.mean_return);
 }
 
 #[test]

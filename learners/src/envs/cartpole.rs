@@ -43,15 +43,14 @@ pub fn cartpole_step(s: [f64; 4], action: u32) -> ([f64; 4], bool) {
     let force = if action == 1 { FORCE_MAG } else { -FORCE_MAG };
     let (sin, cos) = theta.sin_cos();
     let temp = (force + polemass_length * theta_dot * theta_dot * sin) / total_mass;
-    let thetaacc =
-        (GRAVITY * sin - cos * temp) / (LENGTH * (4.0 / 3.0 - MASSPOLE * cos * cos / total_mass));
+    let thetaacc = (GRAVITY * sin - cos * temp) / (LENGTH * (4.0 / 3.0 - MASSPOLE * cos * cos / total_mass));
     let xacc = temp - polemass_length * thetaacc * cos / total_mass;
     let x = x + TAU * x_dot;
     let x_dot = x_dot + TAU * xacc;
     let theta = theta + TAU * theta_dot;
     let theta_dot = theta_dot + TAU * thetaacc;
-    let terminated = !(-X_THRESHOLD..=X_THRESHOLD).contains(&x)
-        || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta);
+    let terminated =
+        !(-X_THRESHOLD..=X_THRESHOLD).contains(&x) || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta);
     ([x, x_dot, theta, theta_dot], terminated)
 }
 
@@ -164,16 +163,8 @@ mod tests {
         assert!(!done);
         assert_eq!(s[0], 0.0);
         assert_eq!(s[2], 0.0);
-        assert!(
-            (s[1] - 0.02 * 9.756_097_560_975_61).abs() < 1e-12,
-            "{}",
-            s[1]
-        );
-        assert!(
-            (s[3] - 0.02 * -14.634_146_341_463_41).abs() < 1e-12,
-            "{}",
-            s[3]
-        );
+        assert!((s[1] - 0.02 * 9.756_097_560_975_61).abs() < 1e-12, "{}", s[1]);
+        assert!((s[3] - 0.02 * -14.634_146_341_463_41).abs() < 1e-12, "{}", s[3]);
         // A tilted, moving state: theta = 0.1, theta_dot = 0.5, x_dot = 1, action 0.
         let (s, _) = cartpole_step([0.1, 1.0, 0.1, 0.5], 0);
         let (sin, cos) = (0.099_833_416_646_828_15_f64, 0.995_004_165_278_025_8_f64);

@@ -166,10 +166,7 @@ mod tests {
         // th = 1 + 2 pi: 7.9 + (15 sin 1 + 3 * 2) * 0.05 = 8.83 > 8; the cost sees th = 1.
         let (_, thdot, r) = pendulum_step(1.0 + 2.0 * std::f64::consts::PI, 7.9, 100.0);
         assert_eq!(thdot, 8.0);
-        assert!(
-            (r + (1.0 + 0.1 * 7.9 * 7.9 + 0.001 * 4.0)).abs() < 1e-9,
-            "{r}"
-        );
+        assert!((r + (1.0 + 0.1 * 7.9 * 7.9 + 0.001 * 4.0)).abs() < 1e-9, "{r}");
     }
 
     #[test]
