@@ -27,20 +27,29 @@ use super::error::LtlError;
 /// Parses one formula; the whole input must be consumed.
 pub fn parse(src: &str) -> Result<Formula, LtlError> {
     let tokens = lex(src)?;
-    let mut p = Parser {
-        src,
-        tokens,
-        pos: 0,
-    };
+    let mut p = Parser { src, tokens, pos: 0 };
     let f = p.formula()?;
-    match p.peek() {
-        Tok::End => Ok(f),
-        _ => Err(p.error_here("expected an operator or end of formula")),
+    if *p.peek() != Tok::End {
+        return Err(p.error_here("expected an operator or end of formula"));
     }
+    let depth = f.depth();
+    if depth > MAX_DEPTH {
+        return Err(syntax_error(
+            src,
+            0,
+            format!("formula nesting depth {depth} exceeds the limit of {MAX_DEPTH}"),
+        ));
+    }
+    Ok(f)
 }
 
-/// Deeper nesting than this is refused instead of risking the stack.
-const MAX_NESTING: usize = 512;
+/// Parser recursion deeper than this is refused instead of risking the stack.
+const MAX_NESTING: usize = 1000;
+
+/// Formulas deeper than this (operator nesting, [`Formula::depth`]) are refused. Printing
+/// adds parentheses (about three parser frames per level), so with this limit every accepted
+/// formula's `Display` output parses again.
+pub const MAX_DEPTH: usize = 300;
 
 #[derive(Clone, Debug, PartialEq)]
 enum Tok {
@@ -228,9 +237,7 @@ fn lex(src: &str) -> Result<Vec<Spanned>, LtlError> {
         return Err(syntax_error(
             src,
             i,
-            format!(
-                "unexpected character {what}: expected a proposition, constant, operator or parenthesis"
-            ),
+            format!("unexpected character {what}: expected a proposition, constant, operator or parenthesis"),
         ));
     }
     out.push(Spanned {
@@ -272,11 +279,7 @@ impl Parser<'_> {
 
     fn error_here(&self, expected: &str) -> LtlError {
         let t = &self.tokens[self.pos];
-        syntax_error(
-            self.src,
-            t.at,
-            format!("{expected}, found {}", t.tok.describe()),
-        )
+        syntax_error(self.src, t.at, format!("{expected}, found {}", t.tok.describe()))
     }
 
     fn formula(&mut self) -> Result<Formula, LtlError> {
@@ -310,10 +313,7 @@ impl Parser<'_> {
         match tok {
             Tok::Not => {
                 self.pos += 1;
-                Ok(Formula::Unary(
-                    UnOp::Not,
-                    Box::new(self.unary(nesting + 1)?),
-                ))
+                Ok(Formula::Unary(UnOp::Not, Box::new(self.unary(nesting + 1)?)))
             }
             Tok::Un(op) => {
                 self.pos += 1;
@@ -340,8 +340,7 @@ impl Parser<'_> {
                 self.pos += 1;
                 Ok(inner)
             }
-            _ => Err(self
-                .error_here("expected a proposition, `true`, `false`, a prefix operator or `(`")),
+            _ => Err(self.error_here("expected a proposition, `true`, `false`, a prefix operator or `(`")),
         }
     }
 }
@@ -383,17 +382,9 @@ mod tests {
         assert!(e.contains("expected a proposition"), "{e}");
         assert!(e.contains("       ^"), "{e}");
         let e = parse("a b").unwrap_err().to_string();
-        assert!(
-            e.contains("column 3") && e.contains("proposition `b`"),
-            "{e}"
-        );
+        assert!(e.contains("column 3") && e.contains("proposition `b`"), "{e}");
         assert!(parse("").is_err());
-        assert!(
-            parse("(a")
-                .unwrap_err()
-                .to_string()
-                .contains("expected `)`")
-        );
+        assert!(parse("(a").unwrap_err().to_string().contains("expected `)`"));
         assert!(parse("aUb").unwrap_err().to_string().contains("space"));
         assert!(parse("X0").unwrap_err().to_string().contains("X 0"));
         assert!(
@@ -405,5 +396,15 @@ mod tests {
         assert!(parse("Ab").is_err());
         assert!(parse(&"!".repeat(100_000)).is_err());
         assert!(parse(&"(".repeat(100_000)).is_err());
+        // Accepted formulas print to text that parses again (found by the fuzzer).
+        let deep = format!("{}a", "!".repeat(MAX_DEPTH));
+        let f = parse(&deep).expect("at the depth limit");
+        assert_eq!(parse(&f.to_string()), Ok(f));
+        assert!(
+            parse(&format!("!{deep}"))
+                .unwrap_err()
+                .to_string()
+                .contains("depth 301")
+        );
     }
 }
