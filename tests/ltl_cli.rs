@@ -41,16 +41,12 @@ fn verdicts_per_prefix() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(stdout(&o), "undecided\nundecided\nreject\nreject\n");
 
-    let t = trace_file("stop.txt", b"\nin_stop_region\nin_stop_region,has_stopped_in_stop_region\nhas_stopped_in_stop_region\n");
+    let t = trace_file(
+        "stop.txt",
+        b"\nin_stop_region\nin_stop_region,has_stopped_in_stop_region\nhas_stopped_in_stop_region\n",
+    );
     let f = "G (in_stop_region -> (in_stop_region U has_stopped_in_stop_region))";
-    let o = tamp(&[
-        "ltl",
-        "verdicts",
-        "--formula",
-        f,
-        "--trace",
-        t.to_str().unwrap(),
-    ]);
+    let o = tamp(&["ltl", "verdicts", "--formula", f, "--trace", t.to_str().unwrap()]);
     assert_eq!(stdout(&o), "undecided\nundecided\nundecided\nundecided\n");
 
     let t = trace_file("one.txt", b"c\n");
@@ -112,9 +108,7 @@ fn check_output() {
         "G (has_stopped_in_stop_region -> (in_stop_region | in_intersection))",
     ]));
     assert!(
-        s.contains("safety: true")
-            && s.contains("co-safety: false")
-            && s.contains("monitorable: true"),
+        s.contains("safety: true") && s.contains("co-safety: false") && s.contains("monitorable: true"),
         "{s}"
     );
     let s = stdout(&tamp(&["ltl", "check", "--formula", "F a"]));
@@ -136,14 +130,7 @@ fn bad_formula_exits_2_with_position() {
     assert!(!e.contains("panicked"), "{e}");
     for args in [
         &["ltl", "check", "--formula", "a &"][..],
-        &[
-            "ltl",
-            "verdicts",
-            "--formula",
-            "(a",
-            "--trace",
-            "/nonexistent",
-        ][..],
+        &["ltl", "verdicts", "--formula", "(a", "--trace", "/nonexistent"][..],
     ] {
         let o = tamp(args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));

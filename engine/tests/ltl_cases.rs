@@ -163,9 +163,7 @@ fn bound_monitor_uses_predicate_bits() {
     assert_eq!(b.source(), STOP);
 
     // step_batch agrees with step_mask on every world.
-    let masks: Vec<u32> = (0..64u32)
-        .map(|i| i.wrapping_mul(2654435761u32) >> 5)
-        .collect();
+    let masks: Vec<u32> = (0..64u32).map(|i| i.wrapping_mul(2654435761u32) >> 5).collect();
     let mut states = vec![b.initial(); masks.len()];
     b.step_batch(&mut states, &masks);
     b.step_batch(&mut states, &masks);
@@ -198,10 +196,7 @@ fn large_formulas_fail_cleanly_or_compile() {
         ),
     }
     assert!(t.elapsed().as_secs() < 10);
-    let many = (0..13)
-        .map(|i| format!("p{i}"))
-        .collect::<Vec<_>>()
-        .join(" & ");
+    let many = (0..13).map(|i| format!("p{i}")).collect::<Vec<_>>().join(" & ");
     assert!(matches!(
         Monitor::compile(&many),
         Err(LtlError::TooManyPropositions { .. })

@@ -8,10 +8,7 @@ fn formula() -> impl Strategy<Value = String> {
     let leaf = prop::sample::select(vec!["a", "b", "c", "true", "false"]).prop_map(str::to_string);
     leaf.prop_recursive(5, 64, 2, |inner| {
         prop_oneof![
-            (
-                prop::sample::select(vec!["!", "X", "F", "G"]),
-                inner.clone()
-            )
+            (prop::sample::select(vec!["!", "X", "F", "G"]), inner.clone())
                 .prop_map(|(op, a)| format!("{op}({a})")),
             (
                 inner.clone(),

@@ -207,14 +207,7 @@ fn witness(f: &F, prefix: &[u8], letters: u8, sx: usize, sy: usize, want: bool) 
 }
 
 /// Random continuations up to length 8+8, for refuting decided verdicts with long witnesses.
-fn random_witness(
-    f: &F,
-    prefix: &[u8],
-    letters: u8,
-    r: &mut Rng,
-    tries: usize,
-    want: bool,
-) -> bool {
+fn random_witness(f: &F, prefix: &[u8], letters: u8, r: &mut Rng, tries: usize, want: bool) -> bool {
     (0..tries).any(|_| {
         let mut stem = prefix.to_vec();
         stem.extend((0..r.below(9)).map(|_| r.below(letters as u64) as u8));
@@ -236,15 +229,7 @@ struct Tally {
 
 /// Checks the monitor's verdict after `prefix` against the reference; panics on mismatch.
 #[allow(clippy::too_many_arguments)]
-fn check_prefix(
-    f: &F,
-    src: &str,
-    prefix: &[u8],
-    got: Verdict,
-    props: usize,
-    r: &mut Rng,
-    t: &mut Tally,
-) {
+fn check_prefix(f: &F, src: &str, prefix: &[u8], got: Verdict, props: usize, r: &mut Rng, t: &mut Tally) {
     let letters = 1u8 << props;
     let (sx, sy, deep) = if props == 2 { (2, 3, 4) } else { (1, 2, 3) };
     let fail = |what: &str| {
@@ -256,17 +241,14 @@ fn check_prefix(
     match got {
         Verdict::Accept => {
             t.accept += 1;
-            if witness(f, prefix, letters, sx, sy, false)
-                || random_witness(f, prefix, letters, r, 200, false)
+            if witness(f, prefix, letters, sx, sy, false) || random_witness(f, prefix, letters, r, 200, false)
             {
                 fail("but a violating continuation exists");
             }
         }
         Verdict::Reject => {
             t.reject += 1;
-            if witness(f, prefix, letters, sx, sy, true)
-                || random_witness(f, prefix, letters, r, 200, true)
-            {
+            if witness(f, prefix, letters, sx, sy, true) || random_witness(f, prefix, letters, r, 200, true) {
                 fail("but a satisfying continuation exists");
             }
         }
@@ -378,11 +360,7 @@ fn print_min(f: &F, min: u8) -> String {
         F::Al(a) => format!("G {}", print_min(a, 6)),
         F::Bin(op, a, b) => {
             let (lvl, right) = level(op);
-            let (lmin, rmin) = if right {
-                (lvl + 1, lvl)
-            } else {
-                (lvl, lvl + 1)
-            };
+            let (lmin, rmin) = if right { (lvl + 1, lvl) } else { (lvl, lvl + 1) };
             let s = format!("{} {op} {}", print_min(a, lmin), print_min(b, rmin));
             if lvl < min { format!("({s})") } else { s }
         }

@@ -6,7 +6,9 @@ use libfuzzer_sys::fuzz_target;
 use tamp_engine::ltl::parse;
 
 fuzz_target!(|data: &[u8]| {
-    let Ok(src) = std::str::from_utf8(data) else { return };
+    let Ok(src) = std::str::from_utf8(data) else {
+        return;
+    };
     match parse(src) {
         Ok(f) => {
             let printed = f.to_string();

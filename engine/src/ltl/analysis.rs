@@ -98,16 +98,12 @@ fn product_nonempty(
 /// Every state can reach a decided (accept or reject) state.
 fn monitorable(m: &Monitor) -> bool {
     let n = m.num_states();
-    let mut decided: Vec<bool> = (0..n)
-        .map(|s| m.verdict(s as u8) != Verdict::Undecided)
-        .collect();
+    let mut decided: Vec<bool> = (0..n).map(|s| m.verdict(s as u8) != Verdict::Undecided).collect();
     // Backward fixpoint; n <= 255 so the quadratic sweep is cheap.
     loop {
         let mut changed = false;
         for s in 0..n {
-            if !decided[s]
-                && (0..m.num_letters() as u32).any(|l| decided[m.step(s as u8, l) as usize])
-            {
+            if !decided[s] && (0..m.num_letters() as u32).any(|l| decided[m.step(s as u8, l) as usize]) {
                 decided[s] = true;
                 changed = true;
             }

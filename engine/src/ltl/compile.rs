@@ -106,8 +106,7 @@ pub fn determinise(c: &Construction, letters: usize, budget: &Budget) -> Result<
             (p, n)
         }
     };
-    let live_root =
-        |r: Option<StateId>| r.filter(|&s| t.is_live(s)).into_iter().collect::<Vec<_>>();
+    let live_root = |r: Option<StateId>| r.filter(|&s| t.is_live(s)).into_iter().collect::<Vec<_>>();
     // Live successors of every tableau state on every letter, computed once.
     let step: Vec<Vec<StateId>> = (0..t.num_states() as StateId)
         .flat_map(|s| {

@@ -64,10 +64,7 @@ impl Monitor {
     }
 
     /// The monitor and the tableau it came from (for [`super::analyze`]).
-    pub(super) fn compile_parts(
-        src: &str,
-        budget: &Budget,
-    ) -> Result<(Monitor, Construction), LtlError> {
+    pub(super) fn compile_parts(src: &str, budget: &Budget) -> Result<(Monitor, Construction), LtlError> {
         let formula = parse(src)?;
         let props = formula.propositions();
         let c = compile::construct(&formula, &props, budget)?;
@@ -75,12 +72,7 @@ impl Monitor {
         Ok((Monitor::from_dfa(src, formula, props, &dfa)?, c))
     }
 
-    fn from_dfa(
-        src: &str,
-        formula: Formula,
-        props: Vec<String>,
-        d: &Dfa,
-    ) -> Result<Monitor, LtlError> {
+    fn from_dfa(src: &str, formula: Formula, props: Vec<String>, d: &Dfa) -> Result<Monitor, LtlError> {
         if d.num_states() > MAX_STATES {
             return Err(LtlError::TooManyStates {
                 states: d.num_states(),

@@ -147,14 +147,7 @@ impl Arena {
         }
     }
 
-    fn binary(
-        &mut self,
-        op: BinOp,
-        a: &Formula,
-        b: &Formula,
-        neg: bool,
-        props: &[String],
-    ) -> NodeId {
+    fn binary(&mut self, op: BinOp, a: &Formula, b: &Formula, neg: bool, props: &[String]) -> NodeId {
         let pos = |s: &mut Self, f: &Formula, n: bool| s.lower(f, n, props);
         match op {
             BinOp::And | BinOp::Or => {
