@@ -165,6 +165,7 @@ struct FastNets {
     critic_opt: Adam,
     ca: Cache,
     cc: Cache,
+    ct: Cache,
     ga: Grads,
     gc: Grads,
     buf: Vec<Vec<f32>>,
@@ -181,16 +182,15 @@ fn concat_rows(a: &[f32], ad: usize, b: &[f32], bd: usize, n: usize, out: &mut V
 impl FastNets {
     fn update(&mut self, b: &Batch, od: usize, ad: usize, tau: f32) -> (f32, f32) {
         let n = b.reward.len();
-        let [a2, x, q, dq, dx, a_pi] = &mut self.buf[..] else {
+        let [a2, x, q, dq, dx, a_pi, y, da] = &mut self.buf[..] else {
             unreachable!()
         };
-        // TD target.
-        a2.resize(n * ad, 0.0);
-        self.actor_t.forward_batch(&b.next_obs, n, a2);
+        // TD target (the target nets reuse a cache so nothing is allocated per update).
+        self.actor_t.forward_train(&b.next_obs, n, &mut self.ct, a2);
         concat_rows(&b.next_obs, od, a2, ad, n, x);
-        q.resize(n, 0.0);
-        self.critic_t.forward_batch(x, n, q);
-        let y: Vec<f32> = (0..n).map(|i| b.reward[i] + b.discount[i] * q[i]).collect();
+        self.critic_t.forward_train(x, n, &mut self.ct, q);
+        y.clear();
+        y.extend((0..n).map(|i| b.reward[i] + b.discount[i] * q[i]));
         // Critic: MSE.
         concat_rows(&b.obs, od, &b.act, ad, n, x);
         self.critic.forward_train(x, n, &mut self.cc, q);
@@ -213,10 +213,11 @@ impl FastNets {
         dq.resize(n, -1.0 / n as f32);
         dx.resize(n * (od + ad), 0.0);
         self.critic.backward(&mut self.cc, dq, &mut self.gc, Some(dx));
-        let da: Vec<f32> = (0..n)
-            .flat_map(|r| dx[r * (od + ad) + od..(r + 1) * (od + ad)].to_vec())
-            .collect();
-        self.actor.backward(&mut self.ca, &da, &mut self.ga, None);
+        da.clear();
+        for r in dx.chunks_exact(od + ad) {
+            da.extend_from_slice(&r[od..]);
+        }
+        self.actor.backward(&mut self.ca, da, &mut self.ga, None);
         self.actor_opt.step(&mut self.actor, &self.ga);
         self.actor_t.soft_update_from(&self.actor, tau);
         self.critic_t.soft_update_from(&self.critic, tau);
@@ -364,7 +365,8 @@ impl Ddpg {
                     critic,
                     ca: Cache::default(),
                     cc: Cache::default(),
-                    buf: vec![Vec::new(); 6],
+                    ct: Cache::default(),
+                    buf: vec![Vec::new(); 8],
                 }))
             }
             Engine::Burn => Nets::Burn(Box::new(BurnDdpg::new(

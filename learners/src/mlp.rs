@@ -268,6 +268,15 @@ macro_rules! dispatch {
 
 dispatch!(affine_k, affine_avx2, affine_body, (w: &[f32], bias: &[f32], i: usize, o: usize, x: &[f32], n: usize, out: &mut [f32], relu: bool));
 dispatch!(grad_w_k, grad_w_avx2, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]));
+/// `p = 0` where the ReLU output `a` is not positive (branch-free select).
+#[inline(always)]
+fn relu_mask_body(p: &mut [f32], a: &[f32]) {
+    for (p, a) in p.iter_mut().zip(a) {
+        *p = if *a > 0.0 { *p } else { 0.0 };
+    }
+}
+
+dispatch!(relu_mask_k, relu_mask_avx2, relu_mask_body, (p: &mut [f32], a: &[f32]));
 dispatch!(grad_x_k, grad_x_avx2, grad_x_body, (w: &[f32], delta: &[f32], i: usize, o: usize, prev: &mut [f32]));
 
 /// Gradients (or Adam moments) shaped like an [`Mlp`]'s parameters.
@@ -360,11 +369,7 @@ impl Mlp {
             grad_x_k(&layer.weight, &delta, i, o, &mut prev);
             if l > 0 {
                 // ReLU: the derivative is 1 where the post-activation is positive.
-                for (p, a) in prev.iter_mut().zip(input) {
-                    if *a <= 0.0 {
-                        *p = 0.0;
-                    }
-                }
+                relu_mask_k(&mut prev, input);
             }
             std::mem::swap(&mut delta, &mut prev);
         }
