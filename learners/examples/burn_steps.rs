@@ -1,5 +1,6 @@
 //! `cargo run --release -p tamp-learners --example burn_steps`: the burn DDPG update measured
 //! step by step (numbers recorded in `learners/PERF.md`). obs 10, action 2, hidden 32, batch 32.
+//! Rates are per second of on-CPU time of the measuring thread (robust to a loaded machine).
 use std::time::Instant;
 
 use burn::module::Module;
@@ -13,11 +14,20 @@ fn t2(v: &[f32], r: usize, c: usize, d: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(v.to_vec(), [r, c]), d)
 }
 
+/// Nanoseconds this thread has run on a CPU (Linux `schedstat`), so figures taken on a shared,
+/// loaded machine can be compared; falls back to wall time.
+fn cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// Updates per second of on-CPU time (wall time when schedstat is unavailable).
 fn rate(mut f: impl FnMut(), secs: f64) -> f64 {
     for _ in 0..50 {
         f();
     }
     let t0 = Instant::now();
+    let c0 = cpu_ns();
     let mut n = 0;
     while t0.elapsed().as_secs_f64() < secs {
         for _ in 0..50 {
@@ -25,7 +35,10 @@ fn rate(mut f: impl FnMut(), secs: f64) -> f64 {
         }
         n += 50;
     }
-    n as f64 / t0.elapsed().as_secs_f64()
+    match (c0, cpu_ns()) {
+        (Some(a), Some(b)) if b > a => n as f64 / ((b - a) as f64 * 1e-9),
+        _ => n as f64 / t0.elapsed().as_secs_f64(),
+    }
 }
 
 fn main() {
@@ -111,6 +124,24 @@ fn main() {
         secs,
     );
     println!("step 1 (targets + TD target on inner backend): {r1:.0} updates/s");
+
+    // The fast engine on the same batch.
+    let mut fast = tamp_learners::Ddpg::new(
+        tamp_learners::DdpgConfig::default(),
+        od,
+        ad,
+        &[-1.0; 2],
+        &[1.0; 2],
+        0,
+    )
+    .unwrap();
+    let rf = rate(
+        || {
+            fast.update_on(&b);
+        },
+        secs,
+    );
+    println!("fast engine (hand-written exact gradients):    {rf:.0} updates/s");
 
     // Inference: burn forward of one sample vs the plain MLP.
     let inner = dev.clone().inner();
