@@ -23,12 +23,15 @@ pub struct Budget {
     pub tableau_states: usize,
     /// Expansion branches when expanding one tableau state.
     pub branches_per_state: usize,
-    /// Product (pre-minimisation) states times letters.
+    /// Product (pre-minimisation) states times letters; eight times this bounds tableau
+    /// states times letters (the per-letter successor cache).
     pub dfa_cells: usize,
     /// Propositions (a letter is a `u32`, tables have `2^props` columns).
     pub max_props: usize,
     /// Tableau-state visits during the subset construction.
     pub subset_work: usize,
+    /// Expansion branches over all tableau states together.
+    pub expansion_work: usize,
 }
 
 impl Default for Budget {
@@ -39,6 +42,7 @@ impl Default for Budget {
             dfa_cells: 1 << 19,
             max_props: 12,
             subset_work: 50_000_000,
+            expansion_work: 1_000_000,
         }
     }
 }
@@ -108,6 +112,13 @@ pub fn determinise(c: &Construction, letters: usize, budget: &Budget) -> Result<
     };
     let live_root = |r: Option<StateId>| r.filter(|&s| t.is_live(s)).into_iter().collect::<Vec<_>>();
     // Live successors of every tableau state on every letter, computed once.
+    let cells = t.num_states().saturating_mul(letters);
+    if cells > budget.dfa_cells.saturating_mul(8) {
+        return Err(LtlError::Budget {
+            what: "tableau states x letters",
+            limit: budget.dfa_cells * 8,
+        });
+    }
     let step: Vec<Vec<StateId>> = (0..t.num_states() as StateId)
         .flat_map(|s| {
             (0..letters as u32).map(move |l| {

@@ -44,6 +44,8 @@ pub struct Tableau {
     trans: Vec<Vec<Trans>>,
     /// Until node -> acceptance bit.
     untils: HashMap<NodeId, u32>,
+    /// Expansion branches run so far (checked against `Budget::expansion_work`).
+    work: usize,
     live: Vec<bool>,
 }
 
@@ -69,6 +71,7 @@ impl Tableau {
             index: HashMap::new(),
             trans: Vec::new(),
             untils: HashMap::new(),
+            work: 0,
             live: Vec::new(),
         }
     }
@@ -169,6 +172,13 @@ impl Tableau {
         let mut branches = 0usize;
         while let Some(mut b) = stack.pop() {
             branches += 1;
+            self.work += 1;
+            if self.work > budget.expansion_work {
+                return Err(LtlError::Budget {
+                    what: "expansion branches in total",
+                    limit: budget.expansion_work,
+                });
+            }
             if branches > budget.branches_per_state {
                 return Err(LtlError::Budget {
                     what: "expansion branches per state",
