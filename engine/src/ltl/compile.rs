@@ -42,7 +42,7 @@ impl Default for Budget {
             dfa_cells: 1 << 19,
             max_props: 12,
             subset_work: 50_000_000,
-            expansion_work: 1_000_000,
+            expansion_work: 4_000_000,
         }
     }
 }
