@@ -1,3 +1,10 @@
-//! tamp: the planner library (MCTS over options), evaluation harness and command line.
+//! tamp: the planner library (MCTS over options), the option library, episodes with
+//! replanning, and the `tamp` command line.
+//!
+//! See `ARCHITECTURE.md` at the repository root for the map.
 
 pub mod cli;
+pub mod config;
+pub mod episode;
+pub mod mcts;
+pub mod options;

@@ -516,6 +516,32 @@ impl WorldBatch {
             });
     }
 
+    /// One tick of every world on the calling thread, chunk after chunk: for callers that
+    /// parallelise over batches themselves (the planner's tree groups), where a fork-join
+    /// per tick would cost more than the tick. Same results as `step`.
+    pub fn step_serial(&mut self, ego: Option<&[[f32; 2]]>) {
+        if let Some(u) = ego {
+            assert_eq!(u.len(), self.n_worlds, "one control per world");
+        }
+        let ctx = ctx!(self);
+        let mut spec = WorldSpec::default();
+        let mut u_chunk = [[0.0f32; 2]; LANES];
+        for (c, chunk) in self.chunks.iter_mut().enumerate() {
+            let ego = match ego {
+                Some(u) => {
+                    let lo = c * LANES;
+                    let hi = (lo + LANES).min(u.len());
+                    u_chunk[..hi - lo].copy_from_slice(&u[lo..hi]);
+                    u_chunk[hi - lo..].fill([0.0, 0.0]);
+                    EgoControl::Given(&u_chunk)
+                }
+                None => EgoControl::Manual,
+            };
+            let mut out = self.out.chunk(c);
+            chunk.step(ego, &ctx, &mut out, &mut spec);
+        }
+    }
+
     /// `steps` ticks of every world with the policy called inside the workers: before each
     /// tick, `policy(first_world, features, controls)` sees one chunk's `[LANES, FEATURES]`
     /// features and writes its `[LANES]` controls (lanes past the batch end are padding).
@@ -664,6 +690,11 @@ impl WorldBatch {
                 ch.monitors[l][slot] = 0;
             }
         }
+    }
+
+    /// The lane the running option of world w started in (its reference lane).
+    pub fn reference_lane(&self, w: usize) -> u8 {
+        self.chunks[w / LANES].ref_lane[w % LANES]
     }
 
     /// Ticks since the running option of world w started.

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod export;
 mod ltl;
+pub mod plan;
 mod sim;
 mod world_args;
 
@@ -25,6 +26,8 @@ struct Cli {
 enum Command {
     /// Drive worlds with the manual ego policy and print each world's outcome.
     Sim(sim::SimArgs),
+    /// Drive one episode with MCTS over options, replanning every second.
+    Plan(plan::PlanArgs),
     /// LTL formulas: verdicts over a trace, HOA export, formula checks.
     Ltl(ltl::LtlArgs),
     /// Export a training checkpoint to safetensors (PyTorch layout) with metadata.
@@ -45,6 +48,7 @@ pub fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Plan(args) => plan::run(args),
         Command::Ltl(args) => ltl::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Export(args) => export::run(args),

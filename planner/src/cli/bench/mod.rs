@@ -4,6 +4,7 @@ use clap::{Args, Subcommand};
 
 mod learn;
 mod ltl;
+mod plan;
 mod sim;
 
 #[derive(Args, Debug)]
@@ -14,6 +15,8 @@ pub struct BenchArgs {
 
 #[derive(Subcommand, Debug)]
 enum Which {
+    /// One MCTS search; last line `search_ms_median: N`.
+    Plan(plan::PlanBenchArgs),
     /// Batched world steps; last line `world_steps_per_s: N`.
     Sim(sim::SimBenchArgs),
     /// LTL monitor steps for many worlds x formulas; last line `formula_steps_per_s: N`.
@@ -24,6 +27,7 @@ enum Which {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.which {
+        Which::Plan(a) => plan::run(a),
         Which::Sim(a) => sim::run(a),
         Which::Ltl(a) => ltl::run(a),
         Which::Learn(a) => learn::run(a),

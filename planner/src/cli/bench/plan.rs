@@ -1,0 +1,75 @@
+//! `tamp bench plan`: wall time of one search (100 iterations to 10 s) on stopped-car worlds.
+
+use std::time::Instant;
+
+use clap::Args;
+use tamp_engine::{AutoReset, WorldBatch};
+
+use crate::cli::BadInput;
+use crate::cli::plan::{LowLevel, PriorKind, build_options};
+use crate::cli::world_args::{WorldArgs, with_threads};
+use crate::config::PlannerConfig;
+use crate::mcts::Planner;
+
+#[derive(Args, Debug)]
+pub struct PlanBenchArgs {
+    /// Searches to time (each from a different world's start).
+    #[arg(long, default_value_t = 40)]
+    pub searches: usize,
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    #[arg(long)]
+    pub trees: Option<usize>,
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long, value_enum, default_value_t = PriorKind::Manual)]
+    pub prior: PriorKind,
+    #[arg(long, value_enum, default_value_t = LowLevel::Simple)]
+    pub low_level: LowLevel,
+    #[command(flatten)]
+    pub world: WorldArgs,
+}
+
+pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
+    if args.searches == 0 {
+        return Err(BadInput("--searches must be at least 1".into()).into());
+    }
+    let engine = args.world.engine()?;
+    let generator = args.world.generator("stopped-car")?;
+    let mut cfg = PlannerConfig::default();
+    if let Some(i) = args.iterations {
+        cfg.search.iterations = i;
+    }
+    if let Some(t) = args.trees {
+        cfg.search.trees = t;
+    }
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let (options, prior) = build_options(args.low_level, args.prior, &cfg)?;
+    println!(
+        "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, threads {}",
+        args.searches, cfg.search.trees, cfg.search.iterations, cfg.search.horizon, options.name, args.prior, threads
+    );
+    let mut times = with_threads(Some(threads), || -> anyhow::Result<Vec<f64>> {
+        let mut world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
+        let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
+        // Warm-up search.
+        planner.plan(&world.snapshot(0));
+        let mut times = Vec::with_capacity(args.searches);
+        let mut nodes = 0;
+        for w in 0..args.searches {
+            world.step(None); // a little variety in the root states
+            let root = world.snapshot(w);
+            let t = Instant::now();
+            let r = planner.plan(&root);
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            nodes += r.nodes;
+        }
+        println!("  nodes per search {:.0}", nodes as f64 / args.searches as f64);
+        Ok(times)
+    })??;
+    times.sort_by(f64::total_cmp);
+    let median = times[times.len() / 2];
+    println!("  min {:.2} ms, median {:.2} ms, max {:.2} ms", times[0], median, times[times.len() - 1]);
+    println!("search_ms_median: {median:.3}");
+    Ok(())
+}

@@ -1,0 +1,73 @@
+//! Driving one episode with replanning (SPEC section 10): search, execute the best option
+//! for `replan_every` seconds (or until it ends), search again from the new state.
+
+use std::time::Instant;
+
+use tamp_engine::{Reason, WorldBatch};
+
+use crate::mcts::{Planner, SearchResult};
+use crate::options::EgoObs;
+
+/// One planning step of an episode.
+#[derive(Clone, Debug)]
+pub struct PlanStep {
+    /// Tick of the episode at which the search started.
+    pub tick: u32,
+    pub result: SearchResult,
+    /// Wall time of the search, ms.
+    pub search_ms: f64,
+}
+
+/// How an episode went.
+#[derive(Clone, Debug)]
+pub struct EpisodeResult {
+    pub reason: Reason,
+    pub ticks: u32,
+    pub reward: f32,
+    pub steps: Vec<PlanStep>,
+}
+
+impl EpisodeResult {
+    /// The executed options' names, one per planning step.
+    pub fn options<'a>(&self, planner: &'a Planner) -> Vec<&'a str> {
+        self.steps.iter().map(|s| planner.options.options[s.result.best].name()).collect()
+    }
+}
+
+/// Called after every executed tick with the world, the world index and the current plan.
+pub type TickHook<'a> = dyn FnMut(&WorldBatch, usize, &PlanStep) + 'a;
+
+/// Drives world `w` of `world` (stepped alone with `step_serial`, so `world` should hold
+/// only the worlds this caller drives) until its episode ends.
+pub fn run_planned_episode(
+    world: &mut WorldBatch,
+    w: usize,
+    planner: &mut Planner,
+    formulas: &[Option<u8>],
+    hook: &mut TickHook,
+) -> EpisodeResult {
+    let dt = world.config().time.dt;
+    let replan = ((planner.cfg.replan_every / dt).round() as u32).max(1);
+    let mut steps = Vec::new();
+    let mut controls = vec![[0.0f32; 2]; world.len()];
+    let mut reward = 0.0;
+    while !world.status(w).done {
+        let start = Instant::now();
+        let result = planner.plan(&world.snapshot(w));
+        let step = PlanStep { tick: world.status(w).tick, result, search_ms: start.elapsed().as_secs_f64() * 1e3 };
+        let option = planner.options.options[step.result.best].clone();
+        world.begin_option(w, formulas[step.result.best]);
+        for _ in 0..replan {
+            controls[w] = option.act(&EgoObs::of(world, w));
+            world.step_serial(Some(&controls));
+            reward += world.rewards()[w];
+            hook(world, w, &step);
+            if world.status(w).done || option.goal(&EgoObs::of(world, w)) {
+                break;
+            }
+        }
+        steps.push(step);
+    }
+    let s = world.status(w);
+    EpisodeResult { reason: s.reason, ticks: s.tick, reward, steps }
+}

@@ -1,0 +1,75 @@
+//! Monte Carlo tree search over options (SPEC section 10).
+//!
+//! - `tree`: the tree as preallocated arrays;
+//! - `search`: selection (paper or AlphaZero score), progressive widening, batched expansion
+//!   and rollouts, backup, root-parallel merge;
+//! - `prior`: the priors P(s, o) (Manual, Uniform, learned softmax);
+//! - `road`: the road world as the search environment.
+//!
+//! `Planner` ties them together for the road: `plan(snapshot)` runs one search.
+
+pub mod prior;
+pub mod road;
+pub mod search;
+pub mod tree;
+
+use std::sync::Arc;
+
+pub use search::{BatchEnv, Expansion, Job, RolloutPick, Score, SearchConfig, SearchResult};
+use tamp_engine::world::EngineError;
+use tamp_engine::{EngineConfig, LANES, WorldSnapshot};
+
+use crate::options::OptionSet;
+use prior::PriorSource;
+use road::RoadEnv;
+use search::{Group, search_groups};
+
+/// A reusable planner: its groups (one batch of `LANES` worlds each) and trees are allocated
+/// once and reused by every search.
+pub struct Planner {
+    pub cfg: SearchConfig,
+    pub options: OptionSet,
+    groups: Vec<Group<RoadEnv>>,
+}
+
+impl Planner {
+    pub fn new(
+        engine: &EngineConfig,
+        cfg: SearchConfig,
+        options: OptionSet,
+        prior: Arc<dyn PriorSource>,
+        blank: &WorldSnapshot,
+    ) -> Result<Planner, EngineError> {
+        let option_ticks = ((cfg.option_duration / engine.time.dt).round() as u32).max(1);
+        let mut groups = Vec::new();
+        let mut left = cfg.trees;
+        while left > 0 {
+            let n = left.min(LANES);
+            let env = RoadEnv::new(engine, options.clone(), prior.clone(), n, option_ticks)?;
+            groups.push(Group::new(env, n, cfg.iterations, blank));
+            left -= n;
+        }
+        Ok(Planner { cfg, options, groups })
+    }
+
+    /// One search from `root`.
+    pub fn plan(&mut self, root: &WorldSnapshot) -> SearchResult {
+        search_groups(&mut self.groups, &self.cfg, root)
+    }
+
+    /// The tree `t` (global index) of the last search.
+    pub fn tree(&self, t: usize) -> &tree::Tree<WorldSnapshot> {
+        let mut t = t;
+        for g in &self.groups {
+            if t < g.trees.len() {
+                return &g.trees[t];
+            }
+            t -= g.trees.len();
+        }
+        panic!("tree index out of range")
+    }
+
+    pub fn trees(&self) -> usize {
+        self.cfg.trees
+    }
+}

@@ -1,0 +1,94 @@
+//! Priors over options P(s, o): the high-level policy's view the search starts from.
+
+use crate::options::{EgoObs, MAX_OPTIONS};
+
+/// A prior over a set's options; entries outside `allowed` must be 0 and the rest sum to 1.
+pub trait PriorSource: Send + Sync {
+    fn name(&self) -> &str;
+    fn prior(&self, obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]);
+}
+
+fn normalise(out: &mut [f32; MAX_OPTIONS], allowed: u8) {
+    let total: f32 = out.iter().sum();
+    if total > 0.0 && total.is_finite() {
+        out.iter_mut().for_each(|p| *p /= total);
+    } else {
+        // Degenerate weights: fall back to uniform over the allowed options.
+        let n = allowed.count_ones().max(1) as f32;
+        for (o, p) in out.iter_mut().enumerate() {
+            *p = if allowed & (1 << o) != 0 { 1.0 / n } else { 0.0 };
+        }
+    }
+}
+
+/// Equal prior on every allowed option ("Uniform").
+pub struct Uniform;
+
+impl PriorSource for Uniform {
+    fn name(&self) -> &str {
+        "uniform"
+    }
+    fn prior(&self, _obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]) {
+        for (o, p) in out.iter_mut().enumerate() {
+            *p = if allowed & (1 << o) != 0 { 1.0 } else { 0.0 };
+        }
+        normalise(out, allowed);
+    }
+}
+
+/// A fixed prior that prefers the default "stay in lane" option everywhere ("Manual").
+pub struct Manual {
+    pub default: usize,
+    /// Weight of the default option; the others share the rest equally.
+    pub default_weight: f32,
+}
+
+impl PriorSource for Manual {
+    fn name(&self) -> &str {
+        "manual"
+    }
+    fn prior(&self, _obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]) {
+        let others = (allowed & !(1 << self.default)).count_ones() as f32;
+        let default_allowed = allowed & (1 << self.default) != 0;
+        for (o, p) in out.iter_mut().enumerate() {
+            *p = if allowed & (1 << o) == 0 {
+                0.0
+            } else if o == self.default {
+                self.default_weight
+            } else if default_allowed {
+                (1.0 - self.default_weight) / others.max(1.0)
+            } else {
+                1.0
+            };
+        }
+        normalise(out, allowed);
+    }
+}
+
+/// softmax(q / temperature) over the allowed options, from any Q-function of the features
+/// (the learned DQN's, in practice).
+pub struct Softmax<F: Fn(&[f32], &mut [f32]) + Send + Sync> {
+    pub q: F,
+    pub temperature: f32,
+    pub name: String,
+}
+
+impl<F: Fn(&[f32], &mut [f32]) + Send + Sync> PriorSource for Softmax<F> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn prior(&self, obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]) {
+        let mut q = [0.0f32; MAX_OPTIONS];
+        (self.q)(obs.features, &mut q);
+        let mut max = f32::NEG_INFINITY;
+        for o in 0..MAX_OPTIONS {
+            if allowed & (1 << o) != 0 {
+                max = max.max(q[o]);
+            }
+        }
+        for o in 0..MAX_OPTIONS {
+            out[o] = if allowed & (1 << o) != 0 { ((q[o] - max) / self.temperature).exp() } else { 0.0 };
+        }
+        normalise(out, allowed);
+    }
+}

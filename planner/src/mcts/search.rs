@@ -1,0 +1,510 @@
+//! MCTS over options (SPEC section 10; the paper's Algorithm 1), batched across trees.
+//!
+//! A group of up to `LANES` root-parallel trees advances in lockstep: every iteration each
+//! tree selects a leaf (`select`), the environment expands all the groups' leaves at once
+//! (one batched world step per tick, one SIMD lane per tree), rolls the new nodes out with
+//! the high-level policy, and each tree backs its return up (`backup`). Groups are
+//! independent, so `search` runs them in parallel and merges the roots afterwards; the result
+//! depends on (seed, number of trees), never on the thread count.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use tamp_engine::rng::Rng;
+
+use super::tree::{NONE, NodeId, Terminal, Tree};
+use crate::options::MAX_OPTIONS;
+use tamp_engine::LANES;
+
+/// The exploration term of the selection score.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Score {
+    /// Q + C P / (1 + N(s, o)) (the paper).
+    Paper,
+    /// Q + C P sqrt(N(s)) / (1 + N(s, o)) (AlphaZero's PUCT).
+    Alphazero,
+}
+
+/// How rollouts pick options from the high-level policy's prior.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RolloutPick {
+    /// Sample from the prior (seeded per tree).
+    Sample,
+    /// The option with the largest prior.
+    Greedy,
+}
+
+/// Every search parameter; see `configs/planner.toml` for the defaults and their sources.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchConfig {
+    /// Iterations per tree (the paper: 100).
+    pub iterations: usize,
+    /// Root-parallel trees R, merged at the root.
+    pub trees: usize,
+    /// Exploration constant C (the paper: 1).
+    pub c: f64,
+    pub score: Score,
+    /// Progressive widening: a node gets a new child while children < c_pw N(s)^alpha.
+    pub widening_c: f64,
+    pub widening_alpha: f64,
+    /// Search depth, s (the paper: 10 s).
+    pub horizon: f32,
+    /// How long an option runs during search, s (the paper's code: 1 s).
+    pub option_duration: f32,
+    /// Execute the plan's first option for this long, then replan, s (the paper: 1 s).
+    pub replan_every: f32,
+    pub rollout: RolloutPick,
+    /// Temperature of the learned prior softmax(Q / tau).
+    pub prior_temperature: f32,
+    /// The "Manual" prior's weight on the default option (the rest shared uniformly).
+    pub manual_default_weight: f32,
+    pub seed: u64,
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        crate::config::PlannerConfig::default().search
+    }
+}
+
+/// One leaf to expand: run `option` from node `node`'s snapshot.
+pub struct Job<'a, S> {
+    pub snapshot: &'a S,
+    pub option: usize,
+}
+
+/// The environment's answer to a `Job`.
+#[derive(Clone, Debug)]
+pub struct Expansion<S> {
+    pub snapshot: S,
+    /// Undiscounted reward of every tick the option ran.
+    pub reward: f32,
+    /// Ticks it ran.
+    pub ticks: u32,
+    /// Nonzero if the branch ends here (collision, violation, goal, ...).
+    pub terminal: Terminal,
+    /// The prior over options at the new state, and which options may start there.
+    pub prior: [f32; MAX_OPTIONS],
+    pub allowed: u8,
+}
+
+/// What the search needs from the world: batched option runs and rollouts.
+pub trait BatchEnv {
+    type Snap: Clone + Send;
+    /// Worlds stepped together (trees per group), at most `LANES`.
+    fn lanes(&self) -> usize;
+    /// Seconds per tick.
+    fn dt(&self) -> f32;
+    /// Prior and allowed options at a state.
+    fn evaluate(&mut self, snapshot: &Self::Snap) -> ([f32; MAX_OPTIONS], u8);
+    /// Runs each lane's job to the option's termination (at most `max_ticks`).
+    fn expand(&mut self, jobs: &[Option<Job<'_, Self::Snap>>], max_ticks: u32, out: &mut [Option<Expansion<Self::Snap>>]);
+    /// From each lane's state, follows the high-level policy for at most `ticks_left` ticks or
+    /// until the branch ends; writes each lane's undiscounted return.
+    fn rollout(&mut self, jobs: &[Option<(&Self::Snap, u32)>], pick: RolloutPick, rngs: &mut [Rng], out: &mut [f32]);
+}
+
+/// The merged result at the root.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SearchResult {
+    /// Per option: visits and value sums summed over the trees.
+    pub visits: [u32; MAX_OPTIONS],
+    pub value_sum: [f64; MAX_OPTIONS],
+    /// The chosen option (most visits; ties: higher mean value, then lower index).
+    pub best: usize,
+    /// Options of the most visited path of the tree that visited `best` most.
+    pub path: Vec<usize>,
+    /// Which tree that was.
+    pub path_tree: usize,
+    /// Nodes expanded over all trees.
+    pub nodes: usize,
+}
+
+impl SearchResult {
+    pub fn value(&self, o: usize) -> f64 {
+        if self.visits[o] == 0 { f64::NEG_INFINITY } else { self.value_sum[o] / f64::from(self.visits[o]) }
+    }
+}
+
+/// One group's trees, environment and generators, kept between searches.
+pub struct Group<E: BatchEnv> {
+    pub env: E,
+    pub trees: Vec<Tree<E::Snap>>,
+    rngs: Vec<Rng>,
+    /// Scratch per lane: the pending expansion's (node, option) and the path.
+    paths: Vec<Vec<NodeId>>,
+    pending: Vec<Option<(NodeId, usize)>>,
+    out: Vec<Option<Expansion<E::Snap>>>,
+    returns: Vec<f32>,
+}
+
+impl<E: BatchEnv> Group<E> {
+    /// A group of `trees` trees (at most `env.lanes()`), each sized for `iterations`.
+    pub fn new(env: E, trees: usize, iterations: usize, blank: &E::Snap) -> Group<E> {
+        assert!(trees > 0 && trees <= env.lanes() && env.lanes() <= LANES);
+        Group {
+            env,
+            trees: (0..trees).map(|_| Tree::with_capacity(iterations + 1, blank)).collect(),
+            rngs: vec![Rng::new(0); LANES],
+            paths: (0..trees).map(|_| Vec::with_capacity(64)).collect(),
+            pending: vec![None; trees],
+            out: (0..LANES).map(|_| None).collect(),
+            returns: vec![0.0; LANES],
+        }
+    }
+
+    /// Runs `cfg.iterations` iterations on every tree from `root`; tree t of this group is
+    /// global tree `first_tree + t` (its generator's stream).
+    pub fn search(&mut self, cfg: &SearchConfig, root: &E::Snap, first_tree: usize) {
+        let (prior, allowed) = self.env.evaluate(root);
+        for (t, tree) in self.trees.iter_mut().enumerate() {
+            tree.reset(root, &prior, allowed);
+            self.rngs[t] = Rng::for_world(cfg.seed, (first_tree + t) as u64, 0x7EE);
+        }
+        let horizon = ticks(cfg.horizon, self.env.dt());
+        let option_ticks = ticks(cfg.option_duration, self.env.dt()).max(1);
+        let n = self.trees.len();
+        for _ in 0..cfg.iterations {
+            // Selection in every tree.
+            for t in 0..n {
+                self.pending[t] = None;
+                let tree = &mut self.trees[t];
+                let path = &mut self.paths[t];
+                match select(tree, cfg, horizon, path) {
+                    Selected::Expand(node, option) => self.pending[t] = Some((node, option)),
+                    Selected::Leaf(node) => backup(tree, path, f64::from(tree.reward[node as usize])),
+                }
+            }
+            if self.pending.iter().all(Option::is_none) {
+                continue;
+            }
+            // Batched expansion.
+            {
+                let jobs: [Option<Job<'_, E::Snap>>; LANES] = std::array::from_fn(|t| {
+                    self.pending.get(t).copied().flatten().map(|(node, option)| Job {
+                        snapshot: &self.trees[t].snapshot[node as usize],
+                        option,
+                    })
+                });
+                self.env.expand(&jobs[..self.env.lanes()], option_ticks, &mut self.out);
+            }
+            // New nodes.
+            let mut new_nodes = [NONE; LANES];
+            for t in 0..n {
+                let Some((node, option)) = self.pending[t] else { continue };
+                let e = self.out[t].take().expect("an expansion for every job");
+                let tree = &mut self.trees[t];
+                let time = tree.ticks[node as usize] + e.ticks;
+                let id = tree.push(node, option as u8, e.reward, e.terminal, time, &e.snapshot, &e.prior, e.allowed);
+                self.paths[t].push(id);
+                new_nodes[t] = id;
+            }
+            // Batched rollouts from the new, non-terminal nodes.
+            {
+                let jobs: [Option<(&E::Snap, u32)>; LANES] = std::array::from_fn(|t| {
+                    let id = new_nodes[t];
+                    if id == NONE {
+                        return None;
+                    }
+                    let tree = &self.trees[t];
+                    let left = horizon.saturating_sub(tree.ticks[id as usize]);
+                    (tree.terminal[id as usize] == 0 && left > 0).then(|| (&tree.snapshot[id as usize], left))
+                });
+                self.returns.iter_mut().for_each(|r| *r = 0.0);
+                if jobs.iter().any(Option::is_some) {
+                    self.env.rollout(&jobs[..self.env.lanes()], cfg.rollout, &mut self.rngs, &mut self.returns);
+                }
+            }
+            for t in 0..n {
+                let id = new_nodes[t];
+                if id == NONE {
+                    continue;
+                }
+                let tree = &mut self.trees[t];
+                let g = f64::from(tree.reward[id as usize]) + f64::from(self.returns[t]);
+                backup(tree, &self.paths[t], g);
+            }
+        }
+    }
+
+}
+
+fn ticks(seconds: f32, dt: f32) -> u32 {
+    (seconds / dt).round().max(0.0) as u32
+}
+
+enum Selected {
+    /// Run this option from this node (a new edge).
+    Expand(NodeId, usize),
+    /// The path ends at this node (terminal or at the horizon).
+    Leaf(NodeId),
+}
+
+/// Descends from the root; `path` receives the visited nodes (root first).
+fn select<S: Clone>(tree: &mut Tree<S>, cfg: &SearchConfig, horizon: u32, path: &mut Vec<NodeId>) -> Selected {
+    path.clear();
+    let mut node: NodeId = 0;
+    loop {
+        path.push(node);
+        let n = node as usize;
+        if tree.terminal[n] != 0 || tree.ticks[n] >= horizon || tree.n_allowed[n] == 0 {
+            return Selected::Leaf(node);
+        }
+        // Progressive widening; a newly added edge is expanded at once.
+        let visits = f64::from(tree.visits[n]);
+        let edges = tree.n_edges[n];
+        let limit = cfg.widening_c * visits.powf(cfg.widening_alpha);
+        if edges < tree.n_allowed[n] && (tree.visits[n] == 0 || f64::from(edges) < limit) {
+            tree.n_edges[n] = edges + 1;
+            let option = tree.order[n][edges as usize] as usize;
+            return Selected::Expand(node, option);
+        }
+        // Best edge by score; ties go to the earlier edge (higher prior).
+        let mut best = (f64::NEG_INFINITY, NONE);
+        for e in 0..tree.n_edges[n] as usize {
+            let o = tree.order[n][e] as usize;
+            let c = tree.child[n][o];
+            let nc = f64::from(tree.visits[c as usize]);
+            let p = f64::from(tree.prior[n][o]);
+            let u = match cfg.score {
+                Score::Paper => cfg.c * p / (1.0 + nc),
+                Score::Alphazero => cfg.c * p * visits.sqrt() / (1.0 + nc),
+            };
+            let s = tree.q(c) + u;
+            if s > best.0 {
+                best = (s, c);
+            }
+        }
+        node = best.1;
+    }
+}
+
+/// Adds the return `g` observed below the last node of `path` to every node on it.
+fn backup<S: Clone>(tree: &mut Tree<S>, path: &[NodeId], g_leaf: f64) {
+    let mut g = g_leaf;
+    for (i, &n) in path.iter().enumerate().rev() {
+        let n = n as usize;
+        tree.visits[n] += 1;
+        tree.value_sum[n] += g;
+        if i > 0 {
+            // The parent's return adds its own incoming reward.
+            g += f64::from(tree.reward[path[i - 1] as usize]);
+        }
+    }
+}
+
+/// Merges the roots of every group's trees (in global tree order).
+pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
+    let mut visits = [0u32; MAX_OPTIONS];
+    let mut value_sum = [0.0f64; MAX_OPTIONS];
+    let mut nodes = 0;
+    for g in groups {
+        for tree in &g.trees {
+            nodes += tree.len();
+            for (o, &c) in tree.child[0].iter().enumerate() {
+                if c != NONE {
+                    visits[o] += tree.visits[c as usize];
+                    value_sum[o] += tree.value_sum[c as usize];
+                }
+            }
+        }
+    }
+    let mean = |o: usize| if visits[o] == 0 { f64::NEG_INFINITY } else { value_sum[o] / f64::from(visits[o]) };
+    let mut best = 0;
+    for o in 1..MAX_OPTIONS {
+        if (visits[o], mean(o)) > (visits[best], mean(best)) {
+            best = o;
+        }
+    }
+    // The displayed path: the tree that visited `best` most (ties: lower tree index).
+    let mut path_tree = 0;
+    let mut most = 0;
+    let mut path = Vec::new();
+    let mut t_global = 0;
+    for g in groups {
+        for tree in &g.trees {
+            let c = tree.child[0][best];
+            if c != NONE && tree.visits[c as usize] > most {
+                most = tree.visits[c as usize];
+                path_tree = t_global;
+                path = std::iter::once(c)
+                    .chain({
+                        let mut p = Vec::new();
+                        let mut n = c;
+                        while let Some(k) = tree.best_child(n) {
+                            p.push(k);
+                            n = k;
+                        }
+                        p
+                    })
+                    .map(|n| tree.option[n as usize] as usize)
+                    .collect();
+            }
+            t_global += 1;
+        }
+    }
+    SearchResult { visits, value_sum, best, path, path_tree, nodes }
+}
+
+/// Runs one search over all groups in parallel and merges them.
+pub fn search_groups<E>(groups: &mut [Group<E>], cfg: &SearchConfig, root: &E::Snap) -> SearchResult
+where
+    E: BatchEnv + Send,
+    E::Snap: Sync,
+{
+    let mut first = Vec::with_capacity(groups.len());
+    let mut t = 0;
+    for g in groups.iter() {
+        first.push(t);
+        t += g.trees.len();
+    }
+    groups.par_iter_mut().zip(first.par_iter()).for_each(|(g, &first)| g.search(cfg, root, first));
+    merge(groups)
+}
+
+#[cfg(test)]
+mod tests {
+    //! The search on small hand-built option MDPs whose answers are known by construction.
+    use super::*;
+
+    /// A decision chain: at depth d the "right" option is `best[d]` (+10), any other costs -1;
+    /// option `trap` is a constraint violation (-200, terminal). Each option lasts 10 ticks,
+    /// the horizon is `best.len()` options. Rollouts return 0.
+    #[derive(Clone)]
+    struct Chain {
+        best: Vec<usize>,
+        trap: usize,
+        lanes: usize,
+        prior: [f32; MAX_OPTIONS],
+        allowed: u8,
+    }
+
+    /// State: (depth, sum of rewards so far) is enough; the snapshot is the depth.
+    impl BatchEnv for Chain {
+        type Snap = usize;
+        fn lanes(&self) -> usize {
+            self.lanes
+        }
+        fn dt(&self) -> f32 {
+            0.1
+        }
+        fn evaluate(&mut self, _s: &usize) -> ([f32; MAX_OPTIONS], u8) {
+            (self.prior, self.allowed)
+        }
+        fn expand(&mut self, jobs: &[Option<Job<'_, usize>>], max_ticks: u32, out: &mut [Option<Expansion<usize>>]) {
+            for (l, job) in jobs.iter().enumerate() {
+                let Some(job) = job else { continue };
+                let d = *job.snapshot;
+                let (reward, terminal) = if job.option == self.trap {
+                    (-200.0, 3)
+                } else if self.best.get(d) == Some(&job.option) {
+                    (10.0, 0)
+                } else {
+                    (-1.0, 0)
+                };
+                out[l] = Some(Expansion {
+                    snapshot: d + 1,
+                    reward,
+                    ticks: max_ticks,
+                    terminal,
+                    prior: self.prior,
+                    allowed: self.allowed,
+                });
+            }
+        }
+        fn rollout(&mut self, jobs: &[Option<(&usize, u32)>], _p: RolloutPick, _r: &mut [Rng], out: &mut [f32]) {
+            for (l, j) in jobs.iter().enumerate() {
+                if j.is_some() {
+                    out[l] = 0.0;
+                }
+            }
+        }
+    }
+
+    fn cfg(iterations: usize, trees: usize) -> SearchConfig {
+        SearchConfig { iterations, trees, horizon: 3.0, ..SearchConfig::default() }
+    }
+
+    fn chain(lanes: usize) -> Chain {
+        Chain { best: vec![2, 0, 1], trap: 3, lanes, prior: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0], allowed: 0b1111 }
+    }
+
+    fn run(env: Chain, c: &SearchConfig) -> (SearchResult, Vec<Group<Chain>>) {
+        let lanes = env.lanes;
+        let mut groups = vec![Group::new(env, lanes.min(c.trees), c.iterations, &0)];
+        let r = search_groups(&mut groups, c, &0);
+        (r, groups)
+    }
+
+    #[test]
+    fn finds_the_known_best_option_sequence() {
+        let c = cfg(200, 1);
+        let (r, g) = run(chain(1), &c);
+        assert_eq!(r.best, 2);
+        assert_eq!(r.path, vec![2, 0, 1]);
+        // The best leaf's return is 30 and the root child's mean approaches it.
+        let tree = &g[0].trees[0];
+        assert!(tree.q(tree.child[0][2]) > 20.0, "q = {}", tree.q(tree.child[0][2]));
+    }
+
+    #[test]
+    fn a_violating_branch_is_terminal_with_its_penalty() {
+        let c = cfg(60, 1);
+        let (_, g) = run(chain(1), &c);
+        let tree = &g[0].trees[0];
+        let trap = tree.child[0][3];
+        assert_ne!(trap, NONE, "with 60 root visits every option was tried");
+        assert_eq!(tree.terminal[trap as usize], 3);
+        assert_eq!(tree.reward[trap as usize], -200.0);
+        assert_eq!(tree.n_edges[trap as usize], 0, "nothing expanded below a terminal node");
+        assert_eq!(tree.q(trap), -200.0);
+    }
+
+    #[test]
+    fn widening_adds_children_at_the_right_counts() {
+        // c_pw = 1, alpha = 0.5: a child is added at root visit counts 0, 2, 5, 10 (children < sqrt(N)).
+        for (iterations, children) in [(1, 1), (2, 1), (3, 2), (5, 2), (6, 3), (10, 3), (11, 4), (30, 4)] {
+            let c = cfg(iterations, 1);
+            let (_, g) = run(chain(1), &c);
+            let tree = &g[0].trees[0];
+            assert_eq!(tree.n_edges[0], children, "after {iterations} iterations");
+            assert_eq!(tree.visits[0] as usize, iterations);
+        }
+    }
+
+    #[test]
+    fn the_prior_orders_expansion() {
+        // Widening adds options by decreasing prior: the root's children appear in that order.
+        let mut env = chain(1);
+        env.prior = [0.1, 0.2, 0.3, 0.4, 0.0, 0.0, 0.0, 0.0];
+        env.trap = 9; // no trap
+        let c = cfg(11, 1);
+        let (_, g) = run(env, &c);
+        let tree = &g[0].trees[0];
+        let order: Vec<u8> = (1..tree.len()).filter(|&n| tree.parent[n] == 0).map(|n| tree.option[n]).collect();
+        assert_eq!(order, vec![3, 2, 1, 0]);
+        // With equal values the exploration term C P / (1 + N) prefers the larger prior.
+        let mut flat = chain(1);
+        flat.best = vec![];
+        flat.trap = 9;
+        flat.prior = [0.7, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0];
+        let (r, _) = run(flat, &cfg(40, 1));
+        assert_eq!(r.best, 0);
+    }
+
+    #[test]
+    fn root_parallel_result_depends_on_trees_not_threads() {
+        let c = cfg(50, 8);
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let mk = || {
+            vec![Group::new(chain(4), 4, c.iterations, &0), Group::new(chain(4), 4, c.iterations, &0)]
+        };
+        let a = one.install(|| search_groups(&mut mk(), &c, &0));
+        let b = two.install(|| search_groups(&mut mk(), &c, &0));
+        assert_eq!(a, b);
+        assert_eq!(a.visits.iter().sum::<u32>(), 8 * 50);
+    }
+}

@@ -1,0 +1,102 @@
+//! Options: temporally extended behaviours the planner chooses between (SPEC section 6).
+//!
+//! The contract (`DrivingOption`): a low-level policy (`act`), an LTL formula phi_o that must
+//! hold while it runs (`formula`), an initiation condition (`can_start`) and a termination
+//! condition (`goal`, besides the fixed duration, a violation or the end of the episode,
+//! which the runner handles). Options see the ego through `EgoObs`: the feature vector the
+//! learned policies were trained on, and the ego's physical state for hand-coded ones.
+
+pub mod simple;
+
+use std::sync::Arc;
+
+use tamp_engine::world::{Params, RuleError, VehicleView};
+use tamp_engine::WorldBatch;
+
+/// Most options in a set (the tree's edge arrays are sized by it).
+pub const MAX_OPTIONS: usize = 8;
+
+/// What an option sees of world `w` at a tick.
+#[derive(Clone, Copy, Debug)]
+pub struct EgoObs<'a> {
+    /// The ego's feature vector, `FEATURES` long (see `tamp_engine::features`).
+    pub features: &'a [f32],
+    pub ego: VehicleView,
+    pub params: &'a Params,
+    /// Ticks since this option started.
+    pub option_ticks: u32,
+    /// The lane the ego was in when this option started.
+    pub start_lane: u8,
+}
+
+impl<'a> EgoObs<'a> {
+    /// The observation of world `w` of `batch`.
+    pub fn of(batch: &'a WorldBatch, w: usize) -> EgoObs<'a> {
+        let f = tamp_engine::FEATURES;
+        EgoObs {
+            features: &batch.features()[w * f..(w + 1) * f],
+            ego: batch.vehicle(w, 0).expect("the ego is always alive in a live world"),
+            params: batch.params(),
+            option_ticks: batch.option_ticks(w),
+            start_lane: batch.reference_lane(w),
+        }
+    }
+}
+
+/// One option: see the module docs for the contract.
+pub trait DrivingOption: Send + Sync {
+    /// Display name, e.g. "Default".
+    fn name(&self) -> &str;
+    /// One letter for trees and pictures (the paper's Figure 3).
+    fn letter(&self) -> char;
+    /// The LTL formula phi_o (Spot syntax over the world's predicates), if any.
+    fn formula(&self) -> Option<&str> {
+        None
+    }
+    /// Initiation condition.
+    fn can_start(&self, _obs: &EgoObs) -> bool {
+        true
+    }
+    /// The control `[a, psi_dot]` for this tick.
+    fn act(&self, obs: &EgoObs) -> [f32; 2];
+    /// Successful termination before the fixed duration.
+    fn goal(&self, _obs: &EgoObs) -> bool {
+        false
+    }
+}
+
+/// An ordered set of options, with the one the "Manual" prior prefers.
+#[derive(Clone)]
+pub struct OptionSet {
+    pub name: String,
+    pub options: Vec<Arc<dyn DrivingOption>>,
+    /// Index of the default "stay in lane" option.
+    pub default: usize,
+}
+
+impl OptionSet {
+    pub fn len(&self) -> usize {
+        self.options.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.options.is_empty()
+    }
+
+    /// Registers every option's formula in `batch`; returns the formula id per option.
+    pub fn register(&self, batch: &mut WorldBatch) -> Result<Vec<Option<u8>>, RuleError> {
+        self.options
+            .iter()
+            .map(|o| o.formula().map(|f| batch.add_option_formula(f)).transpose())
+            .collect()
+    }
+
+    pub fn letters(&self) -> String {
+        self.options.iter().map(|o| o.letter()).collect()
+    }
+
+    /// Looks an option up by name (case-insensitive).
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.options.iter().position(|o| o.name().eq_ignore_ascii_case(name))
+    }
+}
