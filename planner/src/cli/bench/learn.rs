@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use tamp_learners::bench::{ddpg_updates_per_s, dqn_updates_per_s, mlp_inference_per_s};
+use tamp_learners::bench::{Rate, ddpg_updates_per_s, dqn_updates_per_s, mlp_inference_per_s};
 use tamp_learners::textbook::{self, CheckResult};
 use tamp_learners::{DdpgConfig, DqnConfig, Engine, Progress, TrainHook};
 
@@ -108,14 +108,7 @@ pub fn run(args: LearnBenchArgs) -> anyhow::Result<()> {
             std::fs::create_dir_all(dir)?;
         }
         let mut bar = Bar::new("ddpg pendulum", args.ddpg_steps);
-        let r = textbook::ddpg_pendulum(
-            &dcfg,
-            args.ddpg_steps,
-            args.episodes,
-            args.seed,
-            -200.0,
-            &mut bar,
-        )?;
+        let r = textbook::ddpg_pendulum(&dcfg, args.ddpg_steps, args.episodes, args.seed, -200.0, &mut bar)?;
         bar.bar.finish_and_clear();
         report(&r);
         if let Some(dir) = &args.curves {
@@ -125,14 +118,7 @@ pub fn run(args: LearnBenchArgs) -> anyhow::Result<()> {
             failed.push(r.name);
         }
         let mut bar = Bar::new("dqn cartpole", args.dqn_steps);
-        let r = textbook::dqn_cartpole(
-            &qcfg,
-            args.dqn_steps,
-            args.episodes,
-            args.seed,
-            475.0,
-            &mut bar,
-        )?;
+        let r = textbook::dqn_cartpole(&qcfg, args.dqn_steps, args.episodes, args.seed, 475.0, &mut bar)?;
         bar.bar.finish_and_clear();
         report(&r);
         if let Some(dir) = &args.curves {
@@ -143,39 +129,34 @@ pub fn run(args: LearnBenchArgs) -> anyhow::Result<()> {
         }
     }
     let s = args.seconds;
+    let fmt = |r: Rate| match r.cpu {
+        Some(c) => format!("{:.0} (per on-CPU second: {c:.0})", r.wall),
+        None => format!("{:.0}", r.wall),
+    };
     let (single, batched) = mlp_inference_per_s(&[10, 32, 2], s.min(1.0));
     println!(
         "mlp_forward_us (10-32-2): single {:.3}, batched(256) {:.3} per sample",
-        1e6 / single,
-        1e6 / batched
+        1e6 / single.wall,
+        1e6 / batched.wall
     );
     if !args.no_burn {
-        println!(
-            "burn ddpg_updates_per_s batch 32: {:.0}",
-            ddpg_updates_per_s(Engine::Burn, 32, &[32], s)
-        );
-        println!(
-            "burn ddpg_updates_per_s batch 256: {:.0}",
-            ddpg_updates_per_s(Engine::Burn, 256, &[32], s)
-        );
-        println!(
-            "burn dqn_updates_per_s batch 32: {:.0}",
-            dqn_updates_per_s(Engine::Burn, 32, &[32], s)
-        );
+        let b32 = ddpg_updates_per_s(Engine::Burn, 32, &[32], s);
+        println!("burn ddpg_updates_per_s batch 32: {}", fmt(b32));
+        let b256 = ddpg_updates_per_s(Engine::Burn, 256, &[32], s);
+        println!("burn ddpg_updates_per_s batch 256: {}", fmt(b256));
+        let q = dqn_updates_per_s(Engine::Burn, 32, &[32], s);
+        println!("burn dqn_updates_per_s batch 32: {}", fmt(q));
     }
-    println!(
-        "dqn_updates_per_s batch 32: {:.0}",
-        dqn_updates_per_s(Engine::Fast, 32, &[32], s)
-    );
-    println!(
-        "ddpg_updates_per_s batch 256: {:.0}",
-        ddpg_updates_per_s(Engine::Fast, 256, &[32], s)
-    );
+    let q = dqn_updates_per_s(Engine::Fast, 32, &[32], s);
+    println!("dqn_updates_per_s batch 32: {}", fmt(q));
+    let d256 = ddpg_updates_per_s(Engine::Fast, 256, &[32], s);
+    println!("ddpg_updates_per_s batch 256: {}", fmt(d256));
     let headline = ddpg_updates_per_s(Engine::Fast, 32, &[32], s);
+    println!("ddpg_updates_per_s batch 32: {}", fmt(headline));
+    // The headline is the wall-clock rate (conservative on a loaded machine).
+    println!("ddpg_updates_per_s: {:.0}", headline.wall);
     if !failed.is_empty() {
-        println!("ddpg_updates_per_s: {headline:.0}");
         anyhow::bail!("textbook checks failed: {}", failed.join(", "));
     }
-    println!("ddpg_updates_per_s: {headline:.0}");
     Ok(())
 }
