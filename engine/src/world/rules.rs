@@ -1,11 +1,10 @@
 //! The LTL monitors inside the world step: flat transition tables over the world's
 //! predicate masks, one `u8` state per world and formula.
 //!
-//! A `MonitorTable` is built from a compiled `ltl::Monitor` by enumerating its transition
-//! function once; the hot loop is then a projection of the ego's mask onto the formula's
-//! propositions and one table look-up.
+//! A `MonitorTable` wraps the LTL module's `BoundMonitor`, whose table is indexed directly by
+//! the low bits of the ego's predicate mask, so the hot loop is one table look-up.
 
-use crate::ltl::{LtlError, Monitor, Verdict};
+use crate::ltl::{BoundMonitor, LtlError, Monitor, Verdict};
 use crate::predicates::Predicate;
 
 /// Most monitors a world runs at once: the global rules plus one option formula.
@@ -36,16 +35,11 @@ pub enum RuleError {
     TooMany { count: usize, max: usize },
 }
 
-/// One formula as a dense table: `next[state * letters + letter]`.
+/// One formula's monitor over the world's predicate masks: the LTL module's `BoundMonitor`
+/// (one shift, one AND and one table load per step), with the names the world step uses.
 #[derive(Clone, Debug)]
 pub struct MonitorTable {
-    source: String,
-    /// World predicate bit for each of the formula's propositions (letter bit i).
-    prop_bits: Vec<u32>,
-    letters: usize,
-    next: Vec<u8>,
-    verdict: Vec<Verdict>,
-    initial: u8,
+    bound: BoundMonitor,
 }
 
 impl MonitorTable {
@@ -58,77 +52,55 @@ impl MonitorTable {
         Self::from_monitor(&m, formula)
     }
 
-    /// Tabulates a compiled monitor over the world's predicate bits.
+    /// Binds a compiled monitor to the world's predicate bits.
     pub fn from_monitor(m: &Monitor, source: &str) -> Result<MonitorTable, RuleError> {
-        let mut prop_bits = Vec::new();
         for name in m.propositions() {
-            match Predicate::from_name(name) {
-                Some(p) => prop_bits.push(p as u32),
-                None => {
-                    let known: Vec<&str> = Predicate::ALL.iter().map(|p| p.name()).collect();
-                    return Err(RuleError::UnknownProposition {
-                        formula: source.to_string(),
-                        name: name.to_string(),
-                        known: known.join(", "),
-                    });
-                }
+            if Predicate::from_name(name).is_none() {
+                let known: Vec<&str> = Predicate::ALL.iter().map(|p| p.name()).collect();
+                return Err(RuleError::UnknownProposition {
+                    formula: source.to_string(),
+                    name: name.to_string(),
+                    known: known.join(", "),
+                });
             }
         }
-        let letters = 1usize << prop_bits.len();
-        let states = m.num_states();
-        if states > 255 {
+        if m.num_states() > 255 {
             return Err(RuleError::TooManyStates {
                 formula: source.to_string(),
-                states,
+                states: m.num_states(),
             });
         }
-        let mut next = Vec::with_capacity(states * letters);
-        for s in 0..states {
-            for letter in 0..letters {
-                next.push(m.step(s as u8, letter as u32));
-            }
-        }
-        let verdict = (0..states).map(|s| m.verdict(s as u8)).collect();
-        Ok(MonitorTable {
-            source: source.to_string(),
-            prop_bits,
-            letters,
-            next,
-            verdict,
-            initial: m.initial(),
-        })
+        let bound = BoundMonitor::bind(m).map_err(|source_err| RuleError::Ltl {
+            formula: source.to_string(),
+            source: source_err,
+        })?;
+        Ok(MonitorTable { bound })
     }
 
     pub fn source(&self) -> &str {
-        &self.source
+        self.bound.source()
     }
 
     pub fn initial(&self) -> u8 {
-        self.initial
+        self.bound.initial()
+    }
+
+    pub fn num_states(&self) -> usize {
+        self.bound.num_states()
     }
 
     pub fn verdict(&self, state: u8) -> Verdict {
-        self.verdict[state as usize]
-    }
-
-    /// The formula's letter for a world predicate mask.
-    #[inline(always)]
-    pub fn letter(&self, mask: u32) -> usize {
-        let mut letter = 0usize;
-        for (i, &bit) in self.prop_bits.iter().enumerate() {
-            letter |= (((mask >> bit) & 1) as usize) << i;
-        }
-        letter
+        self.bound.verdict(state)
     }
 
     #[inline(always)]
     pub fn step(&self, state: u8, mask: u32) -> u8 {
-        self.next[state as usize * self.letters + self.letter(mask)]
+        self.bound.step_mask(state, mask)
     }
 
     #[inline(always)]
     pub fn is_reject(&self, state: u8) -> bool {
-        self.verdict[state as usize] == Verdict::Reject
+        self.bound.is_reject(state)
     }
 }
 
