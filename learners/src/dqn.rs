@@ -165,6 +165,24 @@ struct FastNets {
     dq: Vec<f32>,
 }
 
+/// Sample an index with probability `softmax(row / temperature)` (max-shifted, in `f64`).
+pub fn boltzmann(row: &[f32], temperature: f64, rng: &mut Rng) -> usize {
+    let m = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+    let mut u = rng.uniform()
+        * row
+            .iter()
+            .map(|q| ((*q as f64 - m) / temperature).exp())
+            .sum::<f64>();
+    for (k, q) in row.iter().enumerate() {
+        let w = ((*q as f64 - m) / temperature).exp();
+        if u < w {
+            return k;
+        }
+        u -= w;
+    }
+    row.len() - 1
+}
+
 fn argmax(row: &[f32]) -> usize {
     let mut best = 0;
     for (k, v) in row.iter().enumerate() {
@@ -456,19 +474,7 @@ impl Dqn {
                             }
                         }
                         Exploration::Boltzmann => {
-                            let t = self.cfg.temperature as f64;
-                            let m = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-                            let w: Vec<f64> = row.iter().map(|q| ((*q as f64 - m) / t).exp()).collect();
-                            let mut u = self.rng.uniform() * w.iter().sum::<f64>();
-                            let mut pick = na - 1;
-                            for (k, wk) in w.iter().enumerate() {
-                                if u < *wk {
-                                    pick = k;
-                                    break;
-                                }
-                                u -= wk;
-                            }
-                            pick as u32
+                            boltzmann(row, self.cfg.temperature as f64, &mut self.rng) as u32
                         }
                     };
                 }
@@ -678,5 +684,49 @@ impl Dqn {
             config_json: serde_json::to_string(&self.cfg).unwrap_or_default(),
         };
         checkpoint::export_safetensors(&self.q_mlp(), "q", &meta, path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boltzmann_frequencies_follow_the_softmax() {
+        let row = [1.0f32, 0.0, 2.0, -1.0];
+        for t in [1.0, 0.5] {
+            let z: f64 = row.iter().map(|q| (*q as f64 / t).exp()).sum();
+            let mut counts = [0usize; 4];
+            let mut rng = Rng::new(3);
+            let n = 200_000;
+            for _ in 0..n {
+                counts[boltzmann(&row, t, &mut rng)] += 1;
+            }
+            for k in 0..4 {
+                let p = (row[k] as f64 / t).exp() / z;
+                let f = counts[k] as f64 / n as f64;
+                assert!((f - p).abs() < 0.005, "t={t} k={k}: {f} vs {p}");
+            }
+        }
+    }
+
+    #[test]
+    fn epsilon_decays_linearly_after_warmup_and_smdp_discounts_use_duration() {
+        let cfg = DqnConfig {
+            warmup_steps: 100,
+            epsilon_decay_steps: 1000,
+            ..Default::default()
+        };
+        let mut d = Dqn::new(cfg, 2, 3, 0).unwrap();
+        d.step = 100;
+        assert_eq!(d.epsilon(), 1.0);
+        d.step = 600;
+        assert!((d.epsilon() - (1.0 - 0.5 * 0.95)).abs() < 1e-12);
+        d.step = 5000;
+        assert!((d.epsilon() - 0.05).abs() < 1e-12);
+        d.observe(&[0.0, 0.0], 1, 1.0, &[0.0, 0.0], false, 3.0);
+        d.observe(&[0.0, 0.0], 1, 1.0, &[0.0, 0.0], true, 3.0);
+        assert!((d.replay.discount[0] - 0.99f32.powi(3)).abs() < 1e-7);
+        assert_eq!(d.replay.discount[1], 0.0);
     }
 }

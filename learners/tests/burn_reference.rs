@@ -181,3 +181,42 @@ fn fast_double_dqn_updates_match_burn() {
     let fresh = Dqn::new(cfg, od, na, 5).unwrap();
     assert!(max_diff(&fresh.q_mlp(), &fast.q_mlp()) > 1e-3);
 }
+
+#[test]
+fn burn_engine_networks_round_trip_through_burns_own_recorder() {
+    use burn::module::Module;
+    let (od, ad) = (3, 1);
+    let cfg = DdpgConfig {
+        hidden: vec![8],
+        ..Default::default()
+    };
+    let agent = Ddpg::new(cfg.clone(), od, ad, &[-2.0], &[2.0], 4).unwrap();
+    let s = AdamSettings {
+        lr: 1e-3,
+        beta_1: 0.9,
+        beta_2: 0.999,
+        epsilon: 1e-8,
+    };
+    let mut reference = BurnDdpg::new(&agent.actor_mlp(), &agent.critic_mlp(), s, s);
+    let mut rng = Rng::new(1);
+    reference.update(&batch(&mut rng, 8, od, ad, None), 0.1);
+    let dir = std::env::temp_dir().join(format!("tamp-burn-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    reference.save(&dir).unwrap();
+    for f in [
+        "actor.bpk",
+        "critic.bpk",
+        "actor_target.bpk",
+        "critic_target.bpk",
+        "actor_opt.bpk",
+        "critic_opt.bpk",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let fresh = BurnMlp::new(&[od, 8, ad], &train_device());
+    let loaded = fresh.try_load_file(dir.join("actor.bpk")).unwrap();
+    let want = reference.actor_mlp();
+    let got = loaded.to_mlp(OutputActivation::Tanh, Some((&[-2.0], &[2.0])));
+    assert_eq!(got, want);
+    let _ = std::fs::remove_dir_all(&dir);
+}
