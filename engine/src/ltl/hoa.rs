@@ -117,6 +117,10 @@ fn label(ls: &[u32], k: usize, letters: usize) -> String {
         .join(" | ")
 }
 
+/// HOA string body: backslash and quote escaped, line breaks and tabs as spaces (a formula
+/// may span lines).
 fn escape(s: &str) -> String {
-    s.replace('\\', "\\\\").replace('"', "\\\"")
+    s.replace('\\', "\\\\")
+        .replace('"', "\\\"")
+        .replace(['\n', '\r', '\t'], " ")
 }
