@@ -29,12 +29,8 @@ pub struct ExportArgs {
 pub fn run(args: ExportArgs) -> anyhow::Result<()> {
     let state = args.checkpoint.join("state.json");
     let text = std::fs::read(&state).map_err(|e| BadInput(format!("{}: {e}", state.display())))?;
-    let v: serde_json::Value = serde_json::from_slice(&text).map_err(|e| {
-        BadInput(format!(
-            "checkpoint {}: corrupt state: {e}",
-            state.display()
-        ))
-    })?;
+    let v: serde_json::Value = serde_json::from_slice(&text)
+        .map_err(|e| BadInput(format!("checkpoint {}: corrupt state: {e}", state.display())))?;
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let bad = |e: tamp_learners::Error| anyhow::Error::new(BadInput(e.to_string()));
     match v["algo"].as_str() {
