@@ -8,3 +8,4 @@ pub mod config;
 pub mod episode;
 pub mod mcts;
 pub mod options;
+pub mod record;

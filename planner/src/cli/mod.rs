@@ -7,6 +7,8 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod export;
 mod ltl;
+mod plot;
+mod render;
 pub mod plan;
 mod sim;
 mod world_args;
@@ -26,6 +28,10 @@ struct Cli {
 enum Command {
     /// Drive worlds with the manual ego policy and print each world's outcome.
     Sim(sim::SimArgs),
+    /// Pictures from a recording: the episode top-down, or a planning step's search tree.
+    Render(render::RenderArgs),
+    /// Plots: training curves from a run's CSV files.
+    Plot(plot::PlotArgs),
     /// Drive one episode with MCTS over options, replanning every second.
     Plan(plan::PlanArgs),
     /// LTL formulas: verdicts over a trace, HOA export, formula checks.
@@ -48,6 +54,8 @@ pub fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Sim(args) => sim::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Plot(args) => plot::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Ltl(args) => ltl::run(args),
         Command::Bench(args) => bench::run(args),

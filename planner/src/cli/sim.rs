@@ -1,11 +1,14 @@
 //! `tamp sim`: drive worlds with the manual ego and print what happened to each.
 
+use std::path::PathBuf;
+
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use tamp_engine::{AutoReset, Reason, WorldBatch};
 
 use crate::cli::BadInput;
 use crate::cli::world_args::{WorldArgs, with_threads};
+use crate::record::{self, Recorder};
 
 #[derive(Args, Debug)]
 pub struct SimArgs {
@@ -24,6 +27,12 @@ pub struct SimArgs {
     /// Print only the summary, not one line per world.
     #[arg(long)]
     pub quiet: bool,
+    /// Record one world's episode to an MCAP file (open it in Foxglove, or `tamp render` it).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// The world to record (index into the batch).
+    #[arg(long, default_value_t = 0, requires = "record")]
+    pub record_world: usize,
     #[command(flatten)]
     pub world: WorldArgs,
 }
@@ -32,24 +41,69 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     if args.worlds == 0 {
         return Err(BadInput("--worlds must be at least 1".into()).into());
     }
+    if args.record.is_some() && args.record_world >= args.worlds {
+        return Err(BadInput(format!(
+            "--record-world {} is out of range: there are {} worlds",
+            args.record_world, args.worlds
+        ))
+        .into());
+    }
     let cfg = args.world.engine()?;
     let generator = args.world.generator(&args.scenario)?;
     let max_ticks = cfg.max_ticks();
+    let mut interrupted = false;
     let batch = with_threads(args.threads, || -> anyhow::Result<WorldBatch> {
         let mut batch = WorldBatch::new(&cfg, generator, args.worlds, args.seed, AutoReset::Disabled)?;
+        // Nothing of the recorder exists (or runs) unless --record was given.
+        let mut rec = match &args.record {
+            Some(path) => {
+                record::install_interrupt_handler();
+                let mut rec = Recorder::create(path, &batch).map_err(|e| BadInput(e.to_string()))?;
+                let (seed, world) = (args.seed.to_string(), args.record_world.to_string());
+                rec.record_info(&[
+                    ("command", "sim"),
+                    ("scenario", &args.scenario),
+                    ("seed", &seed),
+                    ("world", &world),
+                    ("ego", "manual"),
+                ])?;
+                rec.record_tick(&batch, args.record_world, None, None)?;
+                Some(rec)
+            }
+            None => None,
+        };
         let bar = ProgressBar::new(u64::from(max_ticks));
         bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ticks").unwrap());
         bar.set_message(format!("sim {}", args.scenario));
         for _ in 0..max_ticks {
             batch.step(None);
             bar.inc(1);
+            if let Some(rec) = rec.as_mut() {
+                rec.record_tick(&batch, args.record_world, None, None)?;
+                if record::interrupted() {
+                    interrupted = true;
+                    break;
+                }
+            }
             if (0..batch.len()).all(|w| batch.status(w).done) {
                 break;
             }
         }
         bar.finish_and_clear();
+        if let Some(rec) = rec {
+            let (path, ticks) = (rec.path().to_path_buf(), rec.ticks());
+            rec.finish()?;
+            eprintln!(
+                "recorded world {} ({ticks} ticks) to {}",
+                args.record_world,
+                path.display()
+            );
+        }
         Ok(batch)
     })??;
+    if interrupted {
+        anyhow::bail!("interrupted; the recording was finished up to the last tick");
+    }
     let dt = cfg.time.dt;
     let mut counts = [0usize; 6];
     let mut returns = Vec::with_capacity(batch.len());

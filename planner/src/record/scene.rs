@@ -1,0 +1,446 @@
+//! `foxglove.SceneUpdate` messages (the official JSON schema in `SceneUpdate.json`), built from
+//! the world's geometry and vehicles.
+//!
+//! Only the fields the schema defines are written; every primitive list is present (empty when
+//! unused) so readers that do not fill defaults see complete entities.
+
+use serde::Serialize;
+use tamp_engine::layout::Layout;
+use tamp_engine::world::VehicleView;
+use tamp_engine::{Kind, SLOTS};
+
+/// The frame every entity is drawn in (metres, z up).
+pub const FRAME: &str = "world";
+
+#[derive(Serialize, Clone, Copy)]
+pub struct Time {
+    pub sec: u64,
+    pub nsec: u32,
+}
+
+impl Time {
+    pub fn from_ns(ns: u64) -> Time {
+        Time {
+            sec: ns / 1_000_000_000,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+}
+
+#[derive(Serialize, Clone, Copy)]
+pub struct Duration {
+    pub sec: i64,
+    pub nsec: u32,
+}
+
+const FOREVER: Duration = Duration { sec: 0, nsec: 0 };
+
+#[derive(Serialize, Clone, Copy)]
+pub struct Vec3 {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+}
+
+#[derive(Serialize, Clone, Copy)]
+pub struct Quat {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub w: f32,
+}
+
+impl Quat {
+    /// A rotation by `theta` about +z.
+    pub fn yaw(theta: f32) -> Quat {
+        let (s, c) = (0.5 * theta).sin_cos();
+        Quat {
+            x: 0.0,
+            y: 0.0,
+            z: s,
+            w: c,
+        }
+    }
+}
+
+#[derive(Serialize, Clone, Copy)]
+pub struct Pose {
+    pub position: Vec3,
+    pub orientation: Quat,
+}
+
+impl Pose {
+    pub fn at(x: f32, y: f32, z: f32, theta: f32) -> Pose {
+        Pose {
+            position: Vec3 { x, y, z },
+            orientation: Quat::yaw(theta),
+        }
+    }
+}
+
+#[derive(Serialize, Clone, Copy, Debug, PartialEq)]
+pub struct Color {
+    pub r: f32,
+    pub g: f32,
+    pub b: f32,
+    pub a: f32,
+}
+
+pub const fn rgba(r: f32, g: f32, b: f32, a: f32) -> Color {
+    Color { r, g, b, a }
+}
+
+/// Vehicle colours (also used by `tamp render`).
+pub const EGO: Color = rgba(0.12, 0.42, 0.95, 1.0);
+pub const TRAFFIC: Color = rgba(0.96, 0.6, 0.12, 1.0);
+pub const PARKED: Color = rgba(0.62, 0.14, 0.16, 1.0);
+pub const ROAD: Color = rgba(0.3, 0.3, 0.32, 1.0);
+pub const MARKING: Color = rgba(0.95, 0.95, 0.95, 1.0);
+pub const STOP: Color = rgba(0.9, 0.15, 0.15, 0.45);
+pub const BOX: Color = rgba(0.95, 0.85, 0.2, 0.35);
+pub const PATH: Color = rgba(0.1, 0.85, 0.35, 1.0);
+
+pub fn kind_color(kind: Kind) -> Color {
+    match kind {
+        Kind::Ego => EGO,
+        Kind::Traffic => TRAFFIC,
+        Kind::Parked => PARKED,
+    }
+}
+
+pub fn kind_name(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Ego => "ego",
+        Kind::Traffic => "traffic",
+        Kind::Parked => "parked",
+    }
+}
+
+#[derive(Serialize)]
+pub struct Cube {
+    pub pose: Pose,
+    pub size: Vec3,
+    pub color: Color,
+}
+
+#[derive(Serialize)]
+pub struct Arrow {
+    pub pose: Pose,
+    pub shaft_length: f32,
+    pub shaft_diameter: f32,
+    pub head_length: f32,
+    pub head_diameter: f32,
+    pub color: Color,
+}
+
+#[derive(Serialize)]
+pub struct Point3 {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+}
+
+/// `foxglove.LineType`.
+pub const LINE_STRIP: u8 = 0;
+pub const LINE_LOOP: u8 = 1;
+pub const LINE_LIST: u8 = 2;
+
+#[derive(Serialize)]
+pub struct Line {
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub pose: Pose,
+    pub thickness: f32,
+    pub scale_invariant: bool,
+    pub points: Vec<Point3>,
+    pub color: Color,
+    pub colors: [Color; 0],
+    pub indices: [u32; 0],
+}
+
+impl Line {
+    pub fn new(kind: u8, thickness: f32, color: Color, points: Vec<Point3>) -> Line {
+        Line {
+            kind,
+            pose: Pose::at(0.0, 0.0, 0.0, 0.0),
+            thickness,
+            scale_invariant: false,
+            points,
+            color,
+            colors: [],
+            indices: [],
+        }
+    }
+}
+
+#[derive(Serialize)]
+pub struct Text {
+    pub pose: Pose,
+    pub billboard: bool,
+    pub font_size: f32,
+    pub scale_invariant: bool,
+    pub color: Color,
+    pub text: String,
+}
+
+#[derive(Serialize)]
+pub struct KeyValue {
+    pub key: &'static str,
+    pub value: String,
+}
+
+#[derive(Serialize)]
+pub struct Entity {
+    pub timestamp: Time,
+    pub frame_id: &'static str,
+    pub id: String,
+    pub lifetime: Duration,
+    pub frame_locked: bool,
+    pub metadata: Vec<KeyValue>,
+    pub arrows: Vec<Arrow>,
+    pub cubes: Vec<Cube>,
+    pub spheres: [u8; 0],
+    pub cylinders: [u8; 0],
+    pub lines: Vec<Line>,
+    pub triangles: [u8; 0],
+    pub texts: Vec<Text>,
+    pub models: [u8; 0],
+}
+
+impl Entity {
+    pub fn new(timestamp: Time, id: String) -> Entity {
+        Entity {
+            timestamp,
+            frame_id: FRAME,
+            id,
+            lifetime: FOREVER,
+            frame_locked: false,
+            metadata: Vec::new(),
+            arrows: Vec::new(),
+            cubes: Vec::new(),
+            spheres: [],
+            cylinders: [],
+            lines: Vec::new(),
+            triangles: [],
+            texts: Vec::new(),
+            models: [],
+        }
+    }
+}
+
+#[derive(Serialize)]
+pub struct Deletion {
+    pub timestamp: Time,
+    /// 0 MATCHING_ID, 1 ALL.
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub id: String,
+}
+
+#[derive(Serialize)]
+pub struct SceneUpdate {
+    pub deletions: Vec<Deletion>,
+    pub entities: Vec<Entity>,
+}
+
+impl SceneUpdate {
+    /// An update that first removes everything the topic showed.
+    pub fn replacing(t: Time, entities: Vec<Entity>) -> SceneUpdate {
+        SceneUpdate {
+            deletions: vec![Deletion {
+                timestamp: t,
+                kind: 1,
+                id: String::new(),
+            }],
+            entities,
+        }
+    }
+}
+
+fn flat_box(x: [f32; 2], y: [f32; 2], z: f32, h: f32, color: Color) -> Cube {
+    Cube {
+        pose: Pose::at(0.5 * (x[0] + x[1]), 0.5 * (y[0] + y[1]), z, 0.0),
+        size: Vec3 {
+            x: x[1] - x[0],
+            y: y[1] - y[0],
+            z: h,
+        },
+        color,
+    }
+}
+
+fn p3(x: f32, y: f32, z: f32) -> Point3 {
+    Point3 { x, y, z }
+}
+
+/// World-frame axis-aligned extent of a road's surface over its section.
+pub fn road_rect(l: &Layout, road: usize) -> ([f32; 2], [f32; 2]) {
+    let s = l.section[road];
+    let lat = l.surface_lat[road];
+    if road == 0 {
+        (s, lat)
+    } else {
+        // Cross road: (s, lat) = (y, -x).
+        ([-lat[1], -lat[0]], s)
+    }
+}
+
+/// The static scene: road surfaces, edge and lane lines, stop regions and lines, the box.
+pub fn static_scene(l: &Layout, t: Time) -> SceneUpdate {
+    let z_mark = 0.03;
+    let mut entities = Vec::new();
+    for road in 0..2 {
+        let name = if road == 0 { "main" } else { "cross" };
+        let (rx, ry) = road_rect(l, road);
+        let mut e = Entity::new(t, format!("road/{name}"));
+        e.cubes.push(flat_box(rx, ry, -0.02, 0.04, ROAD));
+        // Edge lines (solid) and the lane divider (dashed, not across the box).
+        let lat = l.surface_lat[road];
+        let s = l.section[road];
+        let to_w = |s: f32, lat: f32| -> (f32, f32) { if road == 0 { (s, lat) } else { (-lat, s) } };
+        let mut edges = Vec::new();
+        for edge in lat {
+            for (a, b) in [(s[0], l.box_s[road][0]), (l.box_s[road][1], s[1])] {
+                let (x0, y0) = to_w(a, edge);
+                let (x1, y1) = to_w(b, edge);
+                edges.push(p3(x0, y0, z_mark));
+                edges.push(p3(x1, y1, z_mark));
+            }
+        }
+        e.lines.push(Line::new(LINE_LIST, 0.15, MARKING, edges));
+        let mid = 0.5 * (lat[0] + lat[1]);
+        let mut dashes = Vec::new();
+        let mut a = s[0];
+        while a < s[1] {
+            let b = (a + 3.0).min(s[1]);
+            let in_box = b > l.box_s[road][0] && a < l.box_s[road][1];
+            if !in_box {
+                let (x0, y0) = to_w(a, mid);
+                let (x1, y1) = to_w(b, mid);
+                dashes.push(p3(x0, y0, z_mark));
+                dashes.push(p3(x1, y1, z_mark));
+            }
+            a += 6.0;
+        }
+        e.lines.push(Line::new(LINE_LIST, 0.12, MARKING, dashes));
+        e.metadata.push(KeyValue {
+            key: "kind",
+            value: "road".into(),
+        });
+        entities.push(e);
+
+        // Stop region (translucent) and its stop line at the box edge.
+        let sr = l.stop_region[road];
+        let mut e = Entity::new(t, format!("stop_region/{name}"));
+        let (a, b) = (to_w(sr[0], lat[0]), to_w(sr[1], lat[1]));
+        let xs = [a.0.min(b.0), a.0.max(b.0)];
+        let ys = [a.1.min(b.1), a.1.max(b.1)];
+        e.cubes.push(flat_box(xs, ys, 0.01, 0.02, STOP));
+        let (x0, y0) = to_w(sr[1], lat[0]);
+        let (x1, y1) = to_w(sr[1], lat[1]);
+        e.lines.push(Line::new(
+            LINE_STRIP,
+            0.4,
+            MARKING,
+            vec![p3(x0, y0, z_mark), p3(x1, y1, z_mark)],
+        ));
+        e.metadata.push(KeyValue {
+            key: "kind",
+            value: "stop_region".into(),
+        });
+        entities.push(e);
+    }
+    let mut e = Entity::new(t, "intersection".into());
+    e.cubes.push(flat_box(l.box_x, l.box_y, 0.015, 0.03, BOX));
+    let (bx, by) = (l.box_x, l.box_y);
+    e.lines.push(Line::new(
+        LINE_LOOP,
+        0.1,
+        rgba(0.95, 0.85, 0.2, 1.0),
+        vec![
+            p3(bx[0], by[0], z_mark),
+            p3(bx[1], by[0], z_mark),
+            p3(bx[1], by[1], z_mark),
+            p3(bx[0], by[1], z_mark),
+        ],
+    ));
+    e.metadata.push(KeyValue {
+        key: "kind",
+        value: "intersection".into(),
+    });
+    entities.push(e);
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities,
+    }
+}
+
+/// Vehicle height in the scene, m (the world is 2-D).
+pub const VEHICLE_HEIGHT: f32 = 1.5;
+
+/// Every vehicle as a cube at its footprint centre, rotated by its heading, with an arrow
+/// along the heading and a label.
+pub fn vehicles_scene<I: Iterator<Item = VehicleView>>(l: &Layout, t: Time, vehicles: I) -> SceneUpdate {
+    let mut entities = Vec::with_capacity(SLOTS);
+    for v in vehicles {
+        let mut e = Entity::new(t, format!("vehicle/{}", v.slot));
+        let color = kind_color(v.kind);
+        e.cubes.push(Cube {
+            pose: Pose::at(v.cx, v.cy, 0.5 * VEHICLE_HEIGHT, v.theta),
+            size: Vec3 {
+                x: 2.0 * l.half_length,
+                y: 2.0 * l.half_width,
+                z: VEHICLE_HEIGHT,
+            },
+            color,
+        });
+        e.arrows.push(Arrow {
+            pose: Pose::at(v.cx, v.cy, VEHICLE_HEIGHT + 0.1, v.theta),
+            shaft_length: 1.5,
+            shaft_diameter: 0.25,
+            head_length: 0.8,
+            head_diameter: 0.6,
+            color: MARKING,
+        });
+        e.texts.push(Text {
+            pose: Pose::at(v.cx, v.cy, VEHICLE_HEIGHT + 1.2, 0.0),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: MARKING,
+            text: if v.kind == Kind::Ego {
+                format!("ego {:.1} m/s", v.v)
+            } else {
+                format!("{} {:.1} m/s", v.slot, v.v)
+            },
+        });
+        e.metadata.push(KeyValue {
+            key: "kind",
+            value: kind_name(v.kind).into(),
+        });
+        e.metadata.push(KeyValue {
+            key: "slot",
+            value: v.slot.to_string(),
+        });
+        entities.push(e);
+    }
+    SceneUpdate::replacing(t, entities)
+}
+
+/// The ego's planned path as a line (or nothing: the previous path is removed).
+pub fn path_scene(t: Time, path: Option<&[(f32, f32)]>) -> SceneUpdate {
+    let entities = match path {
+        Some(p) => {
+            let mut e = Entity::new(t, "ego/planned_path".into());
+            e.lines.push(Line::new(
+                LINE_STRIP,
+                0.3,
+                PATH,
+                p.iter().map(|&(x, y)| p3(x, y, 0.08)).collect(),
+            ));
+            vec![e]
+        }
+        None => Vec::new(),
+    };
+    SceneUpdate::replacing(t, entities)
+}

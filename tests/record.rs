@@ -1,0 +1,571 @@
+//! Recordings: written through the library and `tamp sim --record`, read back with the `mcap`
+//! crate (channels, schemas, counts, the scene of tick t against the world of tick t), checked
+//! with Python's official readers when available, and cut short by kill and Ctrl-C.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tamp::record::{self, Recorder, Recording, TreeNode, TreeRecord, topics};
+use tamp_engine::{AutoReset, EngineConfig, Kind, ScenarioSet, TrafficScenario, WorldBatch};
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tamp-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir.join(name)
+}
+
+fn batch(scenario: &str, seed: u64, worlds: usize) -> WorldBatch {
+    let cfg = EngineConfig::default();
+    let sc = ScenarioSet::default().get(scenario).expect("scenario").clone();
+    WorldBatch::new(
+        &cfg,
+        Arc::new(TrafficScenario::new(sc)),
+        worlds,
+        seed,
+        AutoReset::Disabled,
+    )
+    .expect("batch")
+}
+
+/// (slot, kind, cx, cy, theta) of every vehicle of world w.
+type Snapshot = Vec<(usize, Kind, f32, f32, f32)>;
+
+fn snapshot(b: &WorldBatch, w: usize) -> Snapshot {
+    b.vehicles(w)
+        .map(|v| (v.slot, v.kind, v.cx, v.cy, v.theta))
+        .collect()
+}
+
+fn tree() -> TreeRecord {
+    let node = |parent, option: &str, visits, value, terminal: Option<&str>| TreeNode {
+        parent,
+        option: option.into(),
+        visits,
+        value,
+        terminal: terminal.map(str::to_string),
+    };
+    TreeRecord {
+        nodes: vec![
+            node(None, "root", 10, 12.0, None),
+            node(Some(0), "default", 6, 30.0, None),
+            node(Some(0), "left", 4, -150.0, Some("collision")),
+            node(Some(1), "stop", 5, 200.0, Some("goal")),
+            node(Some(1), "pass", 1, f32::NAN, None),
+        ],
+        chosen_path: vec![0, 1, 3],
+    }
+}
+
+/// Records world 1 of a 3-world batch through the library, with a planned path on even ticks
+/// and a tree every 10 ticks; returns the file and the world state of every recorded tick.
+fn record_library(path: &Path) -> (Vec<Snapshot>, usize) {
+    let mut b = batch("stopped-car", 3, 3);
+    let w = 1;
+    let mut rec = Recorder::create(path, &b).expect("create");
+    rec.record_info(&[("scenario", "stopped-car"), ("seed", "3")])
+        .expect("info");
+    let mut states = Vec::new();
+    let mut plans = 0;
+    for t in 0..400u32 {
+        if t > 0 {
+            b.step(None);
+        }
+        let ego = b.vehicle(w, 0).expect("ego");
+        let path: Vec<(f32, f32)> = (0..5).map(|k| (ego.cx + 3.0 * k as f32, ego.cy)).collect();
+        let before = rec.ticks();
+        rec.record_tick(&b, w, Some("default"), (t % 2 == 0).then_some(&path[..]))
+            .expect("tick");
+        if rec.ticks() > before {
+            states.push(snapshot(&b, w));
+        }
+        if t % 10 == 0 && !b.status(w).done {
+            rec.record_plan(f64::from(b.status(w).tick) * 0.1, &tree())
+                .expect("plan");
+            plans += 1;
+        }
+        if b.status(w).done {
+            // A frozen world: further ticks are not recorded twice.
+            rec.record_tick(&b, w, None, None).expect("tick");
+            break;
+        }
+    }
+    rec.finish().expect("finish");
+    (states, plans)
+}
+
+#[test]
+fn library_recording_reads_back_with_the_mcap_crate() {
+    let path = temp("library.mcap");
+    let (states, plans) = record_library(&path);
+    let ticks = states.len();
+    assert!(ticks > 5, "too short an episode: {ticks}");
+    let bytes = std::fs::read(&path).expect("read");
+
+    // Summary: schemas, channels, counts.
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("has summary");
+    let mut by_topic = BTreeMap::new();
+    for (id, ch) in &summary.channels {
+        let schema = ch.schema.as_ref().expect("every channel has a schema");
+        assert_eq!(ch.message_encoding, "json", "{}", ch.topic);
+        assert_eq!(schema.encoding, "jsonschema", "{}", ch.topic);
+        by_topic.insert(ch.topic.clone(), (*id, schema.name.clone(), schema.data.to_vec()));
+    }
+    let expected: BTreeMap<&str, &str> = [
+        (topics::ROAD, "foxglove.SceneUpdate"),
+        (topics::VEHICLES, "foxglove.SceneUpdate"),
+        (topics::PLANNED_PATH, "foxglove.SceneUpdate"),
+        (topics::LAYOUT, "tamp.Layout"),
+        (topics::INFO, "tamp.RunInfo"),
+        (topics::EGO, "tamp.EgoState"),
+        (topics::PREDICATES, "tamp.Predicates"),
+        (topics::LTL, "tamp.Monitors"),
+        (topics::REWARD, "tamp.Reward"),
+        (topics::OPTION, "tamp.Option"),
+        (topics::TREE, "tamp.SearchTree"),
+    ]
+    .into_iter()
+    .collect();
+    for (topic, schema) in &expected {
+        let (_, name, data) = by_topic
+            .get(*topic)
+            .unwrap_or_else(|| panic!("no channel {topic}"));
+        assert_eq!(name, schema, "{topic}");
+        let parsed: serde_json::Value = serde_json::from_slice(data).expect("schema is JSON");
+        if *schema == "foxglove.SceneUpdate" {
+            assert_eq!(data.as_slice(), record::SCENE_UPDATE_SCHEMA.as_bytes());
+            assert_eq!(parsed["title"], "foxglove.SceneUpdate");
+        } else {
+            assert_eq!(parsed["title"], *schema);
+        }
+    }
+    assert_eq!(by_topic.len(), expected.len());
+    let stats = summary.stats.as_ref().expect("statistics");
+    let count = |topic: &str| {
+        stats
+            .channel_message_counts
+            .get(&by_topic[topic].0)
+            .copied()
+            .unwrap_or(0)
+    };
+    for topic in [
+        topics::VEHICLES,
+        topics::EGO,
+        topics::PREDICATES,
+        topics::LTL,
+        topics::REWARD,
+        topics::OPTION,
+    ] {
+        assert_eq!(count(topic), ticks as u64, "{topic}");
+    }
+    assert_eq!(count(topics::ROAD), 1);
+    assert_eq!(count(topics::LAYOUT), 1);
+    assert_eq!(count(topics::INFO), 1);
+    assert_eq!(count(topics::TREE), plans as u64);
+    // The path channel: every even tick, plus the removal on each odd tick after one.
+    assert_eq!(count(topics::PLANNED_PATH), ticks as u64);
+    assert!(summary.chunk_indexes.len() >= ticks / record::FLUSH_TICKS as usize);
+
+    // Every message, in order: the scene of tick t is the world of tick t.
+    let mut scenes = Vec::new();
+    let mut ego = Vec::new();
+    let mut preds = Vec::new();
+    let mut ltl = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).expect("stream") {
+        let m = m.expect("message");
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
+        match m.channel.topic.as_str() {
+            t if t == topics::VEHICLES => scenes.push((m.log_time, v)),
+            t if t == topics::EGO => ego.push(v),
+            t if t == topics::PREDICATES => preds.push(v),
+            t if t == topics::LTL => ltl.push(v),
+            _ => {}
+        }
+    }
+    scenes.sort_by_key(|s| s.0);
+    assert_eq!(scenes.len(), ticks);
+    for (t, ((log_time, scene), state)) in scenes.iter().zip(&states).enumerate() {
+        assert_eq!(*log_time, t as u64 * 100_000_000, "log time = tick x dt in ns");
+        let entities = scene["entities"].as_array().expect("entities");
+        assert_eq!(entities.len(), state.len(), "tick {t}: one entity per vehicle");
+        assert_eq!(scene["deletions"][0]["type"], 1, "each tick replaces the last");
+        for (e, &(slot, kind, cx, cy, theta)) in entities.iter().zip(state) {
+            assert_eq!(e["id"], format!("vehicle/{slot}"));
+            assert_eq!(e["frame_id"], "world");
+            let cube = &e["cubes"][0];
+            let p = &cube["pose"]["position"];
+            let q = &cube["pose"]["orientation"];
+            let close = |a: &serde_json::Value, b: f32| (a.as_f64().unwrap() as f32 - b).abs() < 1e-4;
+            assert!(
+                close(&p["x"], cx) && close(&p["y"], cy),
+                "tick {t} slot {slot}: {p} vs ({cx}, {cy})"
+            );
+            assert!(close(&q["z"], (0.5 * theta).sin()) && close(&q["w"], (0.5 * theta).cos()));
+            assert!(close(&q["x"], 0.0) && close(&q["y"], 0.0));
+            assert!(close(&cube["size"]["x"], 4.0) && close(&cube["size"]["y"], 1.8));
+            let want = if kind == Kind::Ego {
+                record::scene::EGO
+            } else if kind == Kind::Parked {
+                record::scene::PARKED
+            } else {
+                record::scene::TRAFFIC
+            };
+            assert!(close(&cube["color"]["b"], want.b) && close(&cube["color"]["r"], want.r));
+        }
+    }
+    // Ego state, predicates and monitors per tick.
+    for (t, (e, state)) in ego.iter().zip(&states).enumerate() {
+        assert_eq!(e["tick"], t as u64);
+        assert!((e["cx"].as_f64().unwrap() as f32 - state[0].2).abs() < 1e-4);
+    }
+    let names: Vec<&str> = tamp_engine::Predicate::ALL.iter().map(|p| p.name()).collect();
+    for p in &preds {
+        let ego = p["ego"].as_object().expect("ego predicates");
+        assert_eq!(
+            ego.keys().map(String::as_str).collect::<Vec<_>>().len(),
+            names.len()
+        );
+        for n in &names {
+            assert!(ego[*n].is_boolean(), "{n}");
+        }
+        assert!(
+            p["vehicles"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|v| v["predicates"].as_object().unwrap().len() == names.len())
+        );
+    }
+    let rules = EngineConfig::default().rules.global;
+    for m in &ltl {
+        let r = m["rules"].as_array().unwrap();
+        assert_eq!(r.len(), rules.len());
+        for (i, f) in rules.iter().enumerate() {
+            assert_eq!(r[i]["formula"], f.as_str());
+            assert!(["accept", "reject", "undecided"].contains(&r[i]["verdict"].as_str().unwrap()));
+        }
+        assert_eq!(m["option"]["option"], "default");
+    }
+    let last = ego.last().unwrap();
+    assert_eq!(last["done"], true);
+
+    // The project's own reader agrees.
+    let rec = Recording::open(&path).expect("open");
+    assert!(rec.truncated.is_none());
+    assert_eq!(rec.frames.len(), ticks);
+    assert_eq!(rec.trees.len(), plans);
+    assert_eq!(rec.trees[0].1.nodes.len(), 5);
+    assert_eq!(rec.trees[0].1.chosen_path, vec![0, 1, 3]);
+    assert!(rec.trees[0].1.nodes[4].value.is_nan());
+    assert_eq!(rec.frames[0].planned_path.as_ref().map(Vec::len), Some(5));
+    assert_eq!(rec.frames[1].planned_path, None);
+    assert_eq!(rec.info["scenario"], "stopped-car");
+}
+
+fn tamp() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_tamp"))
+}
+
+#[test]
+fn sim_record_and_render_end_to_end() {
+    let path = temp("sim.mcap");
+    let out = tamp()
+        .args([
+            "sim",
+            "--scenario",
+            "stopped-car",
+            "--seed",
+            "3",
+            "--worlds",
+            "2",
+            "--record-world",
+            "1",
+        ])
+        .arg("--record")
+        .arg(&path)
+        .output()
+        .expect("run tamp");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rec = Recording::open(&path).expect("open");
+    assert!(!rec.frames.is_empty());
+    assert_eq!(rec.info["world"], "1");
+    // The recording matches a replay of the same world through the library.
+    let mut b = batch("stopped-car", 3, 2);
+    for (t, fr) in rec.frames.iter().enumerate() {
+        if t > 0 {
+            b.step(None);
+        }
+        let want = snapshot(&b, 1);
+        assert_eq!(fr.vehicles.len(), want.len(), "tick {t}");
+        for (v, w) in fr.vehicles.iter().zip(&want) {
+            assert_eq!(v.slot, w.0);
+            assert!((v.cx - w.2).abs() < 1e-4 && (v.cy - w.3).abs() < 1e-4, "tick {t}");
+        }
+    }
+    assert!(b.status(1).done);
+
+    for out_name in ["episode.png", "episode.svg"] {
+        let fig = temp(out_name);
+        let o = tamp()
+            .arg("render")
+            .arg(&path)
+            .arg("--out")
+            .arg(&fig)
+            .output()
+            .expect("render");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(std::fs::metadata(&fig).expect("picture").len() > 1000);
+    }
+    // A tree picture from a library recording.
+    let lib = temp("for-tree.mcap");
+    record_library(&lib);
+    let fig = temp("tree.png");
+    let o = tamp()
+        .arg("render")
+        .arg(&lib)
+        .args(["--tree", "0", "--out"])
+        .arg(&fig)
+        .output()
+        .expect("render");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // No such planning step: bad input.
+    let o = tamp()
+        .arg("render")
+        .arg(&path)
+        .args(["--tree", "0", "--out"])
+        .arg(&fig)
+        .output()
+        .expect("render");
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn bad_recordings_are_bad_input() {
+    let fig = temp("never.png");
+    let missing = temp("missing.mcap");
+    let o = tamp()
+        .arg("render")
+        .arg(&missing)
+        .arg("--out")
+        .arg(&fig)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.mcap"));
+    let junk = temp("junk.mcap");
+    std::fs::write(&junk, b"this is not an mcap file at all").unwrap();
+    let o = tamp()
+        .arg("render")
+        .arg(&junk)
+        .arg("--out")
+        .arg(&fig)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("junk.mcap") && err.contains("not an MCAP"), "{err}");
+    // Only the magic: not a tamp recording.
+    let magic = temp("magic.mcap");
+    std::fs::write(&magic, mcap::MAGIC).unwrap();
+    let o = tamp()
+        .arg("render")
+        .arg(&magic)
+        .arg("--out")
+        .arg(&fig)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    // Bad output extension and record world out of range.
+    let o = tamp()
+        .arg("render")
+        .arg(&junk)
+        .arg("--out")
+        .arg(temp("x.jpg"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = tamp()
+        .args([
+            "sim",
+            "--scenario",
+            "stopped-car",
+            "--worlds",
+            "2",
+            "--record-world",
+            "2",
+            "--record",
+        ])
+        .arg(temp("never.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    // Curves: bad CSV header is bad input; a good one draws.
+    let dir = temp("run");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("bad.csv"), "x,y\n1,2\n").unwrap();
+    let o = tamp()
+        .args(["plot", "curves"])
+        .arg(&dir)
+        .arg("--out")
+        .arg(temp("c.png"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_file(dir.join("bad.csv")).unwrap();
+    let rows = tamp_learners::CurveRow {
+        step: 0,
+        updates: 0,
+        episodes: 0,
+        recent_return: f64::NAN,
+        loss: 0.0,
+        actor_loss: 0.0,
+    };
+    let curve: Vec<_> = (0..50u64)
+        .map(|i| tamp_learners::CurveRow {
+            step: i * 100,
+            recent_return: -100.0 + i as f64,
+            loss: 1.0 / (1.0 + i as f32),
+            ..rows.clone()
+        })
+        .collect();
+    tamp_learners::write_curve_csv(&curve, &dir.join("ddpg.csv")).unwrap();
+    let o = tamp()
+        .args(["plot", "curves"])
+        .arg(&dir)
+        .arg("--out")
+        .arg(temp("c.svg"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn python_official_readers_accept_the_recording() {
+    let path = temp("python.mcap");
+    record_library(&path);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = match Command::new("python3")
+        .arg(root.join("tests/record_check.py"))
+        .arg(&path)
+        .arg(root.join("planner/src/record/SceneUpdate.json"))
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            println!("SKIP: python3 not runnable ({e})");
+            return;
+        }
+    };
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    if out.status.code() == Some(77) {
+        println!("{text}");
+        return;
+    }
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("OK"), "{text}");
+    println!("{text}");
+}
+
+/// A long recorded run (world 0 of no-stopped-car seed 2 drives 25 s) in a large batch, so it
+/// is still running when the test stops it. Returns the child once the file holds `bytes`.
+fn start_long_recording(path: &Path, bytes: u64) -> Option<std::process::Child> {
+    let mut child = tamp()
+        .args([
+            "sim",
+            "--scenario",
+            "no-stopped-car",
+            "--seed",
+            "2",
+            "--worlds",
+            "30000",
+            "--quiet",
+        ])
+        .arg("--record")
+        .arg(path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let start = Instant::now();
+    loop {
+        if child.try_wait().expect("wait").is_some() {
+            return None;
+        }
+        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) >= bytes {
+            return Some(child);
+        }
+        if start.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn killed_recording_is_readable_up_to_the_last_chunk() {
+    let path = temp("killed.mcap");
+    let Some(mut child) = start_long_recording(&path, 30_000) else {
+        println!("SKIP: the run finished before it could be killed");
+        return;
+    };
+    child.kill().expect("kill");
+    child.wait().expect("wait");
+    let rec = Recording::open(&path).expect("a killed recording still opens");
+    assert!(
+        rec.frames.len() >= record::FLUSH_TICKS as usize,
+        "{} frames",
+        rec.frames.len()
+    );
+    for (t, fr) in rec.frames.iter().enumerate() {
+        assert_eq!(fr.time_ns, t as u64 * 100_000_000);
+        assert!(fr.vehicles.iter().any(|v| v.kind == "ego"));
+    }
+    // It was cut short: no footer, no summary.
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(rec.truncated.is_some() || mcap::Summary::read(&bytes).ok().flatten().is_none());
+}
+
+#[test]
+fn ctrl_c_finishes_the_recording() {
+    let path = temp("interrupted.mcap");
+    let Some(mut child) = start_long_recording(&path, 20_000) else {
+        println!("SKIP: the run finished before it could be interrupted");
+        return;
+    };
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    if !st.is_ok_and(|s| s.success()) {
+        let _ = child.kill();
+        println!("SKIP: no `kill` command to send SIGINT");
+        return;
+    }
+    let status = child.wait().expect("wait");
+    assert_eq!(status.code(), Some(1), "interrupted runs fail (exit 1)");
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("finished file has a summary");
+    let n: u64 = summary.stats.as_ref().unwrap().message_count;
+    let mut read = 0u64;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        m.expect("message");
+        read += 1;
+    }
+    assert_eq!(n, read);
+    let rec = Recording::open(&path).unwrap();
+    assert!(rec.truncated.is_none());
+    assert!(
+        !rec.ego.last().unwrap()["done"].as_bool().unwrap(),
+        "stopped mid-episode"
+    );
+}
