@@ -137,7 +137,8 @@ fn library_recording_reads_back_with_the_mcap_crate() {
         assert_eq!(name, schema, "{topic}");
         let parsed: serde_json::Value = serde_json::from_slice(data).expect("schema is JSON");
         if *schema == "foxglove.SceneUpdate" {
-            assert_eq!(data.as_slice(), record::SCENE_UPDATE_SCHEMA.as_bytes());
+            let official: serde_json::Value = serde_json::from_str(record::SCENE_UPDATE_SCHEMA).unwrap();
+            assert_eq!(parsed, official, "the official schema, as a JSON document");
             assert_eq!(parsed["title"], "foxglove.SceneUpdate");
         } else {
             assert_eq!(parsed["title"], *schema);
