@@ -6,7 +6,8 @@
 //! reverse) and |psi| <= psi_max. The world step calls `euler_step` inside its lane loops,
 //! where it inlines and vectorises.
 
-use crate::math::{clamp, sin_cos, tan};
+use crate::math::simd::F8;
+use crate::math::{clamp, clamp8, sin_cos, tan, tan8};
 
 /// A vehicle's physical state: rear axle (m), heading (rad), speed (m/s), steering (rad).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -37,6 +38,29 @@ pub fn euler_step(x: Pose, cos_theta: f32, sin_theta: f32, a: f32, psi_dot: f32,
         theta: x.theta + x.v * tan(x.psi) / m.wheelbase * m.dt,
         v: clamp(x.v + a * m.dt, 0.0, m.v_max),
         psi: clamp(x.psi + psi_dot * m.dt, -m.psi_max, m.psi_max),
+    }
+}
+
+/// A pose on eight lanes (one vehicle slot of a chunk).
+#[derive(Clone, Copy, Debug)]
+pub struct Pose8 {
+    pub px: F8,
+    pub py: F8,
+    pub theta: F8,
+    pub v: F8,
+    pub psi: F8,
+}
+
+/// `euler_step` on eight lanes, with a per-lane `dt` (zero freezes a lane): the same
+/// operations in the same order, so each lane is bitwise equal to the scalar step.
+#[inline(always)]
+pub fn euler_step8(x: Pose8, cos_theta: F8, sin_theta: F8, a: F8, psi_dot: F8, dt: F8, m: &Model) -> Pose8 {
+    Pose8 {
+        px: x.px + x.v * cos_theta * dt,
+        py: x.py + x.v * sin_theta * dt,
+        theta: x.theta + x.v * tan8(x.psi) / m.wheelbase * dt,
+        v: clamp8(x.v + a * dt, 0.0, m.v_max),
+        psi: clamp8(x.psi + psi_dot * dt, -m.psi_max, m.psi_max),
     }
 }
 
@@ -125,5 +149,44 @@ mod tests {
         assert!((z.psi - 0.35).abs() < 1e-6);
         // Pre-step state: the position moves with the old speed and heading.
         assert!((z.px - 1.49).abs() < 1e-5);
+    }
+
+    #[test]
+    fn eight_lane_step_equals_the_scalar_step_bitwise() {
+        let m = Model {
+            dt: 0.1,
+            wheelbase: 2.5,
+            v_max: 15.0,
+            psi_max: 0.5,
+        };
+        let lanes = |f: fn(usize) -> f32| F8(std::array::from_fn(f));
+        let x = Pose8 {
+            px: lanes(|l| l as f32 * 3.1 - 7.0),
+            py: lanes(|l| 1.5 - l as f32 * 0.7),
+            theta: lanes(|l| l as f32 * 0.9 - 3.0),
+            v: lanes(|l| l as f32 * 2.3),
+            psi: lanes(|l| l as f32 * 0.13 - 0.5),
+        };
+        let (a, sr) = (lanes(|l| l as f32 * 0.6 - 2.0), lanes(|l| 1.0 - l as f32 * 0.3));
+        let dt = lanes(|l| if l == 3 { 0.0 } else { 0.1 });
+        let (s8, c8) = crate::math::sin_cos8(x.theta);
+        let y = euler_step8(x, c8, s8, a, sr, dt, &m);
+        for l in 0..crate::LANES {
+            let p = Pose {
+                px: x.px.0[l],
+                py: x.py.0[l],
+                theta: x.theta.0[l],
+                v: x.v.0[l],
+                psi: x.psi.0[l],
+            };
+            let (s, c) = sin_cos(p.theta);
+            let z = euler_step(p, c, s, a.0[l], sr.0[l], &Model { dt: dt.0[l], ..m });
+            let got = [y.px, y.py, y.theta, y.v, y.psi].map(|f| f.0[l].to_bits());
+            assert_eq!(
+                got,
+                [z.px, z.py, z.theta, z.v, z.psi].map(f32::to_bits),
+                "lane {l}"
+            );
+        }
     }
 }

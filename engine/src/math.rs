@@ -7,6 +7,10 @@
 
 use std::f32::consts::{FRAC_2_PI, PI, TAU};
 
+pub mod simd;
+
+use simd::F8;
+
 /// 1.5 * 2^23: adding and subtracting it rounds an f32 of magnitude < 2^22 to the nearest
 /// integer (ties to even) with plain arithmetic, which vectorises where `round()` does not.
 const ROUND_MAGIC: f32 = 12_582_912.0;
@@ -73,6 +77,49 @@ pub fn horizon_response(d: f32, inv_h: f32) -> f32 {
     }
 }
 
+/// `sin_cos` on eight lanes: the same operations in the same order, so every lane is
+/// bitwise equal to the scalar function's result (tested below).
+#[inline(always)]
+pub fn sin_cos8(x: F8) -> (F8, F8) {
+    let q = round_nearest8(x * FRAC_2_PI);
+    let r = ((x - q * 1.570_312_5) - q * 4.837_513e-4) - q * 7.549_79e-8;
+    let r2 = r * r;
+    let s = r + r * r2 * (-1.666_666_6e-1 + r2 * (8.333_331e-3 + r2 * (-1.984_087e-4 + r2 * 2.752_6e-6)));
+    let c = 1.0 + r2 * (-0.5 + r2 * (4.166_664_6e-2 + r2 * (-1.388_731_6e-3 + r2 * 2.443_315_7e-5)));
+    let qi = q.to_i32();
+    let swap = qi.and(1).nonzero();
+    let (sv, cv) = (swap.select(c, s), swap.select(s, c));
+    let sin_neg = qi.and(2).nonzero();
+    let cos_neg = qi.plus(1).and(2).nonzero();
+    (sin_neg.select(-sv, sv), cos_neg.select(-cv, cv))
+}
+
+#[inline(always)]
+pub fn round_nearest8(x: F8) -> F8 {
+    (x + ROUND_MAGIC) - ROUND_MAGIC
+}
+
+/// `tan` on eight lanes.
+#[inline(always)]
+pub fn tan8(x: F8) -> F8 {
+    let (s, c) = sin_cos8(x);
+    s / c
+}
+
+/// `wrap_angle` on eight lanes.
+#[inline(always)]
+pub fn wrap_angle8(x: F8) -> F8 {
+    x - TAU * round_nearest8(x * (1.0 / TAU))
+}
+
+/// `clamp` on eight lanes (the same compare-and-select).
+#[inline(always)]
+pub fn clamp8(x: F8, lo: f32, hi: f32) -> F8 {
+    let (lo, hi) = (F8::splat(lo), F8::splat(hi));
+    let x = x.lt(lo).select(lo, x);
+    x.gt(hi).select(hi, x)
+}
+
 /// Half-turn constant re-exported for callers that wrap headings.
 pub const HALF_TURN: f32 = PI;
 
@@ -125,5 +172,24 @@ mod tests {
         assert!((horizon_response(-15.0, inv) + 0.5).abs() < 1e-6);
         assert_eq!(horizon_response(30.0, inv), 0.0);
         assert_eq!(horizon_response(-45.0, inv), 0.0);
+    }
+
+    #[test]
+    fn eight_lane_functions_equal_the_scalar_ones_bitwise() {
+        let mut x = -60.0f32;
+        while x < 60.0 {
+            let v = F8(std::array::from_fn(|l| x + l as f32 * 0.013_7));
+            let (s8, c8) = sin_cos8(v);
+            let (t8, w8, k8) = (tan8(v), wrap_angle8(v), clamp8(v, -1.0, 2.5));
+            for l in 0..crate::LANES {
+                let (s, c) = sin_cos(v.0[l]);
+                assert_eq!(s8.0[l].to_bits(), s.to_bits(), "sin {}", v.0[l]);
+                assert_eq!(c8.0[l].to_bits(), c.to_bits(), "cos {}", v.0[l]);
+                assert_eq!(t8.0[l].to_bits(), tan(v.0[l]).to_bits());
+                assert_eq!(w8.0[l].to_bits(), wrap_angle(v.0[l]).to_bits());
+                assert_eq!(k8.0[l].to_bits(), clamp(v.0[l], -1.0, 2.5).to_bits());
+            }
+            x += 0.377;
+        }
     }
 }

@@ -15,10 +15,11 @@
 //! 6. the ego's outcome: collision, off-road, goal, timeout, reward, LTL monitors,
 //! 7. features, then same-step auto-reset.
 
-use crate::dynamics::{Model, Pose, euler_step};
+use crate::dynamics::{Pose8, euler_step8};
 use crate::features::{self, FEATURES};
-use crate::layout::{Layout, obb_overlap, obb_overlaps_aabb};
-use crate::math::{clamp, horizon_response, sin_cos, tan, wrap_angle};
+use crate::layout::Layout;
+use crate::math::simd::{F8, I8, M8};
+use crate::math::{clamp, clamp8, sin_cos, sin_cos8, tan, tan8, wrap_angle, wrap_angle8};
 use crate::predicates::Predicate as P;
 use crate::rng::Rng;
 use crate::scenario::{Generator, Kind, WorldSpec};
@@ -259,7 +260,7 @@ impl Chunk {
     /// Finishes a reset of the lanes in `fresh`: labels, starts the monitors on the first
     /// letter, and marks them running.
     pub fn start_episodes(&mut self, fresh: [bool; LANES], ctx: &StepCtx) {
-        self.label(ctx.p, fresh);
+        self.label(ctx.p, M8::from_bools(&fresh));
         lanes(|l| {
             if fresh[l] {
                 let mask = self.mask[0][l];
@@ -272,7 +273,31 @@ impl Chunk {
     }
 
     /// One step of every live lane; see the module docs for the order.
+    ///
+    /// Runtime CPU dispatch: the default build targets baseline x86-64 (SSE2, 4-wide), where
+    /// each 8-lane operation takes two instructions; on a CPU with AVX2 the same code,
+    /// compiled a second time for AVX2 + FMA, takes one. Every callee of `step_impl` is
+    /// `#[inline(always)]` so that it is compiled into (and for) each copy. The copies give
+    /// bitwise-identical results (see `simd` and the test `dispatched_step_equals_portable_step`).
     pub fn step(&mut self, ego: EgoControl, ctx: &StepCtx, out: &mut StepOut, spec: &mut WorldSpec) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has the features `step_avx2` is compiled for.
+            return unsafe { self.step_avx2(ego, ctx, out, spec) };
+        }
+        self.step_impl(ego, ctx, out, spec)
+    }
+
+    /// `step_impl` compiled for AVX2 + FMA (no FMA is emitted: Rust never contracts `a * b + c`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn step_avx2(&mut self, ego: EgoControl, ctx: &StepCtx, out: &mut StepOut, spec: &mut WorldSpec) {
+        self.step_impl(ego, ctx, out, spec)
+    }
+
+    /// The step itself, for whichever target the caller is compiled for.
+    #[inline(always)]
+    fn step_impl(&mut self, ego: EgoControl, ctx: &StepCtx, out: &mut StepOut, spec: &mut WorldSpec) {
         let p = ctx.p;
         // 1. Next-step auto-reset: the step that follows a terminal step only resets.
         let mut fresh = [false; LANES];
@@ -288,19 +313,19 @@ impl Chunk {
         }
         let mut active = [false; LANES];
         lanes(|l| active[l] = self.live[l] && !self.done[l] && !fresh[l]);
-        let act: [f32; LANES] = std::array::from_fn(|l| if active[l] { 1.0 } else { 0.0 });
+        let act = M8::from_bools(&active);
 
         // 2. Controls.
         let (acc, steer) = self.controls(p, ego);
         // 3. Dynamics.
         let prev_acc = self.acc[0];
         let prev_steer = self.steer_rate[0];
-        self.integrate(p, &acc, &steer, &act);
+        self.integrate(p, &acc, &steer, act);
         // 4. Derived kinematics and removal of actors that left their section.
-        self.refresh_and_remove(p, &active);
+        self.refresh_and_remove(p, act);
         lanes(|l| self.tick[l] += active[l] as u32);
         // 5. Labels.
-        self.label(p, active);
+        self.label(p, act);
         // 6. The ego's outcome.
         self.ego_outcome(ctx, &active, &prev_acc, &prev_steer);
         // 7. Features, outputs, same-step auto-reset.
@@ -343,30 +368,26 @@ impl Chunk {
     }
 
     /// Controls for every slot: `(acc, steer_rate)`, already clamped to the bounds.
-    fn controls(&self, p: &Params, ego: EgoControl) -> ([[f32; LANES]; SLOTS], [[f32; LANES]; SLOTS]) {
-        let mut acc = [[0.0f32; LANES]; SLOTS];
-        let mut steer = [[0.0f32; LANES]; SLOTS];
+    #[inline(always)]
+    fn controls(&self, p: &Params, ego: EgoControl) -> ([F8; SLOTS], [F8; SLOTS]) {
+        let mut acc = [F8::splat(0.0); SLOTS];
+        let mut steer = [F8::splat(0.0); SLOTS];
         let first = if matches!(ego, EgoControl::Given(_)) { 1 } else { 0 };
         for k in first..SLOTS {
             let (a, s) = self.manual_policy(p, k);
-            acc[k] = a;
-            steer[k] = s;
+            // Parked vehicles never move. (Selected before the store: a select into memory can
+            // become a masked store, which is slow (microcoded) on AMD.)
+            let parked = M8::eq_u8(&self.kind[k], Kind::Parked as u8);
+            let parked = if k == 0 { M8::FALSE } else { parked };
+            acc[k] = parked.select(F8::splat(0.0), a);
+            steer[k] = parked.select(F8::splat(0.0), s);
         }
         if let EgoControl::Given(u) = ego {
             lanes(|l| {
                 // A NaN control (a broken policy) would poison the world: treat it as zero.
                 let [a, psi_dot] = u[l].map(|x| if x.is_nan() { 0.0 } else { x });
-                acc[0][l] = clamp(a, p.accel_min, p.accel_max);
-                steer[0][l] = clamp(psi_dot, -p.psi_dot_max, p.psi_dot_max);
-            });
-        }
-        // Parked vehicles never move.
-        for k in 1..SLOTS {
-            lanes(|l| {
-                if self.kind[k][l] == Kind::Parked as u8 {
-                    acc[k][l] = 0.0;
-                    steer[k][l] = 0.0;
-                }
+                acc[0].0[l] = clamp(a, p.accel_min, p.accel_max);
+                steer[0].0[l] = clamp(psi_dot, -p.psi_dot_max, p.psi_dot_max);
             });
         }
         (acc, steer)
@@ -374,267 +395,251 @@ impl Chunk {
 
     /// The aggressive rule-following policy for slot `i` (SPEC section 3): IDM towards the
     /// nearest leader in its lane and a virtual stopped leader at the stop point until it may
-    /// go; lane keeping towards its lane's centre.
-    pub(crate) fn manual_policy(&self, p: &Params, i: usize) -> ([f32; LANES], [f32; LANES]) {
+    /// go; lane keeping towards its lane's centre. Every branch of the law is computed and
+    /// the lane's case selected, so the eight worlds run in SIMD lanes.
+    #[inline(always)]
+    pub(crate) fn manual_policy(&self, p: &Params, i: usize) -> (F8, F8) {
         let lay = &p.layout;
-        let mut acc = [0.0f32; LANES];
-        let mut steer = [0.0f32; LANES];
+        let splat = F8::splat;
+        let inf = splat(f32::INFINITY);
+        let zero = splat(0.0);
+        let s_i = F8(self.along[i]);
+        let lat_i = F8(self.lat[i]);
         // Nearest leader: same road (so the same road frame), ahead, laterally overlapping.
-        let mut gap = [f32::INFINITY; LANES];
-        let mut v_lead = [0.0f32; LANES];
+        let mut gap = inf;
+        let mut v_lead = zero;
         for j in 0..SLOTS {
             if j == i {
                 continue;
             }
-            lanes(|l| {
-                let same = self.alive[j][l] & (self.road[j][l] == self.road[i][l]);
-                let ds = self.along[j][l] - self.along[i][l];
-                let g = ds - p.length;
-                let beside = (self.lat[j][l] - self.lat[i][l]).abs() < p.follow_band;
-                let cand = same & (ds > 0.0) & beside & (g < gap[l]);
-                gap[l] = if cand { g } else { gap[l] };
-                v_lead[l] = if cand { self.v[j][l] } else { v_lead[l] };
-            });
+            let same = M8::from_bools(&self.alive[j]) & M8::eq_u8s(&self.road[j], &self.road[i]);
+            let ds = F8(self.along[j]) - s_i;
+            let g = ds - p.length;
+            let beside = (F8(self.lat[j]) - lat_i).abs().lt(splat(p.follow_band));
+            let cand = same & ds.gt(zero) & beside & g.lt(gap);
+            gap = cand.select(g, gap);
+            v_lead = cand.select(F8(self.v[j]), v_lead);
         }
-        let s_i = self.along[i];
-        let lat_i = self.lat[i];
         let sqrt_ab2 = 2.0 * (p.idm_a * p.idm_b).sqrt();
-        lanes(|l| {
-            let v = self.v[i][l];
-            let cross = self.road[i][l] != 0;
-            let vr = v / p.speed_limit;
-            let free = 1.0 - (vr * vr) * (vr * vr);
-            // Leader term.
-            let dv = v - v_lead[l];
-            let s_star = p.min_gap + (v * p.time_headway + v * dv / sqrt_ab2).max(0.0);
-            let g = gap[l].max(0.05);
-            let lead = if gap[l].is_finite() {
-                (s_star / g) * (s_star / g)
-            } else {
-                0.0
-            };
-            // IDM alone brakes late and hard when closing fast (its braking can exceed the
-            // brake bound and then undershoot the gap); cap it with the constant deceleration
-            // that closes the speed difference exactly at the minimum gap, once that needs at
-            // least the comfortable deceleration.
-            let closing = (v - v_lead[l]).max(0.0);
-            let need_lead = closing * closing / (2.0 * (gap[l] - p.min_gap).max(1e-3));
-            let safe = if gap[l].is_finite() && need_lead >= p.idm_b {
-                -need_lead
-            } else {
-                f32::INFINITY
-            };
-            // The stop point, until released or past the box: brake on the constant
-            // deceleration profile that ends exactly there once it needs at least the
-            // comfortable deceleration; hold with the brake when at (or past) the point.
-            let holding = !self.released[i][l] && !self.cleared[i][l];
-            let d = if cross {
-                lay.stop_point[1]
-            } else {
-                lay.stop_point[0]
-            } - s_i[l];
-            let need = v * v / (2.0 * d.max(1e-3));
-            let stop = if !holding {
-                f32::INFINITY
-            } else if d <= 0.0 || (d <= STOP_HOLD_DISTANCE && need < p.idm_b) {
-                -p.max_brake
-            } else if need >= p.idm_b {
-                -need
-            } else {
-                f32::INFINITY
-            };
-            let a = (p.idm_a * (free - lead)).min(stop).min(safe);
-            acc[l] = clamp(clamp(a, -p.max_brake, p.idm_a), p.accel_min, p.accel_max);
-            // Lane keeping.
-            let surface_lo = if cross {
-                lay.surface_lat[1][0]
-            } else {
-                lay.surface_lat[0][0]
-            };
-            let lane_lat = surface_lo + (self.lane[i][l] as f32 + 0.5) * lay.lane_width;
-            let e_lat = lat_i[l] - lane_lat;
-            let road_dir = if cross { std::f32::consts::FRAC_PI_2 } else { 0.0 };
-            let e_th = wrap_angle(self.theta[i][l] - road_dir);
-            let psi_des = clamp(
-                -(p.lateral_gain * e_lat + p.heading_gain * e_th),
-                -p.psi_max,
-                p.psi_max,
-            );
-            steer[l] = clamp(
-                p.steer_gain * (psi_des - self.psi[i][l]),
-                -p.psi_dot_max,
-                p.psi_dot_max,
-            );
-        });
+        let v = F8(self.v[i]);
+        let cross = !M8::eq_u8(&self.road[i], 0);
+        let per_road = |main: f32, cross_road: f32| cross.select(splat(cross_road), splat(main));
+        let vr = v / p.speed_limit;
+        let free = 1.0 - (vr * vr) * (vr * vr);
+        // Leader term.
+        let has_leader = gap.lt(inf);
+        let dv = v - v_lead;
+        let s_star = p.min_gap + (v * p.time_headway + v * dv / sqrt_ab2).max(zero);
+        let g = gap.max(splat(0.05));
+        let lead = has_leader.select((s_star / g) * (s_star / g), zero);
+        // IDM alone brakes late and hard when closing fast (its braking can exceed the
+        // brake bound and then undershoot the gap); cap it with the constant deceleration
+        // that closes the speed difference exactly at the minimum gap, once that needs at
+        // least the comfortable deceleration.
+        let closing = (v - v_lead).max(zero);
+        let need_lead = closing * closing / (2.0 * (gap - p.min_gap).max(splat(1e-3)));
+        let safe = (has_leader & need_lead.ge(splat(p.idm_b))).select(-need_lead, inf);
+        // The stop point, until released or past the box: brake on the constant
+        // deceleration profile that ends exactly there once it needs at least the
+        // comfortable deceleration; hold with the brake when at (or past) the point.
+        let holding = !(M8::from_bools(&self.released[i]) | M8::from_bools(&self.cleared[i]));
+        let d = per_road(lay.stop_point[0], lay.stop_point[1]) - s_i;
+        let need = v * v / (2.0 * d.max(splat(1e-3)));
+        let comfortable = need.ge(splat(p.idm_b));
+        let hold = d.le(zero) | (d.le(splat(STOP_HOLD_DISTANCE)) & !comfortable);
+        let stop = holding.select(
+            hold.select(splat(-p.max_brake), comfortable.select(-need, inf)),
+            inf,
+        );
+        let a = (p.idm_a * (free - lead)).min(stop).min(safe);
+        let acc = clamp8(clamp8(a, -p.max_brake, p.idm_a), p.accel_min, p.accel_max);
+        // Lane keeping.
+        let surface_lo = per_road(lay.surface_lat[0][0], lay.surface_lat[1][0]);
+        let lane_lat = surface_lo + (F8::from_u8(&self.lane[i]) + 0.5) * lay.lane_width;
+        let e_lat = lat_i - lane_lat;
+        let road_dir = per_road(0.0, std::f32::consts::FRAC_PI_2);
+        let e_th = wrap_angle8(F8(self.theta[i]) - road_dir);
+        let psi_des = clamp8(
+            -(p.lateral_gain * e_lat + p.heading_gain * e_th),
+            -p.psi_max,
+            p.psi_max,
+        );
+        let steer = clamp8(
+            p.steer_gain * (psi_des - F8(self.psi[i])),
+            -p.psi_dot_max,
+            p.psi_dot_max,
+        );
         (acc, steer)
     }
 
-    /// Explicit Euler on the pre-step state (SPEC section 2); `act` zeroes frozen lanes.
-    fn integrate(
-        &mut self,
-        p: &Params,
-        acc: &[[f32; LANES]; SLOTS],
-        steer: &[[f32; LANES]; SLOTS],
-        act: &[f32; LANES],
-    ) {
+    /// Explicit Euler on the pre-step state (SPEC section 2); inactive lanes stay frozen.
+    #[inline(always)]
+    fn integrate(&mut self, p: &Params, acc: &[F8; SLOTS], steer: &[F8; SLOTS], active: M8) {
+        // dt = 0 freezes a lane (p.dt * 1.0 is p.dt exactly).
+        let dt = p.dt * active.select(F8::splat(1.0), F8::splat(0.0));
         for k in 0..SLOTS {
-            lanes(|l| {
-                let model = Model {
-                    dt: p.dt * act[l],
-                    ..p.model
-                };
-                let x = Pose {
-                    px: self.px[k][l],
-                    py: self.py[k][l],
-                    theta: self.theta[k][l],
-                    v: self.v[k][l],
-                    psi: self.psi[k][l],
-                };
-                let y = euler_step(x, self.cos[k][l], self.sin[k][l], acc[k][l], steer[k][l], &model);
-                self.px[k][l] = y.px;
-                self.py[k][l] = y.py;
-                self.theta[k][l] = y.theta;
-                self.v[k][l] = y.v;
-                self.psi[k][l] = y.psi;
-                if act[l] > 0.0 {
-                    self.acc[k][l] = acc[k][l];
-                    self.steer_rate[k][l] = steer[k][l];
-                }
-            });
+            let x = Pose8 {
+                px: F8(self.px[k]),
+                py: F8(self.py[k]),
+                theta: F8(self.theta[k]),
+                v: F8(self.v[k]),
+                psi: F8(self.psi[k]),
+            };
+            let y = euler_step8(
+                x,
+                F8(self.cos[k]),
+                F8(self.sin[k]),
+                acc[k],
+                steer[k],
+                dt,
+                &p.model,
+            );
+            self.px[k] = y.px.0;
+            self.py[k] = y.py.0;
+            self.theta[k] = y.theta.0;
+            self.v[k] = y.v.0;
+            self.psi[k] = y.psi.0;
+            self.acc[k] = active.select(acc[k], F8(self.acc[k])).0;
+            self.steer_rate[k] = active.select(steer[k], F8(self.steer_rate[k])).0;
         }
     }
 
     /// Refreshes the derived arrays and removes actors whose centre passed their section end.
-    fn refresh_and_remove(&mut self, p: &Params, active: &[bool; LANES]) {
+    #[inline(always)]
+    fn refresh_and_remove(&mut self, p: &Params, active: M8) {
         let lay = &p.layout;
         for k in 0..SLOTS {
-            lanes(|l| self.refresh_vehicle(k, l, lay));
+            let (s, c) = sin_cos8(F8(self.theta[k]));
+            let cx = F8(self.px[k]) + lay.centre_offset * c;
+            let cy = F8(self.py[k]) + lay.centre_offset * s;
+            let cross = !M8::eq_u8(&self.road[k], 0);
+            let along = cross.select(cy, cx);
+            self.cos[k] = c.0;
+            self.sin[k] = s.0;
+            self.cx[k] = cx.0;
+            self.cy[k] = cy.0;
+            self.along[k] = along.0;
+            self.lat[k] = cross.select(-cx, cy).0;
             if k == 0 {
                 continue; // the ego's exit is the goal, handled in `ego_outcome`
             }
-            lanes(|l| {
-                let end = if self.road[k][l] != 0 {
-                    lay.section[1][1]
-                } else {
-                    lay.section[0][1]
-                };
-                let gone = active[l] & (self.along[k][l] > end);
-                self.alive[k][l] &= !gone;
-            });
+            let end = cross.select(F8::splat(lay.section[1][1]), F8::splat(lay.section[0][1]));
+            let gone = active & along.gt(end);
+            self.alive[k] = M8::from_bools(&self.alive[k]).and_not(gone).to_bools();
         }
     }
 
     /// The labelling function for every vehicle (SPEC section 4). Idempotent on an unchanged
     /// state, so re-running it after a reset leaves other lanes as they were.
-    fn label(&mut self, p: &Params, active: [bool; LANES]) {
+    #[inline(always)]
+    fn label(&mut self, p: &Params, active: M8) {
         let lay = &p.layout;
-        let mut in_box = [[false; LANES]; SLOTS];
-        let mut n_box = [0u32; LANES];
+        let splat = F8::splat;
+        let alive: [M8; SLOTS] = std::array::from_fn(|k| M8::from_bools(&self.alive[k]));
+        let mut in_box = [M8::FALSE; SLOTS];
+        let mut n_box = I8::splat(0);
         for k in 0..SLOTS {
-            lanes(|l| {
-                let b = self.alive[k][l]
-                    && obb_overlaps_aabb(
-                        self.cx[k][l],
-                        self.cy[k][l],
-                        self.cos[k][l],
-                        self.sin[k][l],
-                        lay.half_length,
-                        lay.half_width,
-                        lay.box_x,
-                        lay.box_y,
-                    );
-                in_box[k][l] = b;
-                n_box[l] += b as u32;
-            });
+            let b = alive[k]
+                & obb_overlaps_aabb8(
+                    F8(self.cx[k]),
+                    F8(self.cy[k]),
+                    F8(self.cos[k]),
+                    F8(self.sin[k]),
+                    lay.half_length,
+                    lay.half_width,
+                    lay.box_x,
+                    lay.box_y,
+                );
+            in_box[k] = b;
+            n_box = n_box - b.to_i8();
         }
-        // Region predicates, stop bookkeeping, box entry and exit; branch-free so the
-        // lane loop vectorises.
+        // Region predicates, stop bookkeeping, box entry and exit.
         const STICKY: u32 = P::HasEnteredStopRegion.bit() | P::HasStoppedInStopRegion.bit();
-        let bit = |b: bool, p: P| (b as u32) << (p as u32);
+        let tick = I8(std::array::from_fn(|l| self.tick[l] as i32));
         for k in 0..SLOTS {
-            lanes(|l| {
-                let alive = self.alive[k][l];
-                let cross = self.road[k][l] != 0;
-                let (along, lat) = (self.along[k][l], self.lat[k][l]);
-                let surface = if cross {
-                    lay.surface_lat[1]
-                } else {
-                    lay.surface_lat[0]
-                };
-                let region = if cross {
-                    lay.stop_region[1]
-                } else {
-                    lay.stop_region[0]
-                };
-                let start = if cross {
-                    lay.section[1][0]
-                } else {
-                    lay.section[0][0]
-                };
-                let on_surface = (lat >= surface[0]) & (lat <= surface[1]);
-                let in_stop = on_surface & (along >= region[0]) & (along <= region[1]);
-                let forward = if cross { self.sin[k][l] } else { self.cos[k][l] } > 0.0;
-                let on_route = on_surface & forward & (along >= start - lay.half_length);
-                let old = self.mask[k][l];
-                let had_stopped = P::HasStoppedInStopRegion.holds(old);
-                let stops_now = in_stop & (self.v[k][l] <= p.stop_speed) & active[l];
-                self.stop_tick[k][l] = if stops_now & !had_stopped {
-                    self.tick[l] as i32
-                } else {
-                    self.stop_tick[k][l]
-                };
-                let inside = in_box[k][l];
-                let entered = self.entered_box[k][l] | inside;
-                self.entered_box[k][l] = entered;
-                self.cleared[k][l] |= entered & !inside;
-                let m = (old & STICKY)
-                    | bit(in_stop, P::InStopRegion)
-                    | bit(!in_stop, P::NotInStopRegion)
-                    | bit(in_stop, P::HasEnteredStopRegion)
-                    | bit(stops_now, P::HasStoppedInStopRegion)
-                    | bit(inside, P::InIntersection)
-                    | bit(self.v[k][l] > p.speed_limit, P::OverSpeedLimit)
-                    | bit(on_route, P::OnRoute)
-                    | bit(n_box[l] == inside as u32, P::IntersectionIsClear);
-                self.mask[k][l] = if alive { m } else { 0 };
-            });
+            let cross = !M8::eq_u8(&self.road[k], 0);
+            let per_road = |main: f32, cross_road: f32| cross.select(splat(cross_road), splat(main));
+            let (along, lat) = (F8(self.along[k]), F8(self.lat[k]));
+            let v = F8(self.v[k]);
+            let on_surface = lat.ge(per_road(lay.surface_lat[0][0], lay.surface_lat[1][0]))
+                & lat.le(per_road(lay.surface_lat[0][1], lay.surface_lat[1][1]));
+            let in_stop = on_surface
+                & along.ge(per_road(lay.stop_region[0][0], lay.stop_region[1][0]))
+                & along.le(per_road(lay.stop_region[0][1], lay.stop_region[1][1]));
+            let forward = cross.select(F8(self.sin[k]), F8(self.cos[k])).gt(splat(0.0));
+            let start = per_road(lay.section[0][0], lay.section[1][0]);
+            let on_route = on_surface & forward & along.ge(start - lay.half_length);
+            let old = self.mask[k];
+            let had_stopped = M8::has_bit(&old, P::HasStoppedInStopRegion.bit());
+            let stops_now = in_stop & v.le(splat(p.stop_speed)) & active;
+            self.stop_tick[k] = stops_now
+                .and_not(had_stopped)
+                .select_i(tick, I8(self.stop_tick[k]))
+                .0;
+            let inside = in_box[k];
+            let entered = M8::from_bools(&self.entered_box[k]) | inside;
+            self.entered_box[k] = entered.to_bools();
+            self.cleared[k] = (M8::from_bools(&self.cleared[k]) | entered.and_not(inside)).to_bools();
+            // Clear of others: the only box occupant, if any, is this vehicle.
+            let clear = (n_box + inside.to_i8()).eq_zero();
+            let bits = [
+                (in_stop, P::InStopRegion),
+                (!in_stop, P::NotInStopRegion),
+                (in_stop, P::HasEnteredStopRegion),
+                (stops_now, P::HasStoppedInStopRegion),
+                (inside, P::InIntersection),
+                (v.gt(splat(p.speed_limit)), P::OverSpeedLimit),
+                (on_route, P::OnRoute),
+                (clear, P::IntersectionIsClear),
+            ];
+            let mut m: [u32; LANES] = std::array::from_fn(|l| old[l] & STICKY);
+            for (holds, pred) in bits {
+                let b = holds.bit(pred.bit());
+                m = std::array::from_fn(|l| m[l] | b[l]);
+            }
+            self.mask[k] = alive[k].select_u(m, [0; LANES]);
         }
-        // First come, first served: the earliest stop (ties: lower slot) among the vehicles
-        // still waiting or crossing has priority.
-        let waiting: [[bool; LANES]; SLOTS] = std::array::from_fn(|k| {
-            std::array::from_fn(|l| {
-                self.alive[k][l] && P::HasStoppedInStopRegion.holds(self.mask[k][l]) && !self.cleared[k][l]
-            })
+        self.label_priority(&alive);
+        for l in 0..LANES {
+            self.label_ego_lanes(p, l);
+        }
+    }
+
+    /// First come, first served: the earliest stop (ties: lower slot) among the vehicles
+    /// still waiting or crossing has priority; with the box clear that releases it.
+    #[inline(always)]
+    fn label_priority(&mut self, alive: &[M8; SLOTS]) {
+        let waiting: [M8; SLOTS] = std::array::from_fn(|k| {
+            (alive[k] & M8::has_bit(&self.mask[k], P::HasStoppedInStopRegion.bit()))
+                .and_not(M8::from_bools(&self.cleared[k]))
         });
+        if !waiting.iter().fold(M8::FALSE, |a, &w| a | w).any() {
+            return; // nobody waits in this chunk (the common case): no bit to set
+        }
+        let stop_tick: [I8; SLOTS] = std::array::from_fn(|k| I8(self.stop_tick[k]));
         for i in 0..SLOTS {
             let mut first = waiting[i];
             for j in 0..SLOTS {
                 if j == i {
                     continue;
                 }
-                lanes(|l| {
-                    let earlier = self.stop_tick[j][l] < self.stop_tick[i][l]
-                        || (self.stop_tick[j][l] == self.stop_tick[i][l] && j < i);
-                    if waiting[j][l] && earlier {
-                        first[l] = false;
-                    }
-                });
+                // The tie rule is known per pair: a lower slot wins ties.
+                let earlier = if j < i {
+                    stop_tick[j].le(stop_tick[i])
+                } else {
+                    stop_tick[j].lt(stop_tick[i])
+                };
+                first = first.and_not(waiting[j] & earlier);
             }
-            lanes(|l| {
-                if first[l] {
-                    self.mask[i][l] |= P::HigherPriority.bit();
-                    if P::IntersectionIsClear.holds(self.mask[i][l]) {
-                        self.released[i][l] = true;
-                    }
-                }
-            });
-        }
-        for l in 0..LANES {
-            self.label_ego_lanes(p, l);
+            let mask = first.bit(P::HigherPriority.bit());
+            self.mask[i] = std::array::from_fn(|l| self.mask[i][l] | mask[l]);
+            let release = first & M8::has_bit(&self.mask[i], P::IntersectionIsClear.bit());
+            self.released[i] = (M8::from_bools(&self.released[i]) | release).to_bools();
         }
     }
 
     /// The ego's option-specific lane predicates (`in_initial_lane`, `in_target_lane`).
+    #[inline(always)]
     fn label_ego_lanes(&mut self, p: &Params, l: usize) {
         let lay = &p.layout;
         let m = self.mask[0][l] & !(P::InInitialLane.bit() | P::InTargetLane.bit());
@@ -659,6 +664,7 @@ impl Chunk {
     }
 
     /// Collision, off-road, goal and timeout checks, reward and monitors for the ego.
+    #[inline(always)]
     fn ego_outcome(
         &mut self,
         ctx: &StepCtx,
@@ -668,29 +674,22 @@ impl Chunk {
     ) {
         let p = ctx.p;
         let lay = &p.layout;
-        // Collisions of the ego with any other vehicle (broad phase on centre distance).
-        let mut hit = [false; LANES];
+        // Collisions of the ego with any other vehicle (broad phase on centre distance; the
+        // exact test only where some lane is near, which is rare).
+        let mut hit = M8::FALSE;
         let reach2 = (2.0 * lay.half_length).powi(2) + (2.0 * lay.half_width).powi(2);
+        let (ex, ey, ec, es) = (F8(self.cx[0]), F8(self.cy[0]), F8(self.cos[0]), F8(self.sin[0]));
         for j in 1..SLOTS {
-            lanes(|l| {
-                let dx = self.cx[j][l] - self.cx[0][l];
-                let dy = self.cy[j][l] - self.cy[0][l];
-                if self.alive[j][l] && dx * dx + dy * dy <= reach2 {
-                    hit[l] |= obb_overlap(
-                        self.cx[0][l],
-                        self.cy[0][l],
-                        self.cos[0][l],
-                        self.sin[0][l],
-                        self.cx[j][l],
-                        self.cy[j][l],
-                        self.cos[j][l],
-                        self.sin[j][l],
-                        lay.half_length,
-                        lay.half_width,
-                    );
-                }
-            });
+            let (jx, jy) = (F8(self.cx[j]), F8(self.cy[j]));
+            let (dx, dy) = (jx - ex, jy - ey);
+            let near = M8::from_bools(&self.alive[j]) & (dx * dx + dy * dy).le(F8::splat(reach2));
+            if near.any() {
+                let (jc, js) = (F8(self.cos[j]), F8(self.sin[j]));
+                hit = hit
+                    | (near & obb_overlap8(ex, ey, ec, es, jx, jy, jc, js, lay.half_length, lay.half_width));
+            }
         }
+        let hit = hit.to_bools();
         let w = &p.weights;
         for l in 0..LANES {
             if !active[l] {
@@ -774,80 +773,126 @@ impl Chunk {
     }
 
     /// Writes the `[LANES, FEATURES]` block of this chunk (live lanes only).
+    #[inline(always)]
     pub fn write_features(&self, p: &Params, out: &mut [f32]) {
         let lay = &p.layout;
         let inv_h = 1.0 / p.horizon;
-        // Neighbour selection per lane: best slot per role, or none.
-        let mut best = [[usize::MAX; 6]; LANES];
-        let mut best_d = [[f32::INFINITY; 6]; LANES];
+        // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none.
+        let mut best = [I8::splat(-1); 6];
+        let mut best_d = [F8::splat(f32::INFINITY); 6];
+        let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
+        let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
         for j in 1..SLOTS {
-            lanes(|l| {
-                if !self.alive[j][l] {
-                    return;
-                }
-                let dx = self.cx[j][l] - self.cx[0][l];
-                let dy = self.cy[j][l] - self.cy[0][l];
-                let (role, d) = if self.road[j][l] == 0 {
-                    let same = self.lane[j][l] == self.lane[0][l];
-                    let base = if same { 0 } else { 2 };
-                    (base + (dx <= 0.0) as usize, dx.abs())
-                } else {
-                    let left = self.cy[j][l] >= 0.5 * (lay.box_y[0] + lay.box_y[1]);
-                    (if left { 4 } else { 5 }, (dx * dx + dy * dy).sqrt())
-                };
-                if d < best_d[l][role] {
-                    best_d[l][role] = d;
-                    best[l][role] = j;
-                }
-            });
+            let alive = M8::from_bools(&self.alive[j]);
+            let (dx, dy) = (F8(self.cx[j]) - ex, F8(self.cy[j]) - ey);
+            let main = M8::eq_u8(&self.road[j], 0);
+            let same = M8::eq_u8s(&self.lane[j], &self.lane[0]);
+            let behind = dx.le(F8::splat(0.0));
+            let left = F8(self.cy[j]).ge(mid_y);
+            let d = main.select(dx.abs(), (dx * dx + dy * dy).sqrt());
+            let main_same = main & same;
+            let main_other = main.and_not(same);
+            let cross = !main;
+            let roles = [
+                main_same.and_not(behind),
+                main_same & behind,
+                main_other.and_not(behind),
+                main_other & behind,
+                cross & left,
+                cross.and_not(left),
+            ];
+            for (r, role) in roles.into_iter().enumerate() {
+                let better = alive & role & d.lt(best_d[r]);
+                best_d[r] = better.select(d, best_d[r]);
+                best[r] = better.select_i(I8::splat(j as i32), best[r]);
+            }
+        }
+        // Every feature is computed for the eight lanes at once (one column per feature),
+        // then the columns are transposed into the rows of `out`.
+        let splat = F8::splat;
+        let zero = splat(0.0);
+        let mut col = [zero; FEATURES];
+        let (v, psi, mask) = (F8(self.v[0]), F8(self.psi[0]), self.mask[0]);
+        let lat = ey;
+        let stopped = M8::has_bit(&mask, P::HasStoppedInStopRegion.bit());
+        let main_lane_lat = |lane: F8| lay.surface_lat[0][0] + (lane + 0.5) * lay.lane_width;
+        let reference = main_lane_lat(F8::from_u8(&self.ref_lane));
+        let nearest = main_lane_lat(F8::from_u8(&self.lane[0]));
+        // `Params::v_ref` on eight lanes.
+        let to_stop = (lay.stop_point[0] - ex).max(zero);
+        let v_ref = stopped.select(
+            splat(p.speed_limit),
+            (2.0 * p.idm_b * to_stop).sqrt().min(splat(p.speed_limit)),
+        );
+        let a_scale = p.accel_max.max(-p.accel_min);
+        col[0] = v / p.v_max;
+        col[1] = v_ref / p.v_max;
+        col[2] = (lat - reference) / (1.5 * lay.lane_width);
+        col[3] = psi / p.psi_max;
+        col[4] = v * tan8(psi) / p.wheelbase / p.max_yaw_rate;
+        col[5] = wrap_angle8(F8(self.theta[0])) / std::f32::consts::PI;
+        col[6] = F8::from_u8(&self.lane[0]);
+        col[7] = (lat - nearest) / (0.5 * lay.lane_width);
+        col[8] = F8(self.acc[0]) / a_scale;
+        col[9] = F8(self.steer_rate[0]) / p.psi_dot_max;
+        predicate_columns(
+            &mask,
+            &mut col[features::EGO..features::EGO + features::PREDICATES],
+        );
+        let tick = I8(std::array::from_fn(|l| self.tick[l] as i32));
+        for role in 0..6 {
+            // Gather the neighbour's fields per lane (slot 0 where there is none; masked below).
+            let present = !best[role].lt(I8::splat(0));
+            let j: [usize; LANES] = std::array::from_fn(|l| best[role].0[l].max(0) as usize);
+            let gather = |a: &[[f32; LANES]; SLOTS]| F8(std::array::from_fn(|l| a[j[l]][l]));
+            let m: [u32; LANES] = std::array::from_fn(|l| self.mask[j[l]][l]);
+            let stop_tick = I8(std::array::from_fn(|l| self.stop_tick[j[l]][l]));
+            let cleared = M8(std::array::from_fn(|l| {
+                (self.cleared[j[l]][l] as u32).wrapping_neg()
+            }));
+            let waiting = M8::has_bit(&m, P::HasStoppedInStopRegion.bit()).and_not(cleared);
+            let waited = (tick - stop_tick).to_f32() * p.dt / p.waited_scale;
+            let mut block = [zero; features::NEIGHBOUR];
+            block[0] = horizon_response8(ex - gather(&self.cx), inv_h);
+            block[1] = horizon_response8(ey - gather(&self.cy), inv_h);
+            block[2] = gather(&self.v) / p.v_max;
+            block[3] = gather(&self.acc) / a_scale;
+            block[4] = waiting.select(waited.min(splat(1.0)), zero);
+            predicate_columns(&m, &mut block[5..]);
+            // Selected in registers, then stored: a select into memory can become a masked
+            // store, which is slow (microcoded) on AMD.
+            let o = features::neighbour_offset(role);
+            for (c, x) in col[o..o + features::NEIGHBOUR].iter_mut().zip(block) {
+                *c = present.select(x, zero);
+            }
+        }
+        for x in col.iter_mut() {
+            *x = clamp8(*x, -1.0, 1.0);
         }
         for l in 0..LANES {
-            if !self.live[l] {
-                continue;
-            }
-            let f = &mut out[l * FEATURES..(l + 1) * FEATURES];
-            let lat = self.cy[0][l];
-            let v = self.v[0][l];
-            let mask = self.mask[0][l];
-            let reference = lay.lane_centre_lat(crate::layout::Road::Main, self.ref_lane[l]);
-            let nearest = lay.lane_centre_lat(crate::layout::Road::Main, self.lane[0][l]);
-            let stopped = P::HasStoppedInStopRegion.holds(mask);
-            let psi = self.psi[0][l];
-            f[0] = v / p.v_max;
-            f[1] = p.v_ref(self.cx[0][l], stopped) / p.v_max;
-            f[2] = (lat - reference) / (1.5 * lay.lane_width);
-            f[3] = psi / p.psi_max;
-            f[4] = v * tan(psi) / p.wheelbase / p.max_yaw_rate;
-            f[5] = wrap_angle(self.theta[0][l]) / std::f32::consts::PI;
-            f[6] = self.lane[0][l] as f32;
-            f[7] = (lat - nearest) / (0.5 * lay.lane_width);
-            f[8] = self.acc[0][l] / p.accel_max.max(-p.accel_min);
-            f[9] = self.steer_rate[0][l] / p.psi_dot_max;
-            predicate_block(mask, &mut f[features::EGO..features::EGO + features::PREDICATES]);
-            for role in 0..6 {
-                let o = features::neighbour_offset(role);
-                let block = &mut f[o..o + features::NEIGHBOUR];
-                let j = best[l][role];
-                if j == usize::MAX {
-                    block.fill(0.0);
-                    continue;
+            if self.live[l] {
+                let row = &mut out[l * FEATURES..(l + 1) * FEATURES];
+                for (o, x) in row.iter_mut().zip(&col) {
+                    *o = x.0[l];
                 }
-                block[0] = horizon_response(self.cx[0][l] - self.cx[j][l], inv_h);
-                block[1] = horizon_response(self.cy[0][l] - self.cy[j][l], inv_h);
-                block[2] = self.v[j][l] / p.v_max;
-                block[3] = self.acc[j][l] / p.accel_max.max(-p.accel_min);
-                let m = self.mask[j][l];
-                block[4] = if P::HasStoppedInStopRegion.holds(m) && !self.cleared[j][l] {
-                    ((self.tick[l] as i32 - self.stop_tick[j][l]) as f32 * p.dt / p.waited_scale).min(1.0)
-                } else {
-                    0.0
-                };
-                predicate_block(m, &mut block[5..]);
-            }
-            for x in f.iter_mut() {
-                *x = clamp(*x, -1.0, 1.0);
             }
         }
+    }
+}
+
+/// Distance response of the features, `math::horizon_response` on eight lanes.
+#[inline(always)]
+fn horizon_response8(d: F8, inv_h: f32) -> F8 {
+    let zero = F8::splat(0.0);
+    let m = (1.0 - d.abs() * inv_h).max(zero);
+    d.lt(zero).select(-m, d.gt(zero).select(m, F8::splat(1.0)))
+}
+
+/// The `Predicate::FEATURE_BLOCK` bits of `mask` as 0/1 columns.
+#[inline(always)]
+fn predicate_columns(mask: &[u32; LANES], out: &mut [F8]) {
+    for (o, p) in out.iter_mut().zip(P::FEATURE_BLOCK) {
+        *o = M8::has_bit(mask, p.bit()).select(F8::splat(1.0), F8::splat(0.0));
     }
 }
 
@@ -855,8 +900,173 @@ impl Chunk {
 /// comfortable deceleration brakes fully instead of creeping on (queues moving up).
 const STOP_HOLD_DISTANCE: f32 = 1.0;
 
-fn predicate_block(mask: u32, out: &mut [f32]) {
-    for (o, p) in out.iter_mut().zip(P::FEATURE_BLOCK) {
-        *o = if p.holds(mask) { 1.0 } else { 0.0 };
+/// `layout::obb_overlaps_aabb` on eight lanes (the same operations; tested bitwise below).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn obb_overlaps_aabb8(x: F8, y: F8, c: F8, s: F8, hl: f32, hw: f32, box_x: [f32; 2], box_y: [f32; 2]) -> M8 {
+    let bhx = 0.5 * (box_x[1] - box_x[0]);
+    let bhy = 0.5 * (box_y[1] - box_y[0]);
+    let dx = 0.5 * (box_x[0] + box_x[1]) - x;
+    let dy = 0.5 * (box_y[0] + box_y[1]) - y;
+    let ac = c.abs();
+    let as_ = s.abs();
+    let sep_x = dx.abs().gt(bhx + hl * ac + hw * as_);
+    let sep_y = dy.abs().gt(bhy + hl * as_ + hw * ac);
+    let sep_u = (dx * c + dy * s).abs().gt(hl + bhx * ac + bhy * as_);
+    let sep_n = (-dx * s + dy * c).abs().gt(hw + bhx * as_ + bhy * ac);
+    !(sep_x | sep_y | sep_u | sep_n)
+}
+
+/// `layout::obb_overlap` on eight lanes (the same operations; tested bitwise below).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn obb_overlap8(ax: F8, ay: F8, ac: F8, as_: F8, bx: F8, by: F8, bc: F8, bs: F8, hl: f32, hw: f32) -> M8 {
+    let dx = bx - ax;
+    let dy = by - ay;
+    let cc = (ac * bc + as_ * bs).abs();
+    let cs = (ac * bs - as_ * bc).abs();
+    let sep_ua = (dx * ac + dy * as_).abs().gt(hl + hl * cc + hw * cs);
+    let sep_na = (-dx * as_ + dy * ac).abs().gt(hw + hl * cs + hw * cc);
+    let sep_ub = (dx * bc + dy * bs).abs().gt(hl + hl * cc + hw * cs);
+    let sep_nb = (-dx * bs + dy * bc).abs().gt(hw + hl * cs + hw * cc);
+    !(sep_ua | sep_na | sep_ub | sep_nb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::{obb_overlap, obb_overlaps_aabb};
+    use crate::world::rules::Rules;
+    use crate::{EngineConfig, ScenarioSet, TrafficScenario};
+
+    /// Owned per-step outputs of one chunk.
+    struct Outputs {
+        features: Vec<f32>,
+        final_features: Vec<f32>,
+        reward: Vec<f32>,
+        terminated: Vec<bool>,
+        truncated: Vec<bool>,
+        reason: Vec<Reason>,
+        episode_return: Vec<f32>,
+        ticks: Vec<u32>,
+    }
+
+    impl Outputs {
+        fn new() -> Outputs {
+            Outputs {
+                features: vec![0.0; LANES * FEATURES],
+                final_features: vec![0.0; LANES * FEATURES],
+                reward: vec![0.0; LANES],
+                terminated: vec![false; LANES],
+                truncated: vec![false; LANES],
+                reason: vec![Reason::Running; LANES],
+                episode_return: vec![0.0; LANES],
+                ticks: vec![0; LANES],
+            }
+        }
+
+        fn view(&mut self) -> StepOut<'_> {
+            StepOut {
+                features: &mut self.features,
+                final_features: &mut self.final_features,
+                reward: &mut self.reward,
+                terminated: &mut self.terminated,
+                truncated: &mut self.truncated,
+                reason: &mut self.reason,
+                episode_return: &mut self.episode_return,
+                ticks: &mut self.ticks,
+            }
+        }
+
+        fn bits(&self) -> Vec<u32> {
+            let f = self
+                .features
+                .iter()
+                .chain(&self.final_features)
+                .chain(&self.reward);
+            f.map(|x| x.to_bits()).collect()
+        }
+    }
+
+    /// `step` (dispatched: the AVX2 copy on a CPU that has it) and `step_impl` called here
+    /// (compiled for the build's baseline target) must agree bit for bit, over manual and
+    /// given controls and both auto-reset modes. On a CPU without AVX2 both run the portable
+    /// copy and the test is trivially true.
+    #[test]
+    fn dispatched_step_equals_portable_step() {
+        let cfg = EngineConfig::default();
+        let p = Params::new(&cfg);
+        let rules = Rules::new(&cfg.rules.global).unwrap();
+        let generator = TrafficScenario::new(ScenarioSet::default().get("full-task").unwrap().clone());
+        for auto_reset in [AutoReset::SameStep, AutoReset::NextStep] {
+            let ctx = StepCtx {
+                p: &p,
+                rules: &rules,
+                generator: &generator,
+                seed: 3,
+                auto_reset,
+            };
+            let mut spec = WorldSpec::default();
+            let mut a = Chunk::new();
+            for l in 0..LANES {
+                a.generate(l, l as u64, 0, &ctx, &mut spec);
+            }
+            a.start_episodes([true; LANES], &ctx);
+            let mut b = a.clone();
+            let (mut out_a, mut out_b) = (Outputs::new(), Outputs::new());
+            for t in 0..600 {
+                let u: [[f32; 2]; LANES] = std::array::from_fn(|l| {
+                    [
+                        ((l * 5 + t) % 7) as f32 * 0.6 - 1.8,
+                        ((l + t) % 3) as f32 * 0.4 - 0.4,
+                    ]
+                });
+                let ego = if t % 2 == 0 {
+                    EgoControl::Manual
+                } else {
+                    EgoControl::Given(&u)
+                };
+                a.step(ego, &ctx, &mut out_a.view(), &mut spec);
+                b.step_impl(ego, &ctx, &mut out_b.view(), &mut spec);
+                // Debug prints every f32 in its shortest round-trip form: equal text is equal bits.
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "{auto_reset:?} tick {t}");
+                assert_eq!(out_a.bits(), out_b.bits(), "{auto_reset:?} tick {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn eight_lane_overlap_tests_equal_the_scalar_ones() {
+        let mut rng = crate::rng::Rng::new(17);
+        let (hl, hw) = (2.0, 0.9);
+        for _ in 0..500 {
+            let mut lane = || {
+                let th = rng.range_f32(-3.2, 3.2);
+                (
+                    rng.range_f32(40.0, 56.0),
+                    rng.range_f32(-5.0, 11.0),
+                    th.cos(),
+                    th.sin(),
+                )
+            };
+            let a: [(f32, f32, f32, f32); LANES] = std::array::from_fn(|_| lane());
+            let b: [(f32, f32, f32, f32); LANES] = std::array::from_fn(|_| lane());
+            let f8 = |v: &[(f32, f32, f32, f32); LANES], i: usize| {
+                F8(std::array::from_fn(|l| [v[l].0, v[l].1, v[l].2, v[l].3][i]))
+            };
+            let (ax, ay, ac, as_) = (f8(&a, 0), f8(&a, 1), f8(&a, 2), f8(&a, 3));
+            let (bx, by, bc, bs) = (f8(&b, 0), f8(&b, 1), f8(&b, 2), f8(&b, 3));
+            let boxed = obb_overlaps_aabb8(ax, ay, ac, as_, hl, hw, [45.0, 51.0], [0.0, 6.0]).to_bools();
+            let pair = obb_overlap8(ax, ay, ac, as_, bx, by, bc, bs, hl, hw).to_bools();
+            for l in 0..LANES {
+                let (x, y, c, s) = a[l];
+                let o = b[l];
+                assert_eq!(
+                    boxed[l],
+                    obb_overlaps_aabb(x, y, c, s, hl, hw, [45.0, 51.0], [0.0, 6.0])
+                );
+                assert_eq!(pair[l], obb_overlap(x, y, c, s, o.0, o.1, o.2, o.3, hl, hw));
+            }
+        }
     }
 }
