@@ -9,3 +9,4 @@ pub mod episode;
 pub mod mcts;
 pub mod options;
 pub mod record;
+pub mod train;

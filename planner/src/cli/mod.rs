@@ -11,6 +11,7 @@ mod plot;
 mod render;
 pub mod plan;
 mod sim;
+mod train;
 mod world_args;
 
 #[derive(Parser, Debug)]
@@ -38,6 +39,8 @@ enum Command {
     Ltl(ltl::LtlArgs),
     /// Export a training checkpoint to safetensors (PyTorch layout) with metadata.
     Export(export::ExportArgs),
+    /// Training: learned options, the high-level DQN, end-to-end baselines; their evaluation.
+    Train(train::TrainArgs),
     /// Benchmarks; each prints its headline figure as its last line (`name: value`).
     Bench(bench::BenchArgs),
 }
@@ -59,6 +62,7 @@ pub fn main() -> ExitCode {
         Command::Plan(args) => plan::run(args),
         Command::Ltl(args) => ltl::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),
     };
     match result {

@@ -11,7 +11,8 @@ use crate::cli::world_args::WorldArgs;
 use crate::config::PlannerConfig;
 use crate::episode::run_planned_episode;
 use crate::mcts::Planner;
-use crate::mcts::prior::{Manual, PriorSource, Uniform};
+use crate::mcts::prior::{Manual, PriorSource, Softmax, Uniform};
+use crate::options::learned::{learned_set, load_policy, policy_path, pretrained_dir};
 use crate::options::OptionSet;
 use crate::options::simple::simple_set;
 
@@ -61,15 +62,23 @@ pub struct PlanArgs {
 pub fn build_options(low: LowLevel, prior: PriorKind, cfg: &PlannerConfig) -> anyhow::Result<(OptionSet, Arc<dyn PriorSource>)> {
     let options = match low {
         LowLevel::Simple => simple_set(),
-        LowLevel::Learned => {
-            return Err(BadInput("--low-level learned needs the trained options, which are not shipped yet".into()).into());
-        }
+        LowLevel::Learned => learned_set(&pretrained_dir()).map_err(|e| BadInput(format!("--low-level learned: {e:#}")))?,
     };
     let prior: Arc<dyn PriorSource> = match prior {
         PriorKind::Manual => Arc::new(Manual { default: options.default, default_weight: cfg.search.manual_default_weight }),
         PriorKind::Uniform => Arc::new(Uniform),
         PriorKind::Learned => {
-            return Err(BadInput("--prior learned needs the trained high-level policy, which is not shipped yet".into()).into());
+            // The DQN trained over this very option set (high_level = learned options,
+            // high_level_simple = the Simple set), from configs/pretrained/.
+            let stem = if options.name == "learned" { "high_level" } else { "high_level_simple" };
+            let path = policy_path(&pretrained_dir(), stem);
+            let q = load_policy(&path, options.len()).map_err(|e| BadInput(format!("--prior learned: {e:#}")))?;
+            let n = options.len();
+            Arc::new(Softmax {
+                q: move |f: &[f32], out: &mut [f32]| q.forward(f, &mut out[..n]),
+                temperature: cfg.search.prior_temperature,
+                name: format!("learned ({stem})"),
+            })
         }
     };
     Ok((options, prior))

@@ -6,7 +6,10 @@
 //! which the runner handles). Options see the ego through `EgoObs`: the feature vector the
 //! learned policies were trained on, and the ego's physical state for hand-coded ones.
 
+pub mod default;
+pub mod learned;
 pub mod simple;
+pub mod training;
 
 use std::sync::Arc;
 

@@ -1,0 +1,392 @@
+//! `tamp train`: the learned options, the high-level DQN and the end-to-end baselines.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use serde::{Deserialize, Serialize};
+
+use crate::cli::BadInput;
+use crate::cli::world_args::WorldArgs;
+use crate::options::learned::pretrained_dir;
+use crate::train::{
+    HighPolicy, JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_level, eval_options, high_level_set,
+    rates_table, train_end_to_end_job, train_high_level_job, train_option_job,
+};
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(subcommand)]
+    command: TrainCommand,
+}
+
+#[derive(Args, Debug, Clone)]
+struct Common {
+    /// Training config (TOML); default: the embedded configs/train/paper.toml.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Output directory (default: the config's out_dir).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Override the training budget (environment steps) of the job(s).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Override the base seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    #[command(flatten)]
+    world: WorldArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum TrainCommand {
+    /// Everything: the 8 options, the high-level DQN(s) and the end-to-end baselines.
+    All {
+        #[command(flatten)]
+        common: Common,
+        /// Copy the policies to configs/pretrained/ and write its manifest.toml.
+        #[arg(long)]
+        ship: bool,
+    },
+    /// One option (Default, Follow, Pass, Stop, Wait, Left, Right, Finish).
+    Option {
+        name: String,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// The high-level DQN over an option set, on the full task.
+    HighLevel {
+        /// Option set: learned or simple.
+        #[arg(long, default_value = "learned")]
+        set: String,
+        /// Where the option policies are (default: the output directory).
+        #[arg(long, value_name = "DIR")]
+        policies: Option<PathBuf>,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// One end-to-end DDPG baseline.
+    EndToEnd {
+        #[arg(long, default_value_t = 32)]
+        hidden: usize,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Success / violation / collision rates of every option on held-out worlds of its own
+    /// generator, and the learned high level (greedy, no search) against Uniform on the full task.
+    Eval {
+        /// Policy directory (default: configs/pretrained).
+        #[arg(long, value_name = "DIR")]
+        policies: Option<PathBuf>,
+        #[arg(long, default_value_t = 1000)]
+        worlds: usize,
+        #[command(flatten)]
+        world: WorldArgs,
+    },
+}
+
+fn load_config(c: &Common) -> anyhow::Result<(TrainConfig, String)> {
+    let (mut tc, name) = match &c.config {
+        Some(p) => (
+            TrainConfig::from_file(p).map_err(|e| BadInput(format!("{e:#}")))?,
+            p.display().to_string(),
+        ),
+        None => (
+            TrainConfig::from_toml(PAPER_TOML, "configs/train/paper.toml")?,
+            "configs/train/paper.toml".into(),
+        ),
+    };
+    if let Some(o) = &c.out {
+        tc.out_dir = o.clone();
+    }
+    if let Some(s) = c.seed {
+        tc.seed = s;
+    }
+    if let Some(s) = c.steps {
+        tc.option_ddpg.total_steps = s;
+        tc.end_to_end_ddpg.total_steps = s;
+        tc.high_level_dqn.total_steps = s;
+    }
+    Ok((tc, name))
+}
+
+fn print_summary(rows: &[JobSummary]) {
+    let mut table: Vec<(String, Rates)> = Vec::new();
+    for r in rows {
+        table.push((r.name.clone(), r.rates));
+        if let Some(b) = r.baseline {
+            table.push((format!("{} uniform", r.name), b));
+        }
+    }
+    print!("{}", rates_table(&table));
+    for r in rows {
+        println!("{:<18} {:>9} steps {:>8.1} s", r.name, r.steps, r.seconds);
+    }
+}
+
+/// What `train all` leaves in `out_dir/summary.json` (and `--ship` turns into the manifest).
+#[derive(Serialize, Deserialize)]
+struct Summary {
+    config: String,
+    config_text: String,
+    seed: u64,
+    commit: String,
+    command: String,
+    seconds: f64,
+    jobs: Vec<JobSummary>,
+}
+
+fn git_commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+#[derive(Clone, Debug)]
+enum Job {
+    Option(String),
+    HighLevel(String),
+    EndToEnd(usize),
+}
+
+fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
+    let (tc, config_name) = load_config(&common)?;
+    let engine = common.world.engine()?;
+    let out = tc.out_dir.clone();
+    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    // Options first, then the largest end-to-end net, the high levels (which wait for the
+    // options), and the remaining end-to-end nets.
+    let mut queue: VecDeque<Job> = tc.options.iter().map(|o| Job::Option(o.clone())).collect();
+    let mut e2e = tc.end_to_end_hidden.clone();
+    e2e.sort_unstable_by(|a, b| b.cmp(a));
+    if let Some(h) = e2e.first() {
+        queue.push_back(Job::EndToEnd(*h));
+    }
+    for s in &tc.high_level_sets {
+        queue.push_back(Job::HighLevel(s.clone()));
+    }
+    for h in e2e.iter().skip(1) {
+        queue.push_back(Job::EndToEnd(*h));
+    }
+    let n_options = tc.options.len();
+    let queue = Mutex::new(queue);
+    let options_done = AtomicUsize::new(0);
+    let options_failed = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, anyhow::Result<JobSummary>)>> = Mutex::new(Vec::new());
+    let multi = indicatif::MultiProgress::new();
+    let start = Instant::now();
+    let order: Vec<Job> = queue.lock().expect("queue").iter().cloned().collect();
+    let index_of = |j: &Job| {
+        order
+            .iter()
+            .position(|o| format!("{o:?}") == format!("{j:?}"))
+            .unwrap_or(0)
+    };
+    std::thread::scope(|s| {
+        for _ in 0..tc.jobs {
+            s.spawn(|| {
+                loop {
+                    let Some(job) = queue.lock().expect("queue").pop_front() else {
+                        break;
+                    };
+                    let r = match &job {
+                        Job::Option(name) => {
+                            let r = train_option_job(&engine, &tc, name, &out, Some(&multi));
+                            if r.is_err() {
+                                options_failed.fetch_add(1, Ordering::SeqCst);
+                            }
+                            options_done.fetch_add(1, Ordering::SeqCst);
+                            r
+                        }
+                        Job::HighLevel(set) => {
+                            if set == "learned" {
+                                while options_done.load(Ordering::SeqCst) < n_options {
+                                    std::thread::sleep(std::time::Duration::from_millis(200));
+                                }
+                            }
+                            if set == "learned" && options_failed.load(Ordering::SeqCst) > 0 {
+                                Err(anyhow::anyhow!(
+                                    "high level over the learned options: an option failed to train"
+                                ))
+                            } else {
+                                train_high_level_job(&engine, &tc, set, &out, &out, Some(&multi))
+                            }
+                        }
+                        Job::EndToEnd(h) => train_end_to_end_job(&engine, &tc, *h, &out, Some(&multi)),
+                    };
+                    results.lock().expect("results").push((index_of(&job), r));
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().expect("results");
+    results.sort_by_key(|(i, _)| *i);
+    let mut rows = Vec::new();
+    let mut errors = Vec::new();
+    for (_, r) in results {
+        match r {
+            Ok(s) => rows.push(s),
+            Err(e) => errors.push(format!("{e:#}")),
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    print_summary(&rows);
+    println!(
+        "train all: {} jobs in {:.1} s ({} failed)",
+        rows.len() + errors.len(),
+        seconds,
+        errors.len()
+    );
+    let config_text = match &common.config {
+        Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
+        None => PAPER_TOML.to_string(),
+    };
+    let summary = Summary {
+        config: config_name,
+        config_text,
+        seed: tc.seed,
+        commit: git_commit(),
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        seconds,
+        jobs: rows,
+    };
+    let path = out.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if !errors.is_empty() {
+        anyhow::bail!("{} job(s) failed: {}", errors.len(), errors.join("; "));
+    }
+    if ship {
+        ship_to_pretrained(&out, &summary)?;
+    }
+    Ok(())
+}
+
+/// Copies the policies of a finished run to configs/pretrained/ with manifest.toml.
+fn ship_to_pretrained(out: &Path, summary: &Summary) -> anyhow::Result<()> {
+    let dest = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pretrained");
+    std::fs::create_dir_all(&dest).map_err(|e| anyhow::anyhow!("{}: {e}", dest.display()))?;
+    let mut m = String::from(
+        "# Shipped policies: produced by the command below; `tamp plan --low-level learned --prior learned`\n\
+         # and evaluation load them from here. Success rates: held-out worlds (seed EVAL_SEED) of each\n\
+         # policy's own generator; the high level: greedy over the options on full-task worlds, no search,\n\
+         # with Uniform over the same options as its baseline.\n",
+    );
+    m.push_str(&format!(
+        "[run]\nconfig = {:?}\nseed = {}\ncommit = {:?}\ncommand = {:?}\nseconds = {:.1}\n\n",
+        summary.config, summary.seed, summary.commit, summary.command, summary.seconds
+    ));
+    for j in &summary.jobs {
+        let src = out.join(&j.file);
+        std::fs::copy(&src, dest.join(&j.file)).map_err(|e| anyhow::anyhow!("{}: {e}", src.display()))?;
+        let r = &j.rates;
+        m.push_str(&format!(
+            "[[policy]]\nname = {:?}\nfile = {:?}\nsteps = {}\nseed = {}\ntrain_seconds = {:.1}\neval_worlds = {}\n\
+             success_pct = {:.1}\nviolation_pct = {:.1}\ncollision_pct = {:.1}\nother_pct = {:.1}\nmean_return = {:.1}\n",
+            j.name,
+            j.file,
+            j.steps,
+            j.seed,
+            j.seconds,
+            r.worlds,
+            r.pct(r.success),
+            r.pct(r.violation),
+            r.pct(r.collision),
+            r.pct(r.other),
+            r.mean_return
+        ));
+        if let Some(b) = &j.baseline {
+            m.push_str(&format!(
+                "uniform_success_pct = {:.1}\nuniform_mean_return = {:.1}\n",
+                b.pct(b.success),
+                b.mean_return
+            ));
+        }
+        m.push('\n');
+    }
+    m.push_str("[config]\ntext = '''\n");
+    m.push_str(&summary.config_text);
+    m.push_str("'''\n");
+    let path = dest.join("manifest.toml");
+    std::fs::write(&path, m).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    println!("shipped {} policies to {}", summary.jobs.len(), dest.display());
+    Ok(())
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    match args.command {
+        TrainCommand::All { common, ship } => run_all(common, ship),
+        TrainCommand::Option { name, common } => {
+            let (tc, _) = load_config(&common)?;
+            if crate::options::learned::spec_by_name(&name).is_none() {
+                return Err(BadInput(format!(
+                    "unknown option `{name}` (Default, Follow, Pass, Stop, Wait, Left, Right, Finish)"
+                ))
+                .into());
+            }
+            let engine = common.world.engine()?;
+            let s = train_option_job(&engine, &tc, &name, &tc.out_dir, None)?;
+            print_summary(&[s]);
+            Ok(())
+        }
+        TrainCommand::HighLevel {
+            set,
+            policies,
+            common,
+        } => {
+            let (tc, _) = load_config(&common)?;
+            if set != "learned" && set != "simple" {
+                return Err(BadInput(format!("unknown --set `{set}` (learned, simple)")).into());
+            }
+            let engine = common.world.engine()?;
+            let policies = policies.unwrap_or_else(|| tc.out_dir.clone());
+            let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, None)?;
+            print_summary(&[s]);
+            Ok(())
+        }
+        TrainCommand::EndToEnd { hidden, common } => {
+            let (tc, _) = load_config(&common)?;
+            if hidden == 0 {
+                return Err(BadInput("--hidden must be at least 1".into()).into());
+            }
+            let engine = common.world.engine()?;
+            let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, None)?;
+            print_summary(&[s]);
+            Ok(())
+        }
+        TrainCommand::Eval {
+            policies,
+            worlds,
+            world,
+        } => {
+            if worlds == 0 {
+                return Err(BadInput("--worlds must be at least 1".into()).into());
+            }
+            let engine = world.engine()?;
+            let dir = policies.unwrap_or_else(pretrained_dir);
+            let mut rows = eval_options(&engine, &dir, worlds).map_err(|e| BadInput(format!("{e:#}")))?;
+            let (set, stem) = high_level_set("learned", &dir)?;
+            let qpath = crate::options::learned::policy_path(&dir, stem);
+            if qpath.is_file() {
+                let q = crate::options::learned::load_policy(&qpath, set.len())?;
+                rows.push((
+                    "HighLevel greedy".into(),
+                    eval_high_level(&engine, &set, HighPolicy::Greedy(&q), 10, worlds)?,
+                ));
+                rows.push((
+                    "HighLevel uniform".into(),
+                    eval_high_level(&engine, &set, HighPolicy::Uniform, 10, worlds)?,
+                ));
+            }
+            print!("{}", rates_table(&rows));
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! The training half of the option contract (SPEC section 6, issue 5).
+//!
+//! `DrivingOption` (in `mod.rs`) is what the planner runs. A *learned* option also needs what
+//! its training needs: its own training worlds (a `Generator`), a goal reward, and the
+//! termination used while training (goal, a training-only failure such as Left/Right's 21 m
+//! budget, and a time limit). `OptionSpec` carries all of it; `default.rs` is the documented
+//! template that shows every piece in one file, `learned.rs` holds the other seven.
+//!
+//! The low-level policy itself is not part of the spec: `learned::LearnedOption` pairs a spec
+//! with a DDPG actor (`tamp_learners::Mlp`) and implements `DrivingOption`.
+
+use std::sync::Arc;
+
+use tamp_engine::config::EngineConfig;
+use tamp_engine::layout::{Layout, Road};
+use tamp_engine::rng::Rng;
+use tamp_engine::scenario::{feasible_gap, reference_speed};
+use tamp_engine::{Generator, Kind, VehicleSpec, WorldSpec};
+
+use super::EgoObs;
+
+/// How a training episode of an option ended (also the columns of `tamp train eval`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Outcome {
+    /// The option's goal (or the world's goal, leaving the section at its end).
+    Success,
+    /// A rejected LTL formula (a global rule or the option's phi_o).
+    Violation,
+    Collision,
+    /// Anything else: off the road, a training-only failure, or the time limit without goal.
+    Other,
+}
+
+/// Everything about an option except its low-level policy: see `default.rs` for the template.
+pub trait OptionSpec: Send + Sync {
+    /// Display name, e.g. "Default" (also the checkpoint's file stem, lower-cased).
+    fn name(&self) -> &'static str;
+    /// One letter for trees and pictures.
+    fn letter(&self) -> char;
+    /// The option's LTL formula phi_o (Spot syntax), checked every tick while it runs.
+    fn formula(&self) -> Option<&'static str> {
+        None
+    }
+    /// Initiation condition: where the planner (and the high-level DQN) may start it.
+    fn can_start(&self, _obs: &EgoObs) -> bool {
+        true
+    }
+    /// Successful termination (planning and training alike).
+    fn goal(&self, _obs: &EgoObs) -> bool {
+        false
+    }
+    /// Training worlds: where the option starts when it is trained and evaluated.
+    fn generator(&self) -> Arc<dyn Generator>;
+    /// Reward added on the tick the goal is reached (on top of the world's own reward, which
+    /// already pays the +200 stop and exit bonuses).
+    fn goal_reward(&self) -> f32 {
+        0.0
+    }
+    /// A training-only failure, checked after the goal; `start_x` is the ego's centre x when
+    /// the option started (Left/Right: no lane change within 21 m).
+    fn failed(&self, _obs: &EgoObs, _start_x: f32) -> bool {
+        false
+    }
+    /// Reward added on such a failure (terminal).
+    fn fail_penalty(&self) -> f32 {
+        -200.0
+    }
+    /// Time limit of one training episode, ticks (a truncation: the learner bootstraps).
+    fn max_ticks(&self) -> u32;
+    /// Whether reaching the time limit without any failure counts as success (options with no
+    /// goal of their own, such as Follow and Pass).
+    fn survive_is_success(&self) -> bool {
+        false
+    }
+    /// The hand-coded base law the learned actor corrects (residual policy learning): the
+    /// control is `clamp(base + residual_scale * actor(features))`. **[ours]**: with the
+    /// paper's budgets on two CPU cores, pure DDPG from scratch did not reach the goals in
+    /// time; a zero base and scale 1 is the paper's pure-actor setting (the end-to-end
+    /// baselines use it).
+    fn base_control(&self, _obs: &EgoObs) -> [f32; 2] {
+        [0.0, 0.0]
+    }
+    /// Scale of the actor's output around the base law.
+    fn residual_scale(&self) -> f32 {
+        0.5
+    }
+}
+
+/// The control an option applies: base law plus the scaled actor output, within the bounds.
+pub fn compose(spec: &dyn OptionSpec, obs: &EgoObs, actor_out: [f32; 2]) -> [f32; 2] {
+    let b = spec.base_control(obs);
+    let k = spec.residual_scale();
+    let p = obs.params;
+    [
+        (b[0] + k * actor_out[0]).clamp(p.accel_min, p.accel_max),
+        (b[1] + k * actor_out[1]).clamp(-p.psi_dot_max, p.psi_dot_max),
+    ]
+}
+
+// ---------------------------------------------------------------------------------------
+// Base laws (the traffic's lane keeping and IDM, read off the ego's state and features).
+
+/// Steering rate towards lane `lane` of the main road.
+pub fn steer_to_lane(obs: &EgoObs, lane: u8) -> f32 {
+    let p = obs.params;
+    let target = p.layout.lane_centre_lat(Road::Main, lane);
+    let e_lat = obs.ego.cy - target;
+    let e_th = tamp_engine::math::wrap_angle(obs.ego.theta);
+    let psi_des = (-(p.lateral_gain * e_lat + p.heading_gain * e_th)).clamp(-p.psi_max, p.psi_max);
+    (p.steer_gain * (psi_des - obs.ego.psi)).clamp(-p.psi_dot_max, p.psi_dot_max)
+}
+
+/// Free-road acceleration towards the speed limit.
+pub fn accelerate(obs: &EgoObs) -> f32 {
+    let p = obs.params;
+    let v = obs.ego.v / p.speed_limit;
+    p.idm_a * (1.0 - v * v * v * v)
+}
+
+/// The reference speed profile: stop at the stop point unless already stopped there.
+pub fn stop_law(obs: &EgoObs) -> f32 {
+    let p = obs.params;
+    let stopped = obs.ego.holds(tamp_engine::Predicate::HasStoppedInStopRegion);
+    let v = obs.ego.v;
+    let d = p.layout.stop_point[0] - obs.ego.cx;
+    if stopped || d < -p.layout.half_length {
+        accelerate(obs)
+    } else if d <= 0.05 {
+        p.accel_min
+    } else {
+        let need = v * v / (2.0 * d);
+        if need >= p.idm_b { -need } else { accelerate(obs) }
+    }
+}
+
+/// IDM towards the neighbour block `k` of the features (0 = ahead in the lane), if present.
+pub fn follow_law(obs: &EgoObs, k: usize) -> f32 {
+    let p = obs.params;
+    let o = tamp_engine::features::neighbour_offset(k);
+    let h = obs.features[o];
+    if h == 0.0 {
+        return p.accel_max;
+    }
+    let gap = ((1.0 - h.abs()) * p.horizon - p.length).max(0.1);
+    let vj = obs.features[o + 2] * p.v_max;
+    let v = obs.ego.v;
+    let s_star = p.min_gap + v * (v - vj) / (2.0 * (p.idm_a * p.idm_b).sqrt());
+    p.idm_a * (1.0 - (v / p.speed_limit).powi(4) - (s_star.max(0.0) / gap).powi(2))
+}
+
+/// Lane keeping, the stop profile and following the car ahead.
+pub fn drive_in_lane(obs: &EgoObs) -> [f32; 2] {
+    let p = obs.params;
+    let a = stop_law(obs)
+        .min(follow_law(obs, 0))
+        .clamp(p.accel_min, p.accel_max);
+    [a, steer_to_lane(obs, obs.start_lane)]
+}
+
+/// A random rule-following vehicle anywhere on either road, on its reference speed curve
+/// (the same distribution as `TrafficScenario`'s traffic).
+pub fn sample_traffic(cfg: &EngineConfig, layout: &Layout, rng: &mut Rng) -> VehicleSpec {
+    let road = if rng.chance(0.5) { Road::Main } else { Road::Cross };
+    let lane = rng.below(2) as u8;
+    let r = road as usize;
+    let half = layout.half_length;
+    let before = [layout.section[r][0] + half, layout.stop_point[r]];
+    let after = [layout.box_s[r][1] + half + 0.5, layout.section[r][1] - half];
+    let len_before = (before[1] - before[0]).max(0.0);
+    let len_after = (after[1] - after[0]).max(0.0);
+    let u = rng.range_f32(0.0, len_before + len_after);
+    let (s, v) = if u < len_before {
+        let s = before[0] + u;
+        (s, reference_speed(cfg, layout.stop_point[r] - s))
+    } else {
+        (after[0] + (u - len_before), cfg.road.speed_limit)
+    };
+    VehicleSpec::new(Kind::Traffic, road, lane, s, v)
+}
+
+/// Whether `cand` keeps a feasible gap to every vehicle of `spec` in its lane.
+pub fn fits(cfg: &EngineConfig, spec: &WorldSpec, cand: &VehicleSpec) -> bool {
+    spec.iter().all(|(_, other)| {
+        if other.road != cand.road || other.lane != cand.lane {
+            return true;
+        }
+        let clear = (other.s - cand.s).abs() >= cfg.vehicle.length + 0.5;
+        clear
+            && if other.s <= cand.s {
+                feasible_gap(cfg, other, cand)
+            } else {
+                feasible_gap(cfg, cand, other)
+            }
+    })
+}
+
+/// Adds up to `n` random traffic vehicles accepted by `keep` that fit (a few tries each).
+pub fn add_traffic(
+    cfg: &EngineConfig,
+    layout: &Layout,
+    rng: &mut Rng,
+    out: &mut WorldSpec,
+    n: u32,
+    keep: &dyn Fn(&VehicleSpec) -> bool,
+) {
+    for _ in 0..n {
+        for _ in 0..20 {
+            let cand = sample_traffic(cfg, layout, rng);
+            if keep(&cand) && fits(cfg, out, &cand) {
+                out.push(cand);
+                break;
+            }
+        }
+    }
+}
+
+/// The ego on the main road at `s` in `lane` at speed `v`.
+pub fn ego(lane: u8, s: f32, v: f32) -> VehicleSpec {
+    VehicleSpec::new(Kind::Ego, Road::Main, lane, s, v)
+}

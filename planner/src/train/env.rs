@@ -1,0 +1,380 @@
+//! Training environments over `WorldBatch`: one option's training worlds as a continuous
+//! `VecEnv` (also the end-to-end task), and the high-level semi-MDP over an option set.
+
+use std::sync::Arc;
+
+use tamp_engine::config::EngineConfig;
+use tamp_engine::world::EngineError;
+use tamp_engine::{AutoReset, FEATURES, Generator, Reason, ScenarioSet, TrafficScenario, WorldBatch};
+use tamp_learners::{ActionSpace, Actions, StepOut, VecEnv};
+
+use crate::mcts::road::allowed_options;
+use crate::options::training::{OptionSpec, Outcome, compose};
+use crate::options::{EgoObs, OptionSet};
+
+/// The whole task as one "option": the full-task worlds (0-6 cars, 50% stopped car ahead),
+/// success = leaving the section at its end, the world's own 60 s limit (end-to-end DDPG).
+pub struct WholeTask {
+    pub generator: Arc<dyn Generator>,
+}
+
+impl WholeTask {
+    /// On the embedded scenario set's `full-task` worlds.
+    pub fn full_task() -> WholeTask {
+        let sc = ScenarioSet::default()
+            .get("full-task")
+            .cloned()
+            .expect("embedded full-task scenario");
+        WholeTask {
+            generator: Arc::new(TrafficScenario::new(sc)),
+        }
+    }
+}
+
+impl OptionSpec for WholeTask {
+    fn name(&self) -> &'static str {
+        "EndToEnd"
+    }
+    fn letter(&self) -> char {
+        'N'
+    }
+    fn generator(&self) -> Arc<dyn Generator> {
+        self.generator.clone()
+    }
+    fn max_ticks(&self) -> u32 {
+        u32::MAX
+    }
+    fn residual_scale(&self) -> f32 {
+        1.0
+    }
+}
+
+/// How a finished world's episode is classified.
+fn outcome_of(reason: Reason) -> Outcome {
+    match reason {
+        Reason::Goal => Outcome::Success,
+        Reason::Violation => Outcome::Violation,
+        Reason::Collision => Outcome::Collision,
+        _ => Outcome::Other,
+    }
+}
+
+/// `N` worlds of one option's training generator as a `VecEnv`: observation the ego features,
+/// action `[a, psi_dot]` within the engine's bounds. An episode ends on the option's goal
+/// (terminal, + goal reward), a training failure (terminal, + penalty), a world termination
+/// (collision, violation of the global rules or phi_o, off road, exit: the world's penalties
+/// and bonuses), or the option's time limit / the world's 60 s (truncations). Finished worlds
+/// are regenerated in the same step as (seed, world index, next episode).
+pub struct OptionEnv {
+    spec: Arc<dyn OptionSpec>,
+    cfg: EngineConfig,
+    batch: WorldBatch,
+    formula: Option<u8>,
+    seed: u64,
+    episode: Vec<u32>,
+    start_x: Vec<f32>,
+    controls: Vec<[f32; 2]>,
+    /// Outcome of each world's most recent finished episode, and how many it finished.
+    pub last_outcome: Vec<Option<Outcome>>,
+    pub finished: Vec<u32>,
+}
+
+impl OptionEnv {
+    pub fn new(
+        cfg: &EngineConfig,
+        spec: Arc<dyn OptionSpec>,
+        n: usize,
+        seed: u64,
+    ) -> Result<OptionEnv, EngineError> {
+        let (batch, formula) = Self::make_batch(cfg, spec.as_ref(), n, seed)?;
+        let mut env = OptionEnv {
+            spec,
+            cfg: cfg.clone(),
+            batch,
+            formula,
+            seed,
+            episode: vec![0; n],
+            start_x: vec![0.0; n],
+            controls: vec![[0.0; 2]; n],
+            last_outcome: vec![None; n],
+            finished: vec![0; n],
+        };
+        env.begin_all();
+        Ok(env)
+    }
+
+    fn make_batch(
+        cfg: &EngineConfig,
+        spec: &dyn OptionSpec,
+        n: usize,
+        seed: u64,
+    ) -> Result<(WorldBatch, Option<u8>), EngineError> {
+        let mut batch = WorldBatch::new(cfg, spec.generator(), n, seed, AutoReset::Disabled)?;
+        let formula = spec.formula().map(|f| batch.add_option_formula(f)).transpose()?;
+        Ok((batch, formula))
+    }
+
+    fn begin(&mut self, w: usize) {
+        self.batch.begin_option(w, self.formula);
+        self.start_x[w] = self.batch.vehicle(w, 0).map_or(0.0, |v| v.cx);
+    }
+
+    fn begin_all(&mut self) {
+        for w in 0..self.batch.len() {
+            self.begin(w);
+        }
+    }
+
+    pub fn batch(&self) -> &WorldBatch {
+        &self.batch
+    }
+
+    /// Steps with explicit controls; fills `out` (see the type's docs).
+    pub fn step_controls(&mut self, out: &mut StepOut) {
+        self.batch.step(Some(&self.controls));
+        let n = self.batch.len();
+        let max_ticks = self.spec.max_ticks();
+        for w in 0..n {
+            let row = w * FEATURES..(w + 1) * FEATURES;
+            let mut r = self.batch.rewards()[w];
+            let mut terminated = self.batch.terminated()[w];
+            let mut truncated = self.batch.truncated()[w];
+            let mut outcome = None;
+            if terminated || truncated {
+                outcome = Some(outcome_of(self.batch.reasons()[w]));
+            } else {
+                let obs = EgoObs::of(&self.batch, w);
+                if self.spec.goal(&obs) {
+                    r += self.spec.goal_reward();
+                    terminated = true;
+                    outcome = Some(Outcome::Success);
+                } else if self.spec.failed(&obs, self.start_x[w]) {
+                    r += self.spec.fail_penalty();
+                    terminated = true;
+                    outcome = Some(Outcome::Other);
+                } else if obs.option_ticks >= max_ticks {
+                    truncated = true;
+                    outcome = Some(if self.spec.survive_is_success() {
+                        Outcome::Success
+                    } else {
+                        Outcome::Other
+                    });
+                }
+            }
+            out.final_obs[row.clone()].copy_from_slice(&self.batch.features()[row.clone()]);
+            if outcome.is_some() {
+                self.last_outcome[w] = outcome;
+                self.finished[w] += 1;
+                self.episode[w] += 1;
+                self.batch.reset_world(w, w as u64, self.episode[w]);
+                self.begin(w);
+            }
+            out.obs[row.clone()].copy_from_slice(&self.batch.features()[row]);
+            out.reward[w] = r;
+            out.terminated[w] = terminated;
+            out.truncated[w] = truncated && !terminated;
+            out.duration[w] = 1.0;
+        }
+    }
+}
+
+impl VecEnv for OptionEnv {
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+    fn obs_dim(&self) -> usize {
+        FEATURES
+    }
+    fn action_space(&self) -> ActionSpace {
+        action_space(&self.cfg)
+    }
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        if seed != self.seed {
+            let (batch, formula) = Self::make_batch(&self.cfg, self.spec.as_ref(), self.batch.len(), seed)
+                .expect("the config was valid when the env was built");
+            self.batch = batch;
+            self.formula = formula;
+            self.seed = seed;
+        } else {
+            self.batch.reset_all();
+        }
+        self.episode.fill(0);
+        self.last_outcome.fill(None);
+        self.finished.fill(0);
+        self.begin_all();
+        obs.copy_from_slice(self.batch.features());
+    }
+    fn step(&mut self, actions: Actions<'_>, out: &mut StepOut) {
+        if let Actions::Continuous(a) = actions {
+            for w in 0..self.controls.len() {
+                let obs = EgoObs::of(&self.batch, w);
+                self.controls[w] = compose(self.spec.as_ref(), &obs, [a[2 * w], a[2 * w + 1]]);
+            }
+        }
+        self.step_controls(out);
+    }
+}
+
+/// The ego's control bounds `[a, psi_dot]`.
+pub fn action_space(cfg: &EngineConfig) -> ActionSpace {
+    let v = &cfg.vehicle;
+    ActionSpace::Continuous {
+        low: vec![v.accel_min, -v.psi_dot_max],
+        high: vec![v.accel_max, v.psi_dot_max],
+    }
+}
+
+/// The high-level semi-MDP on the full-task worlds: one step runs the chosen option of `set`
+/// until its goal, `option_ticks` ticks, or the end of the episode; reward the sum over those
+/// ticks, duration their number. An option whose initiation condition fails runs the set's
+/// default option instead (the planner never offers it there either).
+pub struct HighLevelEnv {
+    set: OptionSet,
+    formulas: Vec<Option<u8>>,
+    cfg: EngineConfig,
+    generator: Arc<dyn Generator>,
+    batch: WorldBatch,
+    seed: u64,
+    option_ticks: u32,
+    episode: Vec<u32>,
+    controls: Vec<[f32; 2]>,
+    pub last_outcome: Vec<Option<Outcome>>,
+    pub last_return: Vec<f32>,
+    ret: Vec<f32>,
+}
+
+impl HighLevelEnv {
+    pub fn new(
+        cfg: &EngineConfig,
+        set: OptionSet,
+        generator: Arc<dyn Generator>,
+        n: usize,
+        seed: u64,
+        option_ticks: u32,
+    ) -> Result<HighLevelEnv, EngineError> {
+        let mut batch = WorldBatch::new(cfg, generator.clone(), n, seed, AutoReset::Disabled)?;
+        let formulas = set.register(&mut batch)?;
+        Ok(HighLevelEnv {
+            set,
+            formulas,
+            cfg: cfg.clone(),
+            generator,
+            batch,
+            seed,
+            option_ticks,
+            episode: vec![0; n],
+            controls: vec![[0.0; 2]; n],
+            last_outcome: vec![None; n],
+            last_return: vec![0.0; n],
+            ret: vec![0.0; n],
+        })
+    }
+
+    /// Options allowed in world `w` now, as a bit mask.
+    pub fn allowed(&self, w: usize) -> u8 {
+        allowed_options(&self.set, &self.batch, w)
+    }
+
+    pub fn batch(&self) -> &WorldBatch {
+        &self.batch
+    }
+}
+
+impl VecEnv for HighLevelEnv {
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+    fn obs_dim(&self) -> usize {
+        FEATURES
+    }
+    fn action_space(&self) -> ActionSpace {
+        ActionSpace::Discrete(self.set.len())
+    }
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        if seed != self.seed {
+            let mut batch = WorldBatch::new(
+                &self.cfg,
+                self.generator.clone(),
+                self.batch.len(),
+                seed,
+                AutoReset::Disabled,
+            )
+            .expect("the config was valid when the env was built");
+            self.formulas = self.set.register(&mut batch).expect("formulas compiled before");
+            self.batch = batch;
+            self.seed = seed;
+        } else {
+            self.batch.reset_all();
+        }
+        self.episode.fill(0);
+        self.last_outcome.fill(None);
+        self.ret.fill(0.0);
+        obs.copy_from_slice(self.batch.features());
+    }
+    fn step(&mut self, actions: Actions<'_>, out: &mut StepOut) {
+        let Actions::Discrete(a) = actions else { return };
+        let n = self.batch.len();
+        let mut chosen = vec![0usize; n];
+        for w in 0..n {
+            let o = (a[w] as usize).min(self.set.len() - 1);
+            let o = if self.allowed(w) & (1 << o) != 0 {
+                o
+            } else {
+                self.set.default
+            };
+            chosen[w] = o;
+            self.batch.begin_option(w, self.formulas[o]);
+        }
+        let mut running = vec![true; n];
+        let mut reward = vec![0.0f32; n];
+        let mut ticks = vec![0u32; n];
+        let mut done = vec![false; n];
+        for _ in 0..self.option_ticks {
+            if !running.iter().any(|r| *r) {
+                break;
+            }
+            for w in 0..n {
+                self.controls[w] = if running[w] {
+                    self.set.options[chosen[w]].act(&EgoObs::of(&self.batch, w))
+                } else {
+                    [0.0; 2]
+                };
+            }
+            // Worlds that are not running are frozen only if done; others must not move:
+            // every world runs its option for the same ticks unless it stopped early, in which
+            // case it keeps driving its option until the others finish is avoided by stepping
+            // all worlds only while any runs (n = 1 in training, so this is exact there).
+            self.batch.step(Some(&self.controls));
+            for w in 0..n {
+                if !running[w] {
+                    continue;
+                }
+                reward[w] += self.batch.rewards()[w];
+                ticks[w] += 1;
+                if self.batch.terminated()[w] || self.batch.truncated()[w] {
+                    running[w] = false;
+                    done[w] = true;
+                } else if self.set.options[chosen[w]].goal(&EgoObs::of(&self.batch, w)) {
+                    running[w] = false;
+                }
+            }
+        }
+        for w in 0..n {
+            let row = w * FEATURES..(w + 1) * FEATURES;
+            out.final_obs[row.clone()].copy_from_slice(&self.batch.features()[row.clone()]);
+            out.reward[w] = reward[w];
+            out.duration[w] = ticks[w].max(1) as f32;
+            self.ret[w] += reward[w];
+            out.terminated[w] = done[w] && self.batch.terminated()[w];
+            out.truncated[w] = done[w] && !self.batch.terminated()[w];
+            if done[w] {
+                self.last_outcome[w] = Some(outcome_of(self.batch.reasons()[w]));
+                self.last_return[w] = self.ret[w];
+                self.ret[w] = 0.0;
+                self.episode[w] += 1;
+                self.batch.reset_world(w, w as u64, self.episode[w]);
+            }
+            out.obs[row.clone()].copy_from_slice(&self.batch.features()[row]);
+        }
+    }
+}

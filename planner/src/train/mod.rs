@@ -1,0 +1,580 @@
+//! The training pipeline (issue 5): the eight learned options (DDPG on their own training
+//! worlds), the high-level DQN over options on the full task, and the end-to-end DDPG
+//! baselines; their evaluation, and shipping the exported policies to `configs/pretrained/`.
+//!
+//! Every job is a deterministic function of (engine config, training config, seed, and for
+//! the high level the option policies): the fast learners are single-threaded and the world
+//! batch is deterministic, so training again reproduces the exported files bitwise.
+
+pub mod env;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use tamp_engine::config::EngineConfig;
+use tamp_engine::rng::Rng;
+use tamp_engine::{FEATURES, ScenarioSet, TrafficScenario, WorldBatch};
+use tamp_learners::{
+    ActionSpace, CurveRow, Ddpg, DdpgConfig, Dqn, DqnConfig, Mlp, Progress, TrainHook, write_curve_csv,
+};
+
+use crate::mcts::road::allowed_options;
+use crate::options::learned::{all_specs, learned_set, load_policy, policy_path, spec_by_name};
+use crate::options::simple::simple_set;
+use crate::options::training::{OptionSpec, Outcome};
+use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
+use env::{HighLevelEnv, OptionEnv, WholeTask};
+
+/// The embedded default training config (the paper's budgets).
+pub const PAPER_TOML: &str = include_str!("../../../configs/train/paper.toml");
+
+/// Seed of the held-out evaluation worlds (never used for training worlds).
+pub const EVAL_SEED: u64 = 0x00E7_A1_5EED;
+
+/// `configs/train/*.toml`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Base seed; each job derives its own.
+    pub seed: u64,
+    /// Jobs run at once by `tamp train all`.
+    pub jobs: usize,
+    /// Where policies (`<name>.safetensors`), curves and the summary go.
+    pub out_dir: PathBuf,
+    /// Held-out worlds per evaluation.
+    pub eval_worlds: usize,
+    /// Ticks an option runs per high-level step (1 s).
+    pub option_ticks: u32,
+    /// Options to train (names; all eight by default).
+    pub options: Vec<String>,
+    /// DDPG for the options.
+    pub option_ddpg: DdpgConfig,
+    /// Double DQN for the high level.
+    pub high_level_dqn: DqnConfig,
+    /// Option sets the high level is trained over: "learned" and/or "simple".
+    pub high_level_sets: Vec<String>,
+    /// Hidden widths of the end-to-end baselines (one policy each).
+    pub end_to_end_hidden: Vec<usize>,
+    /// DDPG for the end-to-end baselines (`hidden` is replaced by each width).
+    pub end_to_end_ddpg: DdpgConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            seed: 0,
+            jobs: 2,
+            out_dir: PathBuf::from("runs/train"),
+            eval_worlds: 1000,
+            option_ticks: 10,
+            options: all_specs().iter().map(|s| s.name().to_string()).collect(),
+            option_ddpg: DdpgConfig::default(),
+            high_level_dqn: DqnConfig::default(),
+            high_level_sets: vec!["learned".into()],
+            end_to_end_hidden: vec![32, 256],
+            end_to_end_ddpg: DdpgConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    pub fn from_toml(text: &str, what: &str) -> anyhow::Result<TrainConfig> {
+        let c: TrainConfig = toml::from_str(text).map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
+        c.option_ddpg
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{what}: [option_ddpg] {e}"))?;
+        c.end_to_end_ddpg
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{what}: [end_to_end_ddpg] {e}"))?;
+        c.high_level_dqn
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{what}: [high_level_dqn] {e}"))?;
+        if c.jobs == 0 || c.eval_worlds == 0 || c.option_ticks == 0 {
+            anyhow::bail!("{what}: jobs, eval_worlds and option_ticks must be at least 1");
+        }
+        for o in &c.options {
+            if spec_by_name(o).is_none() {
+                anyhow::bail!("{what}: unknown option `{o}`");
+            }
+        }
+        for s in &c.high_level_sets {
+            if s != "learned" && s != "simple" {
+                anyhow::bail!("{what}: unknown high_level_sets entry `{s}` (learned, simple)");
+            }
+        }
+        Ok(c)
+    }
+
+    pub fn from_file(path: &Path) -> anyhow::Result<TrainConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+}
+
+/// Per-job seeds: independent streams from the base seed.
+pub fn job_seed(base: u64, job: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in job.bytes() {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    Rng::for_world(base, h, 0).next_u64()
+}
+
+/// Success / violation / collision / other counts over held-out worlds.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Rates {
+    pub worlds: usize,
+    pub success: usize,
+    pub violation: usize,
+    pub collision: usize,
+    pub other: usize,
+    pub mean_return: f64,
+}
+
+impl Rates {
+    fn add(&mut self, o: Outcome, ret: f64) {
+        self.worlds += 1;
+        self.mean_return += ret;
+        match o {
+            Outcome::Success => self.success += 1,
+            Outcome::Violation => self.violation += 1,
+            Outcome::Collision => self.collision += 1,
+            Outcome::Other => self.other += 1,
+        }
+    }
+    fn finish(&mut self) {
+        if self.worlds > 0 {
+            self.mean_return /= self.worlds as f64;
+        }
+    }
+    pub fn pct(&self, k: usize) -> f64 {
+        100.0 * k as f64 / self.worlds.max(1) as f64
+    }
+}
+
+/// What one job reports (and the manifest records).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct JobSummary {
+    pub name: String,
+    /// Policy file stem in the output directory.
+    pub file: String,
+    pub steps: u64,
+    pub seconds: f64,
+    pub seed: u64,
+    pub rates: Rates,
+    /// A second evaluation for comparison (the high level: Uniform over the same options).
+    pub baseline: Option<Rates>,
+}
+
+/// A hook that feeds a progress bar and collects the curve.
+pub struct BarHook {
+    pub bar: indicatif::ProgressBar,
+    pub curve: Vec<CurveRow>,
+}
+
+impl TrainHook for BarHook {
+    fn on_step(&mut self, p: &Progress) {
+        if p.step.is_multiple_of(500) {
+            self.bar.set_position(p.step);
+            if let Some(r) = p.recent_return {
+                self.bar.set_message(format!("return {r:8.1}"));
+            }
+        }
+    }
+    fn on_log(&mut self, row: &CurveRow) {
+        self.curve.push(row.clone());
+    }
+}
+
+fn bar_for(name: &str, total: u64, multi: Option<&indicatif::MultiProgress>) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(total);
+    let bar = match multi {
+        Some(m) => m.add(bar),
+        None => bar,
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>16} [{bar:30}] {pos:>8}/{len:8} {elapsed:>4} eta {eta:>4} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(name.to_string());
+    bar
+}
+
+fn bounds(cfg: &EngineConfig) -> (Vec<f32>, Vec<f32>) {
+    match env::action_space(cfg) {
+        ActionSpace::Continuous { low, high } => (low, high),
+        ActionSpace::Discrete(_) => unreachable!("the ego's controls are continuous"),
+    }
+}
+
+fn write_curve(out_dir: &Path, stem: &str, curve: &[CurveRow]) -> anyhow::Result<()> {
+    let dir = out_dir.join("curves");
+    std::fs::create_dir_all(&dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    write_curve_csv(curve, &dir.join(format!("{stem}.csv"))).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// Trains a DDPG actor on `spec`'s training worlds, exports it to `out_dir/<stem>.safetensors`
+/// with its curve in `out_dir/curves/<stem>.csv`, and evaluates it on held-out worlds.
+#[allow(clippy::too_many_arguments)]
+pub fn train_ddpg_job(
+    engine: &EngineConfig,
+    spec: Arc<dyn OptionSpec>,
+    ddpg_cfg: &DdpgConfig,
+    stem: &str,
+    seed: u64,
+    eval_worlds: usize,
+    out_dir: &Path,
+    multi: Option<&indicatif::MultiProgress>,
+) -> anyhow::Result<JobSummary> {
+    let start = Instant::now();
+    let mut env = OptionEnv::new(engine, spec.clone(), ddpg_cfg.num_envs, seed)?;
+    let (low, high) = bounds(engine);
+    let mut ddpg =
+        Ddpg::new(ddpg_cfg.clone(), FEATURES, 2, &low, &high, seed).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut hook = BarHook {
+        bar: bar_for(stem, ddpg_cfg.total_steps, multi),
+        curve: Vec::new(),
+    };
+    ddpg.train(&mut env, ddpg_cfg.total_steps, &mut hook)
+        .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
+    hook.bar.finish();
+    std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("{}: {e}", out_dir.display()))?;
+    write_curve(out_dir, stem, &hook.curve)?;
+    let path = policy_path(out_dir, stem);
+    ddpg.export_actor(
+        &path,
+        &tamp_engine::features::names().join(","),
+        &format!("tamp train ({stem}, seed {seed})"),
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let seconds = start.elapsed().as_secs_f64();
+    let rates = eval_option(engine, spec, &ddpg.actor_mlp(), eval_worlds)?;
+    Ok(JobSummary {
+        name: stem.to_string(),
+        file: format!("{}.safetensors", stem.to_ascii_lowercase()),
+        steps: ddpg.steps(),
+        seconds,
+        seed,
+        rates,
+        baseline: None,
+    })
+}
+
+/// Each of `n` held-out worlds of the spec's generator, first episode, under `actor`.
+pub fn eval_option(
+    engine: &EngineConfig,
+    spec: Arc<dyn OptionSpec>,
+    actor: &Mlp,
+    n: usize,
+) -> anyhow::Result<Rates> {
+    let mut env = OptionEnv::new(engine, spec, n, EVAL_SEED)?;
+    let mut out = tamp_learners::StepOut::new(n, FEATURES);
+    let mut obs = env.batch().features().to_vec();
+    let mut act = vec![0.0f32; 2 * n];
+    let mut ret = vec![0.0f64; n];
+    let mut rates = Rates::default();
+    let mut recorded = vec![false; n];
+    let limit = engine.time.max_time / engine.time.dt + 10.0;
+    for _ in 0..(limit as usize) {
+        actor.forward_batch(&obs, n, &mut act);
+        tamp_learners::VecEnv::step(&mut env, tamp_learners::Actions::Continuous(&act), &mut out);
+        for w in 0..n {
+            if recorded[w] {
+                continue;
+            }
+            ret[w] += out.reward[w] as f64;
+            if env.finished[w] > 0 {
+                recorded[w] = true;
+                rates.add(env.last_outcome[w].unwrap_or(Outcome::Other), ret[w]);
+            }
+        }
+        std::mem::swap(&mut obs, &mut out.obs);
+        if recorded.iter().all(|r| *r) {
+            break;
+        }
+    }
+    rates.finish();
+    Ok(rates)
+}
+
+/// The full-task worlds (high level and end-to-end).
+pub fn full_task_generator() -> Arc<TrafficScenario> {
+    let sc = ScenarioSet::default()
+        .get("full-task")
+        .cloned()
+        .expect("embedded full-task scenario");
+    Arc::new(TrafficScenario::new(sc))
+}
+
+/// The option set a high-level policy is over, with its policy file stem.
+pub fn high_level_set(which: &str, policies: &Path) -> anyhow::Result<(OptionSet, &'static str)> {
+    match which {
+        "learned" => Ok((learned_set(policies)?, "high_level")),
+        "simple" => Ok((simple_set(), "high_level_simple")),
+        other => anyhow::bail!("unknown option set `{other}` (learned, simple)"),
+    }
+}
+
+/// Trains the high-level double DQN over `set` on the full task; the option policies are read
+/// from `policies` (the options' output directory).
+pub fn train_high_level_job(
+    engine: &EngineConfig,
+    tc: &TrainConfig,
+    which: &str,
+    policies: &Path,
+    out_dir: &Path,
+    multi: Option<&indicatif::MultiProgress>,
+) -> anyhow::Result<JobSummary> {
+    let start = Instant::now();
+    let (set, stem) = high_level_set(which, policies)?;
+    let seed = job_seed(tc.seed, stem);
+    let cfg = &tc.high_level_dqn;
+    let mut env = HighLevelEnv::new(
+        engine,
+        set.clone(),
+        full_task_generator(),
+        cfg.num_envs,
+        seed,
+        tc.option_ticks,
+    )?;
+    let mut dqn = Dqn::new(cfg.clone(), FEATURES, set.len(), seed).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut hook = BarHook {
+        bar: bar_for(stem, cfg.total_steps, multi),
+        curve: Vec::new(),
+    };
+    dqn.train(&mut env, cfg.total_steps, &mut hook)
+        .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
+    hook.bar.finish();
+    std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("{}: {e}", out_dir.display()))?;
+    write_curve(out_dir, stem, &hook.curve)?;
+    dqn.export_q(
+        &policy_path(out_dir, stem),
+        &tamp_engine::features::names().join(","),
+        &format!("tamp train high-level ({which}, seed {seed})"),
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let seconds = start.elapsed().as_secs_f64();
+    let q = dqn.q_mlp();
+    let rates = eval_high_level(
+        engine,
+        &set,
+        HighPolicy::Greedy(&q),
+        tc.option_ticks,
+        tc.eval_worlds,
+    )?;
+    let uniform = eval_high_level(engine, &set, HighPolicy::Uniform, tc.option_ticks, tc.eval_worlds)?;
+    Ok(JobSummary {
+        name: stem.to_string(),
+        file: format!("{stem}.safetensors"),
+        steps: dqn.steps(),
+        seconds,
+        seed,
+        rates,
+        baseline: Some(uniform),
+    })
+}
+
+/// How the high level picks the next option when driving without search.
+pub enum HighPolicy<'a> {
+    /// argmax of the Q-function over the allowed options.
+    Greedy(&'a Mlp),
+    /// Uniformly among the allowed options.
+    Uniform,
+}
+
+/// `n` held-out full-task worlds driven by options chosen by `policy`, each option running
+/// `option_ticks` ticks or to its goal (one world batch; every world has its own option clock).
+pub fn eval_high_level(
+    engine: &EngineConfig,
+    set: &OptionSet,
+    policy: HighPolicy,
+    option_ticks: u32,
+    n: usize,
+) -> anyhow::Result<Rates> {
+    let mut batch = WorldBatch::new(
+        engine,
+        full_task_generator(),
+        n,
+        EVAL_SEED,
+        tamp_engine::AutoReset::Disabled,
+    )?;
+    let formulas = set.register(&mut batch)?;
+    let mut current = vec![0usize; n];
+    let mut left = vec![0u32; n];
+    let mut done = vec![false; n];
+    let mut ret = vec![0.0f64; n];
+    let mut controls = vec![[0.0f32; 2]; n];
+    let mut rng = Rng::new(EVAL_SEED ^ 0x5EED);
+    let mut q = [0.0f32; MAX_OPTIONS];
+    let mut rates = Rates::default();
+    let limit = (engine.time.max_time / engine.time.dt) as usize + 2;
+    for _ in 0..limit {
+        for w in 0..n {
+            if done[w] {
+                continue;
+            }
+            if left[w] == 0 {
+                let allowed = allowed_options(set, &batch, w);
+                let allowed = if allowed == 0 { 1 << set.default } else { allowed };
+                let o = match &policy {
+                    HighPolicy::Greedy(mlp) => {
+                        mlp.forward(
+                            &batch.features()[w * FEATURES..(w + 1) * FEATURES],
+                            &mut q[..set.len()],
+                        );
+                        (0..set.len()).filter(|o| allowed & (1 << o) != 0).fold(
+                            None,
+                            |b: Option<usize>, o| match b {
+                                Some(b) if q[b] >= q[o] => Some(b),
+                                _ => Some(o),
+                            },
+                        )
+                    }
+                    HighPolicy::Uniform => {
+                        let k = rng.below(allowed.count_ones());
+                        (0..set.len()).filter(|o| allowed & (1 << o) != 0).nth(k as usize)
+                    }
+                }
+                .unwrap_or(set.default);
+                current[w] = o;
+                left[w] = option_ticks;
+                batch.begin_option(w, formulas[o]);
+            }
+            controls[w] = set.options[current[w]].act(&EgoObs::of(&batch, w));
+        }
+        batch.step(Some(&controls));
+        for w in 0..n {
+            if done[w] {
+                continue;
+            }
+            ret[w] += batch.rewards()[w] as f64;
+            if batch.terminated()[w] || batch.truncated()[w] {
+                done[w] = true;
+                let o = match batch.reasons()[w] {
+                    tamp_engine::Reason::Goal => Outcome::Success,
+                    tamp_engine::Reason::Violation => Outcome::Violation,
+                    tamp_engine::Reason::Collision => Outcome::Collision,
+                    _ => Outcome::Other,
+                };
+                rates.add(o, ret[w]);
+                continue;
+            }
+            left[w] -= 1;
+            if set.options[current[w]].goal(&EgoObs::of(&batch, w)) {
+                left[w] = 0;
+            }
+        }
+        if done.iter().all(|d| *d) {
+            break;
+        }
+    }
+    for w in 0..n {
+        if !done[w] {
+            rates.add(Outcome::Other, ret[w]);
+        }
+    }
+    rates.finish();
+    Ok(rates)
+}
+
+/// The end-to-end baseline's policy file stem for a hidden width.
+pub fn end_to_end_stem(hidden: usize) -> String {
+    format!("end_to_end_{hidden}")
+}
+
+/// Trains one end-to-end DDPG policy (hidden layer `hidden`) on the whole task.
+pub fn train_end_to_end_job(
+    engine: &EngineConfig,
+    tc: &TrainConfig,
+    hidden: usize,
+    out_dir: &Path,
+    multi: Option<&indicatif::MultiProgress>,
+) -> anyhow::Result<JobSummary> {
+    let stem = end_to_end_stem(hidden);
+    let mut cfg = tc.end_to_end_ddpg.clone();
+    cfg.hidden = vec![hidden];
+    let spec: Arc<dyn OptionSpec> = Arc::new(WholeTask {
+        generator: full_task_generator(),
+    });
+    train_ddpg_job(
+        engine,
+        spec,
+        &cfg,
+        &stem,
+        job_seed(tc.seed, &stem),
+        tc.eval_worlds,
+        out_dir,
+        multi,
+    )
+}
+
+/// The shipped end-to-end policy with hidden width `hidden` ("32 NN" / "256 NN" rows): a
+/// features -> `[a, psi_dot]` network (use `Mlp::forward` on `EgoObs::features`).
+pub fn end_to_end_policy(hidden: usize) -> anyhow::Result<Mlp> {
+    let dir = crate::options::learned::pretrained_dir();
+    load_policy(&policy_path(&dir, &end_to_end_stem(hidden)), 2)
+}
+
+/// Trains option `name` per the config.
+pub fn train_option_job(
+    engine: &EngineConfig,
+    tc: &TrainConfig,
+    name: &str,
+    out_dir: &Path,
+    multi: Option<&indicatif::MultiProgress>,
+) -> anyhow::Result<JobSummary> {
+    let spec = spec_by_name(name).ok_or_else(|| anyhow::anyhow!("unknown option `{name}`"))?;
+    let stem = spec.name().to_ascii_lowercase();
+    train_ddpg_job(
+        engine,
+        spec,
+        &tc.option_ddpg,
+        &stem,
+        job_seed(tc.seed, &stem),
+        tc.eval_worlds,
+        out_dir,
+        multi,
+    )
+}
+
+/// Evaluates every option policy found in `dir` on `n` held-out worlds of its own generator.
+pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Result<Vec<(String, Rates)>> {
+    let mut rows = Vec::new();
+    for spec in all_specs() {
+        let actor = load_policy(&policy_path(dir, spec.name()), 2)?;
+        let name = spec.name().to_string();
+        rows.push((name, eval_option(engine, spec, &actor, n)?));
+    }
+    Ok(rows)
+}
+
+/// A table of rates, one row per policy.
+pub fn rates_table(rows: &[(String, Rates)]) -> String {
+    let mut s = format!(
+        "{:<18} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9}\n",
+        "policy", "worlds", "success%", "violation%", "collision%", "other%", "return"
+    );
+    for (name, r) in rows {
+        s.push_str(&format!(
+            "{:<18} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1}\n",
+            name,
+            r.worlds,
+            r.pct(r.success),
+            r.pct(r.violation),
+            r.pct(r.collision),
+            r.pct(r.other),
+            r.mean_return
+        ));
+    }
+    s
+}
+
+/// The directory a fresh output directory's policies are read from by the high level.
+pub fn policies_dir(out_dir: &Path) -> PathBuf {
+    out_dir.to_path_buf()
+}
