@@ -6,6 +6,7 @@
 pub mod cli;
 pub mod config;
 pub mod episode;
+pub mod eval;
 pub mod mcts;
 pub mod options;
 pub mod record;

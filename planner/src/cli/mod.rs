@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod eval;
 mod export;
 mod ltl;
 mod plot;
@@ -35,6 +36,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Drive one episode with MCTS over options, replanning every second.
     Plan(plan::PlanArgs),
+    /// Table 1: every row of the paper on both test environments (sharded: `--shard I/N`, `eval merge`).
+    Eval(eval::EvalArgs),
     /// LTL formulas: verdicts over a trace, HOA export, formula checks.
     Ltl(ltl::LtlArgs),
     /// Export a training checkpoint to safetensors (PyTorch layout) with metadata.
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Plot(args) => plot::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Ltl(args) => ltl::run(args),
+        Command::Eval(args) => eval::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Train(args) => train::run(args),
         Command::Export(args) => export::run(args),

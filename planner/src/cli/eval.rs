@@ -1,0 +1,172 @@
+//! `tamp eval`: Table 1 (SPEC section 11); `tamp eval merge`: combine shard outputs.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use tamp_engine::config::{DEFAULT_ENGINE_TOML, DEFAULT_SCENARIOS_TOML};
+
+use crate::cli::BadInput;
+use crate::cli::plan::load_planner_config;
+use crate::cli::world_args::{WorldArgs, with_threads};
+use crate::eval::config::{DEFAULT_EVAL_FILE, DEFAULT_EVAL_TOML};
+use crate::eval::{
+    EvalConfig, EvalSetup, FORMAT, RunHeader, Shard, evaluate, fnv1a, merge, select, write_outputs,
+};
+
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct EvalArgs {
+    #[command(subcommand)]
+    pub command: Option<EvalCommand>,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum EvalCommand {
+    /// Combine shard outputs (`--shard I/N` runs) into the table and files of an unsharded run.
+    Merge(MergeArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Directories holding shard-I-of-N.json files (or the files themselves).
+    #[arg(required = true, value_name = "DIR")]
+    pub inputs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long, default_value = "runs/eval")]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// Eval config (TOML); default: the embedded configs/eval/table1.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Worlds per environment (default: the config's, 100).
+    #[arg(long)]
+    pub worlds: Option<u64>,
+    /// Output directory.
+    #[arg(long, default_value = "runs/eval")]
+    pub out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Evaluate only shard I of N (worlds with index % N == I), writing shard-I-of-N.json.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Rows to evaluate (ids, comma-separated; default: all), e.g. manual-policy,simple-manual.
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<String>,
+    /// Planner config (TOML); default: the embedded configs/planner.toml.
+    #[arg(long, value_name = "FILE")]
+    pub planner_config: Option<PathBuf>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub world_args: WorldArgs,
+}
+
+fn text_of(path: &Option<PathBuf>, default: &str) -> anyhow::Result<String> {
+    match path {
+        Some(p) => std::fs::read_to_string(p).map_err(|e| BadInput(format!("{}: {e}", p.display())).into()),
+        None => Ok(default.to_string()),
+    }
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    match args.command {
+        Some(EvalCommand::Merge(m)) => run_merge(m),
+        None => run_eval(args.run),
+    }
+}
+
+fn run_eval(args: RunArgs) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let config_toml = text_of(&args.config, DEFAULT_EVAL_TOML)?;
+    let file = args
+        .config
+        .as_ref()
+        .map_or(DEFAULT_EVAL_FILE.to_string(), |p| p.display().to_string());
+    let mut config = EvalConfig::parse(&config_toml, &file).map_err(|e| BadInput(format!("{e:#}")))?;
+    select(&mut config, &args.rows, args.worlds)?;
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    if args.threads == Some(0) {
+        return Err(BadInput("--threads must be at least 1".into()).into());
+    }
+    let engine = args.world_args.engine()?;
+    let generators = config
+        .envs
+        .iter()
+        .map(|e| {
+            args.world_args
+                .generator(&e.scenario)
+                .map(|g| g as std::sync::Arc<dyn tamp_engine::Generator>)
+                .map_err(|err| anyhow::anyhow!(BadInput(format!("{file}: environment {:?}: {err:#}", e.id))))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let planner_cfg = load_planner_config(&args.planner_config)?;
+    let header = RunHeader {
+        format: FORMAT.into(),
+        config_toml,
+        worlds: config.worlds,
+        rows: config.rows.iter().map(|r| r.id.clone()).collect(),
+        search: planner_cfg.search.clone(),
+        engine_fnv: format!(
+            "{:016x}",
+            fnv1a(text_of(&args.world_args.engine_config, DEFAULT_ENGINE_TOML)?.as_bytes())
+        ),
+        scenarios_fnv: format!(
+            "{:016x}",
+            fnv1a(text_of(&args.world_args.scenarios, DEFAULT_SCENARIOS_TOML)?.as_bytes())
+        ),
+        shard,
+    };
+    let setup = EvalSetup {
+        config,
+        header,
+        engine,
+        generators,
+    };
+    println!(
+        "eval: {} environments x {} rows x {} worlds{}; {} trees x {} iterations",
+        setup.config.envs.len(),
+        setup.config.rows.len(),
+        setup.config.worlds,
+        shard.map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count)),
+        planner_cfg.search.trees,
+        planner_cfg.search.iterations
+    );
+    let (run, mut timing) = with_threads(args.threads, || evaluate(&setup, &planner_cfg, !args.quiet))??;
+    timing.total_s = start.elapsed().as_secs_f64();
+    let table = write_outputs(&setup.config, &run, &timing, &args.out)?;
+    print!("{table}");
+    report_files(&args.out, shard);
+    println!("wall time: {:.1} s on {} threads", timing.total_s, timing.threads);
+    Ok(())
+}
+
+fn report_files(out: &Path, shard: Option<Shard>) {
+    match shard {
+        Some(s) => println!(
+            "wrote {}/shard-{}-of-{}.json (+ .timing.json)",
+            out.display(),
+            s.index,
+            s.count
+        ),
+        None => println!(
+            "wrote {0}/table1.md, {0}/table1.csv, {0}/worlds.json, {0}/timing.json",
+            out.display()
+        ),
+    }
+}
+
+fn run_merge(args: MergeArgs) -> anyhow::Result<()> {
+    let (config, run, timing) = merge(&args.inputs)?;
+    let table = write_outputs(&config, &run, &timing, &args.out)?;
+    print!("{table}");
+    report_files(&args.out, None);
+    Ok(())
+}

@@ -1,0 +1,469 @@
+//! `tamp eval`: the paper's Table 1 (SPEC section 11) from one command.
+//!
+//! Every (environment, row) drives the same seeded worlds: world i of environment E is
+//! `reset_world(0, i, 0)` of a one-world batch of E's scenario seeded with the config's seed.
+//! Worlds run in parallel (rayon; each worker owns its batch and planner), and every world's
+//! outcome depends only on (config, world index), so the output files are identical for any
+//! thread count and any sharding (`--shard I/N` + `tamp eval merge`). Wall times go to
+//! `timing.json` only. See `docs/eval.md`.
+
+pub mod config;
+pub mod policy;
+pub mod report;
+pub mod run;
+pub mod stats;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use tamp_engine::{EngineConfig, Generator};
+
+use crate::cli::BadInput;
+use crate::cli::plan::build_options;
+use crate::mcts::SearchConfig;
+pub use config::{EnvSpec, EvalConfig, RowPolicy, RowSpec};
+use run::{Driver, Worker};
+pub use stats::{RowStats, fnv1a, row_stats};
+
+/// The format tag of the run files.
+pub const FORMAT: &str = "tamp-eval-1";
+
+/// One world's outcome (the JSON record of `worlds.json` and the shard files).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorldOutcome {
+    pub env: String,
+    pub row: String,
+    /// World index i (`reset_world(0, i, 0)`).
+    pub world: u64,
+    /// The batch seed the world was generated with.
+    pub seed: u64,
+    /// Termination reason: goal, collision, violation, off_road, timeout.
+    pub reason: String,
+    pub ticks: u32,
+    /// Episode (simulated) time, s.
+    pub time_s: f32,
+    pub reward: f32,
+    /// For collisions: whether the ego was trapped (see `run::trapped`); null otherwise.
+    pub trapped: Option<bool>,
+    /// The executed option of each planning step (empty for rows without search).
+    pub options: Vec<String>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    /// Parses `I/N` (0 <= I < N).
+    pub fn parse(s: &str) -> Result<Shard, BadInput> {
+        let bad = || BadInput(format!("--shard {s:?}: expected I/N with 0 <= I < N, e.g. 0/4"));
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (u64, u64) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    pub fn holds(&self, world: u64) -> bool {
+        world % self.count == self.index
+    }
+}
+
+/// What a run evaluates; identical across the shards of one evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunHeader {
+    pub format: String,
+    /// The eval config's TOML text.
+    pub config_toml: String,
+    /// Worlds per environment (after `--worlds`).
+    pub worlds: u64,
+    /// Row ids evaluated (after `--rows`), in table order.
+    pub rows: Vec<String>,
+    pub search: SearchConfig,
+    /// FNV-1a of the engine and scenario config texts.
+    pub engine_fnv: String,
+    pub scenarios_fnv: String,
+    /// Only in shard files.
+    pub shard: Option<Shard>,
+}
+
+/// Whether a row could run: `error` holds why not.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Availability {
+    pub row: String,
+    pub error: Option<String>,
+}
+
+/// `worlds.json` / `shard-I-of-N.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunFile {
+    pub header: RunHeader,
+    pub availability: Vec<Availability>,
+    pub outcomes: Vec<WorldOutcome>,
+}
+
+/// Wall times (`timing.json`), kept apart so the other files compare exactly.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Timing {
+    pub total_s: f64,
+    pub threads: usize,
+    /// Per (env/row): wall time of the row, s.
+    pub rows_s: BTreeMap<String, f64>,
+    /// Per (env/row/world): wall time of the world, ms.
+    pub worlds_ms: BTreeMap<String, f64>,
+}
+
+/// Everything the evaluation needs, resolved from the arguments.
+pub struct EvalSetup {
+    pub config: EvalConfig,
+    pub header: RunHeader,
+    pub engine: EngineConfig,
+    pub generators: Vec<Arc<dyn Generator>>,
+}
+
+/// Restricts `config` to `rows` (ids, comma-separated lists allowed) and overrides `worlds`.
+pub fn select(config: &mut EvalConfig, rows: &[String], worlds: Option<u64>) -> Result<(), BadInput> {
+    if let Some(w) = worlds {
+        if w == 0 {
+            return Err(BadInput("--worlds must be at least 1".into()));
+        }
+        config.worlds = w;
+    }
+    let wanted: Vec<&str> = rows
+        .iter()
+        .flat_map(|r| r.split(','))
+        .map(str::trim)
+        .filter(|r| !r.is_empty())
+        .collect();
+    if wanted.is_empty() {
+        return Ok(());
+    }
+    let known: Vec<&str> = config.rows.iter().map(|r| r.id.as_str()).collect();
+    for w in &wanted {
+        if !known.contains(w) {
+            return Err(BadInput(format!(
+                "--rows: unknown row {w:?}; known rows: {}",
+                known.join(", ")
+            )));
+        }
+    }
+    config.rows.retain(|r| wanted.contains(&r.id.as_str()));
+    Ok(())
+}
+
+/// Builds a row's driver, or says why the row is not available.
+pub fn driver(
+    row: &RowSpec,
+    search: &SearchConfig,
+    planner_cfg: &crate::config::PlannerConfig,
+) -> Result<Driver, String> {
+    match row.policy {
+        RowPolicy::ManualPolicy => Ok(Driver::ManualPolicy),
+        RowPolicy::Search { low, prior } => match build_options(low, prior, planner_cfg) {
+            Ok((options, prior)) => Ok(Driver::Search {
+                options,
+                prior,
+                search: search.clone(),
+            }),
+            Err(e) => Err(format!("{e:#}")),
+        },
+        RowPolicy::EndToEnd { hidden } => match policy::end_to_end_policy(hidden) {
+            Ok(p) => Ok(Driver::EndToEnd(Arc::new(p))),
+            Err(e) => Err(format!("{e:#}")),
+        },
+    }
+}
+
+/// Runs the evaluation (the worlds of `shard`, or all) on the current rayon pool.
+pub fn evaluate(
+    setup: &EvalSetup,
+    planner_cfg: &crate::config::PlannerConfig,
+    progress: bool,
+) -> anyhow::Result<(RunFile, Timing)> {
+    let start = Instant::now();
+    let cfg = &setup.config;
+    let shard = setup.header.shard;
+    let worlds: Vec<u64> = (0..cfg.worlds)
+        .filter(|&i| shard.is_none_or(|s| s.holds(i)))
+        .collect();
+    let drivers: Vec<Result<Driver, String>> = cfg
+        .rows
+        .iter()
+        .map(|r| driver(r, &setup.header.search, planner_cfg))
+        .collect();
+    let availability = cfg
+        .rows
+        .iter()
+        .zip(&drivers)
+        .map(|(r, d)| Availability {
+            row: r.id.clone(),
+            error: d.as_ref().err().cloned(),
+        })
+        .collect();
+    let mut timing = Timing {
+        threads: rayon::current_num_threads(),
+        ..Timing::default()
+    };
+    let mut outcomes = Vec::new();
+    let width = cfg.envs.iter().map(|e| e.label.len()).max().unwrap_or(0)
+        + cfg.rows.iter().map(|r| r.label.len()).max().unwrap_or(0)
+        + 3;
+    for (env, generator) in cfg.envs.iter().zip(&setup.generators) {
+        for (row, driver) in cfg.rows.iter().zip(&drivers) {
+            let Ok(driver) = driver else { continue };
+            let row_start = Instant::now();
+            // Fails here (bad input, before any world runs) rather than inside the workers.
+            Worker::new(&setup.engine, generator.clone(), cfg.seed, driver)?;
+            let bar = if progress {
+                ProgressBar::new(worlds.len() as u64)
+            } else {
+                ProgressBar::hidden()
+            };
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} worlds {elapsed_precise} (eta {eta})",
+                )
+                .expect("a valid progress template")
+                .progress_chars("=> "),
+            );
+            bar.set_prefix(format!("{:<width$}", format!("{} | {}", env.label, row.label)));
+            let results: Vec<(WorldOutcome, f64)> = worlds
+                .par_iter()
+                .map_init(
+                    || {
+                        Worker::new(&setup.engine, generator.clone(), cfg.seed, driver)
+                            .expect("the same worker was built above")
+                    },
+                    |worker, &i| {
+                        let r = worker.run(driver, &env.id, &row.id, i);
+                        bar.inc(1);
+                        r
+                    },
+                )
+                .collect();
+            bar.finish();
+            for (o, ms) in results {
+                timing
+                    .worlds_ms
+                    .insert(format!("{}/{}/{}", o.env, o.row, o.world), ms);
+                outcomes.push(o);
+            }
+            timing.rows_s.insert(
+                format!("{}/{}", env.id, row.id),
+                row_start.elapsed().as_secs_f64(),
+            );
+        }
+    }
+    timing.total_s = start.elapsed().as_secs_f64();
+    Ok((
+        RunFile {
+            header: setup.header.clone(),
+            availability,
+            outcomes,
+        },
+        timing,
+    ))
+}
+
+/// The statistics of every (env, row) of a complete run, in table order; `Err` holds why a
+/// row is not available.
+pub fn table(config: &EvalConfig, run: &RunFile) -> Vec<(usize, usize, Result<RowStats, String>)> {
+    let mut out = Vec::new();
+    for (e, env) in config.envs.iter().enumerate() {
+        for (r, row) in config.rows.iter().enumerate() {
+            let avail = run
+                .availability
+                .iter()
+                .find(|a| a.row == row.id)
+                .and_then(|a| a.error.clone());
+            let stats = match avail {
+                Some(why) => Err(why),
+                None => {
+                    let o: Vec<&WorldOutcome> = run
+                        .outcomes
+                        .iter()
+                        .filter(|o| o.env == env.id && o.row == row.id)
+                        .collect();
+                    Ok(row_stats(
+                        &o,
+                        config.bootstrap_resamples,
+                        config.bootstrap_seed,
+                        &env.id,
+                        &row.id,
+                    ))
+                }
+            };
+            out.push((e, r, stats));
+        }
+    }
+    out
+}
+
+fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+    std::fs::write(path, text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+fn json<T: Serialize>(v: &T) -> anyhow::Result<String> {
+    let mut s = serde_json::to_string_pretty(v)?;
+    s.push('\n');
+    Ok(s)
+}
+
+/// Writes the run's files to `out`: for a shard `shard-I-of-N.json` (+ `.timing.json`);
+/// otherwise `worlds.json`, `table1.md`, `table1.csv`, `timing.json`. Returns the console table.
+pub fn write_outputs(
+    config: &EvalConfig,
+    run: &RunFile,
+    timing: &Timing,
+    out: &Path,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    let rows = table(config, run);
+    if let Some(s) = run.header.shard {
+        let stem = format!("shard-{}-of-{}", s.index, s.count);
+        write(&out.join(format!("{stem}.json")), &json(run)?)?;
+        write(&out.join(format!("{stem}.timing.json")), &json(timing)?)?;
+    } else {
+        write(&out.join("worlds.json"), &json(run)?)?;
+        write(&out.join("table1.md"), &report::markdown(config, run, &rows))?;
+        write(&out.join("table1.csv"), &report::csv(config, &rows))?;
+        write(&out.join("timing.json"), &json(timing)?)?;
+    }
+    Ok(report::console(config, &rows))
+}
+
+/// Reads the shard files in `inputs` (directories holding `shard-*-of-*.json`, or the files
+/// themselves) and combines them into the run an unsharded evaluation would have produced.
+pub fn merge(inputs: &[PathBuf]) -> anyhow::Result<(EvalConfig, RunFile, Timing)> {
+    let mut files = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let rd = std::fs::read_dir(p).map_err(|e| BadInput(format!("{}: {e}", p.display())))?;
+            let mut found: Vec<PathBuf> = rd
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| {
+                    let name = f.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                    name.starts_with("shard-") && name.ends_with(".json") && !name.ends_with(".timing.json")
+                })
+                .collect();
+            found.sort();
+            files.extend(found);
+        } else if p.is_file() {
+            files.push(p.clone());
+        } else {
+            return Err(BadInput(format!("{}: no such file or directory", p.display())).into());
+        }
+    }
+    if files.is_empty() {
+        return Err(BadInput("eval merge: no shard files (shard-I-of-N.json) found".into()).into());
+    }
+    let mut shards: BTreeMap<u64, (PathBuf, RunFile)> = BTreeMap::new();
+    let mut timing = Timing::default();
+    let mut first: Option<(PathBuf, RunFile)> = None;
+    for f in files {
+        let text = std::fs::read_to_string(&f).map_err(|e| BadInput(format!("{}: {e}", f.display())))?;
+        let run: RunFile = serde_json::from_str(&text)
+            .map_err(|e| BadInput(format!("{}: not a tamp eval shard file: {e}", f.display())))?;
+        let shard = run.header.shard.ok_or_else(|| {
+            BadInput(format!(
+                "{}: not a shard file (no shard in its header)",
+                f.display()
+            ))
+        })?;
+        if let Some((f0, r0)) = &first {
+            let mut h = run.header.clone();
+            h.shard = r0.header.shard;
+            if h != r0.header || run.availability != r0.availability {
+                return Err(BadInput(format!(
+                    "{} and {}: the shards are of different evaluations (config, options, rows or row availability differ)",
+                    f0.display(),
+                    f.display()
+                ))
+                .into());
+            }
+            if shard.count != r0.header.shard.map_or(0, |s| s.count) {
+                return Err(BadInput(format!(
+                    "{} and {}: different shard counts",
+                    f0.display(),
+                    f.display()
+                ))
+                .into());
+            }
+        } else {
+            first = Some((f.clone(), run.clone()));
+        }
+        if let Some((prev, _)) = shards.get(&shard.index) {
+            return Err(BadInput(format!(
+                "{} and {}: both hold shard {}",
+                prev.display(),
+                f.display(),
+                shard.index
+            ))
+            .into());
+        }
+        let timing_path = f.with_file_name(format!("shard-{}-of-{}.timing.json", shard.index, shard.count));
+        if let Ok(t) = std::fs::read_to_string(&timing_path)
+            && let Ok(t) = serde_json::from_str::<Timing>(&t)
+        {
+            timing.total_s = timing.total_s.max(t.total_s);
+            timing.threads += t.threads;
+            for (k, v) in t.rows_s {
+                *timing.rows_s.entry(k).or_default() += v;
+            }
+            timing.worlds_ms.extend(t.worlds_ms);
+        }
+        shards.insert(shard.index, (f, run));
+    }
+    let (_, r0) = first.expect("at least one file");
+    let count = r0.header.shard.map_or(0, |s| s.count);
+    let missing: Vec<String> = (0..count)
+        .filter(|i| !shards.contains_key(i))
+        .map(|i| i.to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(BadInput(format!(
+            "eval merge: missing shard(s) {} of {count}",
+            missing.join(", ")
+        ))
+        .into());
+    }
+    let mut header = r0.header.clone();
+    header.shard = None;
+    let mut config = EvalConfig::parse(&header.config_toml, "the shards' eval config")
+        .map_err(|e| BadInput(format!("{e:#}")))?;
+    select(&mut config, &header.rows, Some(header.worlds))?;
+    let env_at = |id: &str| config.envs.iter().position(|e| e.id == id);
+    let row_at = |id: &str| config.rows.iter().position(|r| r.id == id);
+    let mut outcomes: Vec<WorldOutcome> = shards.into_values().flat_map(|(_, r)| r.outcomes).collect();
+    if let Some(o) = outcomes
+        .iter()
+        .find(|o| env_at(&o.env).is_none() || row_at(&o.row).is_none())
+    {
+        return Err(BadInput(format!(
+            "eval merge: an outcome of unknown env/row {}/{}",
+            o.env, o.row
+        ))
+        .into());
+    }
+    outcomes.sort_by_key(|o| (env_at(&o.env), row_at(&o.row), o.world));
+    Ok((
+        config,
+        RunFile {
+            header,
+            availability: r0.availability,
+            outcomes,
+        },
+        timing,
+    ))
+}

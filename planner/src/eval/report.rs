@@ -1,0 +1,254 @@
+//! Table 1 as text: the console table, `table1.md` and `table1.csv`.
+
+use std::fmt::Write;
+
+use super::run::{TRAPPED_AHEAD_M, TRAPPED_ALONGSIDE_M};
+use super::{EvalConfig, RowStats, RunFile};
+
+type Rows = [(usize, usize, Result<RowStats, String>)];
+
+fn f1(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.1}")
+    } else {
+        "-".into()
+    }
+}
+
+fn paper(config: &EvalConfig, e: usize, r: usize) -> Option<[f64; 5]> {
+    config.rows[r].paper.get(&config.envs[e].id).copied()
+}
+
+fn paper_cells(p: Option<[f64; 5]>) -> [String; 5] {
+    match p {
+        Some(p) => [
+            format!("{}", p[0]),
+            format!("{}", p[1]),
+            format!("{}", p[2]),
+            f1(p[3]),
+            f1(p[4]),
+        ],
+        None => std::array::from_fn(|_| "-".to_string()),
+    }
+}
+
+fn ours_cells(s: &Result<RowStats, String>) -> [String; 6] {
+    match s {
+        Ok(s) => [
+            s.worlds.to_string(),
+            s.violations.to_string(),
+            s.collisions.to_string(),
+            s.failures.to_string(),
+            format!("{} [{}, {}]", f1(s.mean_reward), f1(s.ci_low), f1(s.ci_high)),
+            f1(s.std_reward),
+        ],
+        Err(why) => {
+            let mut c: [String; 6] = std::array::from_fn(|_| "-".to_string());
+            c[4] = format!("not available: {why}");
+            c
+        }
+    }
+}
+
+/// The console table: ours and the paper's side by side, then the failure breakdown.
+pub fn console(config: &EvalConfig, rows: &Rows) -> String {
+    let mut lines: Vec<[String; 14]> = vec![
+        [
+            "env",
+            "low / high",
+            "n",
+            "viol",
+            "coll",
+            "fail",
+            "avg reward [95% CI]",
+            "std",
+            "|",
+            "paper viol",
+            "coll",
+            "fail",
+            "avg",
+            "std",
+        ]
+        .map(String::from),
+    ];
+    for (e, r, s) in rows {
+        let o = ours_cells(s);
+        let p = paper_cells(paper(config, *e, *r));
+        lines.push([
+            config.envs[*e].label.clone(),
+            config.rows[*r].label.clone(),
+            o[0].clone(),
+            o[1].clone(),
+            o[2].clone(),
+            o[3].clone(),
+            o[4].clone(),
+            o[5].clone(),
+            "|".to_string(),
+            p[0].clone(),
+            p[1].clone(),
+            p[2].clone(),
+            p[3].clone(),
+            p[4].clone(),
+        ]);
+    }
+    let mut widths = [0usize; 14];
+    for l in &lines {
+        for (w, c) in widths.iter_mut().zip(l) {
+            // An unavailable row's long message does not widen the column.
+            if !c.starts_with("not available") {
+                *w = (*w).max(c.chars().count());
+            }
+        }
+    }
+    let mut out = String::new();
+    for l in &lines {
+        let mut s = String::new();
+        for (i, (c, w)) in l.iter().zip(widths).enumerate() {
+            if c.starts_with("not available") {
+                s += &format!("{c}  ");
+                break;
+            }
+            if i < 2 {
+                s += &format!("{c:<w$}  ")
+            } else {
+                s += &format!("{c:>w$}  ")
+            }
+        }
+        out += s.trim_end();
+        out.push('\n');
+    }
+    out += "\nfailures by cause (trapped: collisions with the ego trapped, see docs/eval.md)\n";
+    let _ = writeln!(
+        out,
+        "{:<20} {:<22} {:>9} {:>9} {:>8} {:>7} {:>7}",
+        "env", "low / high", "collision", "violation", "off_road", "timeout", "trapped"
+    );
+    for (e, r, s) in rows {
+        if let Ok(s) = s {
+            let _ = writeln!(
+                out,
+                "{:<20} {:<22} {:>9} {:>9} {:>8} {:>7} {:>7}",
+                config.envs[*e].label,
+                config.rows[*r].label,
+                s.collisions,
+                s.violations,
+                s.off_road,
+                s.timeouts,
+                s.trapped
+            );
+        }
+    }
+    out
+}
+
+/// `table1.md`.
+pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
+    let mut out = String::from("# Table 1: evaluation\n\n");
+    let _ = writeln!(
+        out,
+        "{} worlds per environment, seed {}; search: {} trees x {} iterations to {} s, replanning every {} s. \
+         Mean reward with a percentile-bootstrap 95% interval ({} resamples, seed {}); std is the sample \
+         standard deviation. Paper: Paxton et al. (IROS 2017), Table 1.\n",
+        run.header.worlds,
+        config.seed,
+        run.header.search.trees,
+        run.header.search.iterations,
+        run.header.search.horizon,
+        run.header.search.replan_every,
+        config.bootstrap_resamples,
+        config.bootstrap_seed
+    );
+    out += "| env | low / high | n | viol | coll | fail | avg reward [95% CI] | std | paper viol | paper coll | paper fail | paper avg | paper std |\n";
+    out += "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    for (e, r, s) in rows {
+        let o = ours_cells(s);
+        let p = paper_cells(paper(config, *e, *r));
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} |",
+            config.envs[*e].label,
+            config.rows[*r].label,
+            o.join(" | ").replace('\n', " "),
+            p.join(" | ")
+        );
+    }
+    out += "\n## Failures by cause\n\n";
+    let _ = writeln!(
+        out,
+        "Trapped: a collision where, at the colliding tick, the stopped car is 0-{TRAPPED_AHEAD_M} m ahead of the \
+         ego (centre to centre) and a moving car in the other lane is within {TRAPPED_ALONGSIDE_M} m of the ego \
+         along the road.\n"
+    );
+    out += "| env | low / high | collision | violation | off_road | timeout | total | trapped collisions |\n";
+    out += "|---|---|---:|---:|---:|---:|---:|---:|\n";
+    for (e, r, s) in rows {
+        if let Ok(s) = s {
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                config.envs[*e].label,
+                config.rows[*r].label,
+                s.collisions,
+                s.violations,
+                s.off_road,
+                s.timeouts,
+                s.failures,
+                s.trapped
+            );
+        }
+    }
+    out
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// `table1.csv`: one line per (env, row).
+pub fn csv(config: &EvalConfig, rows: &Rows) -> String {
+    let mut out = String::from(
+        "env,row,label,status,worlds,violations,collisions,off_road,timeouts,failures,trapped,avg_reward,ci_low,ci_high,std_reward,\
+         paper_violations,paper_collisions,paper_failures,paper_avg_reward,paper_std_reward\n",
+    );
+    for (e, r, s) in rows {
+        let mut f: Vec<String> = vec![
+            config.envs[*e].id.clone(),
+            config.rows[*r].id.clone(),
+            csv_field(&config.rows[*r].label),
+        ];
+        match s {
+            Ok(s) => {
+                f.push("ok".into());
+                for v in [
+                    s.worlds,
+                    s.violations,
+                    s.collisions,
+                    s.off_road,
+                    s.timeouts,
+                    s.failures,
+                    s.trapped,
+                ] {
+                    f.push(v.to_string());
+                }
+                for v in [s.mean_reward, s.ci_low, s.ci_high, s.std_reward] {
+                    f.push(format!("{v:.3}"));
+                }
+            }
+            Err(why) => {
+                f.push(csv_field(&format!("not available: {why}")));
+                f.extend(std::iter::repeat_n(String::new(), 11));
+            }
+        }
+        match paper(config, *e, *r) {
+            Some(p) => f.extend(p.iter().map(|v| v.to_string())),
+            None => f.extend(std::iter::repeat_n(String::new(), 5)),
+        }
+        out += &f.join(",");
+        out.push('\n');
+    }
+    out
+}

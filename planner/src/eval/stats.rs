@@ -1,0 +1,106 @@
+//! Table 1 statistics of one (environment, row): counts by cause, mean and standard
+//! deviation of the reward, and a seeded percentile-bootstrap interval for the mean.
+
+use serde::Serialize;
+use tamp_engine::rng::Rng;
+
+use super::WorldOutcome;
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RowStats {
+    pub worlds: usize,
+    pub goals: usize,
+    pub violations: usize,
+    pub collisions: usize,
+    pub off_road: usize,
+    pub timeouts: usize,
+    /// Every run that did not reach the goal.
+    pub failures: usize,
+    /// Collisions where the ego was trapped (see `run::trapped`).
+    pub trapped: usize,
+    pub mean_reward: f64,
+    /// Sample standard deviation (n - 1 denominator; 0 for one world).
+    pub std_reward: f64,
+    /// Percentile-bootstrap 95% interval of the mean reward.
+    pub ci_low: f64,
+    pub ci_high: f64,
+}
+
+/// 64-bit FNV-1a: a stable hash for seeds and fingerprints.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Statistics of `outcomes` (one row of one environment, in world order). The bootstrap
+/// stream is seeded by `seed` and the (env, row) ids, so it does not depend on which other
+/// rows ran.
+pub fn row_stats(outcomes: &[&WorldOutcome], resamples: usize, seed: u64, env: &str, row: &str) -> RowStats {
+    let n = outcomes.len();
+    let count = |r: &str| outcomes.iter().filter(|o| o.reason == r).count();
+    let rewards: Vec<f64> = outcomes.iter().map(|o| f64::from(o.reward)).collect();
+    let mean = if n > 0 {
+        rewards.iter().sum::<f64>() / n as f64
+    } else {
+        f64::NAN
+    };
+    let std = match n {
+        0 => f64::NAN,
+        1 => 0.0,
+        _ => (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt(),
+    };
+    let (ci_low, ci_high) = bootstrap(
+        &rewards,
+        resamples,
+        seed ^ fnv1a(format!("{env}/{row}").as_bytes()),
+    );
+    RowStats {
+        worlds: n,
+        goals: count("goal"),
+        violations: count("violation"),
+        collisions: count("collision"),
+        off_road: count("off_road"),
+        timeouts: count("timeout"),
+        failures: n - count("goal"),
+        trapped: outcomes.iter().filter(|o| o.trapped == Some(true)).count(),
+        mean_reward: mean,
+        std_reward: std,
+        ci_low,
+        ci_high,
+    }
+}
+
+/// Percentile bootstrap 95% interval of the mean of `x`.
+pub fn bootstrap(x: &[f64], resamples: usize, seed: u64) -> (f64, f64) {
+    let n = x.len();
+    if n == 0 || resamples == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mut rng = Rng::new(seed);
+    let mut means: Vec<f64> = (0..resamples)
+        .map(|_| {
+            (0..n)
+                .map(|_| x[(rng.next_u64() % n as u64) as usize])
+                .sum::<f64>()
+                / n as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let at = |q: f64| means[((q * resamples as f64).floor() as usize).min(resamples - 1)];
+    (at(0.025), at(0.975))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bootstrap_brackets_the_mean_and_is_seeded() {
+        let x: Vec<f64> = (0..50).map(|i| i as f64).collect();
+        let (lo, hi) = bootstrap(&x, 2000, 3);
+        assert!(lo < 24.5 && 24.5 < hi && hi - lo < 20.0, "{lo} {hi}");
+        assert_eq!(bootstrap(&x, 2000, 3), (lo, hi));
+        assert_eq!(bootstrap(&[5.0], 100, 1), (5.0, 5.0));
+    }
+}
