@@ -32,7 +32,11 @@ impl PlannerConfig {
     fn validated(self, file: &str) -> Result<Self, ConfigError> {
         let s = &self.search;
         let bad = |key: &str, message: &str| {
-            Err(ConfigError::Invalid { file: file.into(), key: format!("search.{key}"), message: message.into() })
+            Err(ConfigError::Invalid {
+                file: file.into(),
+                key: format!("search.{key}"),
+                message: message.into(),
+            })
         };
         if s.iterations == 0 || s.iterations > 1_000_000 {
             return bad("iterations", "must be in 1..=1000000");
@@ -50,8 +54,17 @@ impl PlannerConfig {
                 return bad(key, "must be a positive number");
             }
         }
-        if !(s.c.is_finite() && s.c >= 0.0) || !(s.widening_c > 0.0) || !(s.widening_alpha > 0.0 && s.widening_alpha <= 1.0) {
-            return bad("c", "c >= 0, widening_c > 0 and 0 < widening_alpha <= 1 are required");
+        let ok = s.c.is_finite()
+            && s.c >= 0.0
+            && s.widening_c.is_finite()
+            && s.widening_c > 0.0
+            && s.widening_alpha > 0.0
+            && s.widening_alpha <= 1.0;
+        if !ok {
+            return bad(
+                "c",
+                "c >= 0, widening_c > 0 and 0 < widening_alpha <= 1 are required",
+            );
         }
         if !(0.0..=1.0).contains(&s.manual_default_weight) {
             return bad("manual_default_weight", "must be in [0, 1]");
@@ -74,7 +87,9 @@ mod tests {
     #[test]
     fn unknown_key_is_rejected_with_its_name() {
         let text = DEFAULT_PLANNER_TOML.replace("iterations = 100", "iterations = 100\niteratoins = 3");
-        let err = parse_toml::<PlannerConfig>(&text, "p.toml").unwrap_err().to_string();
+        let err = parse_toml::<PlannerConfig>(&text, "p.toml")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("iteratoins") && err.contains("p.toml"), "{err}");
     }
 }

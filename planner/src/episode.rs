@@ -30,21 +30,50 @@ pub struct EpisodeResult {
 impl EpisodeResult {
     /// The executed options' names, one per planning step.
     pub fn options<'a>(&self, planner: &'a Planner) -> Vec<&'a str> {
-        self.steps.iter().map(|s| planner.options.options[s.result.best].name()).collect()
+        self.steps
+            .iter()
+            .map(|s| planner.options.options[s.result.best].name())
+            .collect()
     }
 }
 
 /// Called after every executed tick with the world, the world index and the current plan.
 pub type TickHook<'a> = dyn FnMut(&WorldBatch, usize, &PlanStep) + 'a;
 
+/// Watches an episode: after each search (with the planner, whose trees are still those of
+/// that search) and after each executed tick.
+pub trait EpisodeObserver {
+    fn on_plan(&mut self, _planner: &Planner, _step: &PlanStep) {}
+    fn on_tick(&mut self, _world: &WorldBatch, _w: usize, _step: &PlanStep) {}
+}
+
+struct HookObserver<'h, 'a>(&'h mut TickHook<'a>);
+
+impl EpisodeObserver for HookObserver<'_, '_> {
+    fn on_tick(&mut self, world: &WorldBatch, w: usize, step: &PlanStep) {
+        (self.0)(world, w, step)
+    }
+}
+
 /// Drives world `w` of `world` (stepped alone with `step_serial`, so `world` should hold
-/// only the worlds this caller drives) until its episode ends.
+/// only the worlds this caller drives) until its episode ends; `hook` sees every tick.
 pub fn run_planned_episode(
     world: &mut WorldBatch,
     w: usize,
     planner: &mut Planner,
     formulas: &[Option<u8>],
     hook: &mut TickHook,
+) -> EpisodeResult {
+    run_observed_episode(world, w, planner, formulas, &mut HookObserver(hook))
+}
+
+/// `run_planned_episode` with an observer of searches and ticks.
+pub fn run_observed_episode(
+    world: &mut WorldBatch,
+    w: usize,
+    planner: &mut Planner,
+    formulas: &[Option<u8>],
+    observer: &mut dyn EpisodeObserver,
 ) -> EpisodeResult {
     let dt = world.config().time.dt;
     let replan = ((planner.cfg.replan_every / dt).round() as u32).max(1);
@@ -54,14 +83,19 @@ pub fn run_planned_episode(
     while !world.status(w).done {
         let start = Instant::now();
         let result = planner.plan(&world.snapshot(w));
-        let step = PlanStep { tick: world.status(w).tick, result, search_ms: start.elapsed().as_secs_f64() * 1e3 };
+        let step = PlanStep {
+            tick: world.status(w).tick,
+            result,
+            search_ms: start.elapsed().as_secs_f64() * 1e3,
+        };
+        observer.on_plan(planner, &step);
         let option = planner.options.options[step.result.best].clone();
         world.begin_option(w, formulas[step.result.best]);
         for _ in 0..replan {
             controls[w] = option.act(&EgoObs::of(world, w));
             world.step_serial(Some(&controls));
             reward += world.rewards()[w];
-            hook(world, w, &step);
+            observer.on_tick(world, w, &step);
             if world.status(w).done || option.goal(&EgoObs::of(world, w)) {
                 break;
             }
@@ -69,5 +103,10 @@ pub fn run_planned_episode(
         steps.push(step);
     }
     let s = world.status(w);
-    EpisodeResult { reason: s.reason, ticks: s.tick, reward, steps }
+    EpisodeResult {
+        reason: s.reason,
+        ticks: s.tick,
+        reward,
+        steps,
+    }
 }

@@ -3,6 +3,10 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map.
 
+// Search and option code indexes several per-lane and per-option arrays by the same index;
+// index loops say that more plainly than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
 pub mod config;
 pub mod episode;

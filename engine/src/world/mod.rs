@@ -713,6 +713,18 @@ impl WorldBatch {
     }
 }
 
+impl WorldSnapshot {
+    /// The ego's rear-axle pose in the snapshot: x, y (m), heading (rad), speed (m/s).
+    pub fn ego_pose(&self) -> (f32, f32, f32, f32) {
+        (self.px[0], self.py[0], self.theta[0], self.v[0])
+    }
+
+    /// Ticks since the snapshot's episode started.
+    pub fn tick(&self) -> u32 {
+        self.tick
+    }
+}
+
 fn clear_outputs(out: &mut StepOut) {
     out.reward.fill(0.0);
     out.terminated.fill(false);

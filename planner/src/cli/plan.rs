@@ -9,12 +9,13 @@ use tamp_engine::{AutoReset, WorldBatch};
 use crate::cli::BadInput;
 use crate::cli::world_args::WorldArgs;
 use crate::config::PlannerConfig;
-use crate::episode::run_planned_episode;
+use crate::episode::{EpisodeObserver, PlanStep, run_observed_episode};
 use crate::mcts::Planner;
 use crate::mcts::prior::{Manual, PriorSource, Softmax, Uniform};
-use crate::options::learned::{learned_set, load_policy, policy_path, pretrained_dir};
 use crate::options::OptionSet;
+use crate::options::learned::{learned_set, load_policy, policy_path, pretrained_dir};
 use crate::options::simple::simple_set;
+use crate::record::{Recorder, TreeRecord};
 
 /// The high-level prior P(s, o).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -51,6 +52,18 @@ pub struct PlanArgs {
     pub prior: PriorKind,
     #[arg(long, value_enum, default_value_t = LowLevel::Simple)]
     pub low_level: LowLevel,
+    /// Record the episode (scene, per-tick channels, every search tree) as MCAP.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Write the search tree of planning step `--tree-step` as Graphviz DOT (.dot) or JSON (.json).
+    #[arg(long, value_name = "FILE")]
+    pub tree: Option<PathBuf>,
+    /// Which planning step `--tree` writes (0 = the first search).
+    #[arg(long, default_value_t = 0)]
+    pub tree_step: usize,
+    /// Also print every root option's visits and mean value at each planning step.
+    #[arg(long)]
+    pub verbose: bool,
     /// Planner config (TOML); default: the embedded configs/planner.toml.
     #[arg(long, value_name = "FILE")]
     pub planner_config: Option<PathBuf>,
@@ -59,20 +72,34 @@ pub struct PlanArgs {
 }
 
 /// The option set and prior for a (low level, prior) row.
-pub fn build_options(low: LowLevel, prior: PriorKind, cfg: &PlannerConfig) -> anyhow::Result<(OptionSet, Arc<dyn PriorSource>)> {
+pub fn build_options(
+    low: LowLevel,
+    prior: PriorKind,
+    cfg: &PlannerConfig,
+) -> anyhow::Result<(OptionSet, Arc<dyn PriorSource>)> {
     let options = match low {
         LowLevel::Simple => simple_set(),
-        LowLevel::Learned => learned_set(&pretrained_dir()).map_err(|e| BadInput(format!("--low-level learned: {e:#}")))?,
+        LowLevel::Learned => {
+            learned_set(&pretrained_dir()).map_err(|e| BadInput(format!("--low-level learned: {e:#}")))?
+        }
     };
     let prior: Arc<dyn PriorSource> = match prior {
-        PriorKind::Manual => Arc::new(Manual { default: options.default, default_weight: cfg.search.manual_default_weight }),
+        PriorKind::Manual => Arc::new(Manual {
+            default: options.default,
+            default_weight: cfg.search.manual_default_weight,
+        }),
         PriorKind::Uniform => Arc::new(Uniform),
         PriorKind::Learned => {
             // The DQN trained over this very option set (high_level = learned options,
             // high_level_simple = the Simple set), from configs/pretrained/.
-            let stem = if options.name == "learned" { "high_level" } else { "high_level_simple" };
+            let stem = if options.name == "learned" {
+                "high_level"
+            } else {
+                "high_level_simple"
+            };
             let path = policy_path(&pretrained_dir(), stem);
-            let q = load_policy(&path, options.len()).map_err(|e| BadInput(format!("--prior learned: {e:#}")))?;
+            let q =
+                load_policy(&path, options.len()).map_err(|e| BadInput(format!("--prior learned: {e:#}")))?;
             let n = options.len();
             Arc::new(Softmax {
                 q: move |f: &[f32], out: &mut [f32]| q.forward(f, &mut out[..n]),
@@ -88,6 +115,51 @@ pub fn load_planner_config(path: &Option<PathBuf>) -> anyhow::Result<PlannerConf
     match path {
         Some(p) => PlannerConfig::from_file(p).map_err(|e| BadInput(e.to_string()).into()),
         None => Ok(PlannerConfig::default()),
+    }
+}
+
+/// Collects the search trees and records the episode.
+struct Watch {
+    recorder: Option<Recorder>,
+    keep_trees: bool,
+    trees: Vec<TreeRecord>,
+    /// The ego's planned path (rear axle, m) of the current plan.
+    path: Vec<(f32, f32)>,
+    dt: f32,
+    option_names: Vec<String>,
+    error: Option<anyhow::Error>,
+}
+
+impl EpisodeObserver for Watch {
+    fn on_plan(&mut self, planner: &Planner, step: &PlanStep) {
+        if !self.keep_trees {
+            return;
+        }
+        let tree = planner.tree(step.result.path_tree);
+        let record = crate::mcts::export::tree_record(tree, &planner.options);
+        self.path = record
+            .chosen_path
+            .iter()
+            .map(|&n| {
+                let (x, y, _, _) = tree.snapshot[n].ego_pose();
+                (x, y)
+            })
+            .collect();
+        if let Some(r) = self.recorder.as_mut() {
+            if let Err(e) = r.record_plan(f64::from(step.tick) * f64::from(self.dt), &record) {
+                self.error.get_or_insert(e.into());
+            }
+        }
+        self.trees.push(record);
+    }
+
+    fn on_tick(&mut self, world: &WorldBatch, w: usize, step: &PlanStep) {
+        if let Some(r) = self.recorder.as_mut() {
+            let option = self.option_names[step.result.best].as_str();
+            if let Err(e) = r.record_tick(world, w, Some(option), Some(&self.path)) {
+                self.error.get_or_insert(e.into());
+            }
+        }
     }
 }
 
@@ -121,12 +193,89 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         planner.options.name,
         planner.options.letters()
     );
-    println!("{:>6} {:<16} {:>7} {:>9} {:>8}  path", "t_s", "option", "visits", "value", "ms");
+    println!(
+        "{:>6} {:<16} {:>7} {:>9} {:>8}  path",
+        "t_s", "option", "visits", "value", "ms"
+    );
     let dt = engine.time.dt;
-    let result = run_planned_episode(&mut world, 0, &mut planner, &formulas, &mut |_, _, _| {});
+    if let Some(t) = &args.tree {
+        let ext = t.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if ext != "dot" && ext != "json" {
+            return Err(BadInput(format!(
+                "--tree {}: the file must end in .dot or .json",
+                t.display()
+            ))
+            .into());
+        }
+    }
+    let recorder = match &args.record {
+        Some(path) => {
+            crate::record::install_interrupt_handler();
+            let mut r = crate::record::Recorder::create(path, &world)
+                .map_err(|e| BadInput(format!("--record {}: {e}", path.display())))?;
+            r.record_info(&[
+                ("command", "plan"),
+                ("scenario", &args.scenario),
+                ("seed", &args.seed.to_string()),
+                ("world", &args.world.to_string()),
+            ])?;
+            r.record_tick(&world, 0, None, None)?;
+            Some(r)
+        }
+        None => None,
+    };
+    let mut watch = Watch {
+        recorder,
+        keep_trees: args.record.is_some() || args.tree.is_some(),
+        trees: Vec::new(),
+        path: Vec::new(),
+        dt,
+        option_names: planner
+            .options
+            .options
+            .iter()
+            .map(|o| o.name().to_string())
+            .collect(),
+        error: None,
+    };
+    let result = run_observed_episode(&mut world, 0, &mut planner, &formulas, &mut watch);
+    let record_error = watch.error.take();
+    if let Some(e) = record_error {
+        return Err(e);
+    }
+    if let Some(r) = watch.recorder.take() {
+        let path = r.path().to_path_buf();
+        r.finish()?;
+        println!("recorded {}", path.display());
+    }
+    if let Some(t) = &args.tree {
+        let Some(tree) = watch.trees.get(args.tree_step) else {
+            return Err(BadInput(format!(
+                "--tree-step {}: the episode had {} planning steps",
+                args.tree_step,
+                watch.trees.len()
+            ))
+            .into());
+        };
+        let text = if t.extension().and_then(|e| e.to_str()) == Some("dot") {
+            crate::mcts::export::to_dot(tree, &planner.options)
+        } else {
+            serde_json::to_string_pretty(tree)?
+        };
+        std::fs::write(t, text).map_err(|e| anyhow::anyhow!("{}: {e}", t.display()))?;
+        println!(
+            "wrote the search tree of planning step {} to {}",
+            args.tree_step,
+            t.display()
+        );
+    }
     for step in &result.steps {
         let r = &step.result;
-        let path: String = r.path.iter().map(|&o| planner.options.options[o].letter()).collect();
+        let path: String = r
+            .path
+            .iter()
+            .map(|&o| planner.options.options[o].letter())
+            .collect();
         println!(
             "{:>6.1} {:<16} {:>7} {:>9.1} {:>8.2}  {}",
             step.tick as f32 * dt,
@@ -136,6 +285,19 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             step.search_ms,
             path
         );
+        if args.verbose {
+            for (o, opt) in planner.options.options.iter().enumerate() {
+                if r.visits[o] > 0 {
+                    println!(
+                        "{:>24} {:<16} {:>7} {:>9.1}",
+                        "",
+                        opt.name(),
+                        r.visits[o],
+                        r.value(o)
+                    );
+                }
+            }
+        }
     }
     println!(
         "outcome {} after {:.1} s, reward {:.1}, {} planning steps",

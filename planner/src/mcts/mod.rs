@@ -8,6 +8,7 @@
 //!
 //! `Planner` ties them together for the road: `plan(snapshot)` runs one search.
 
+pub mod export;
 pub mod prior;
 pub mod road;
 pub mod search;

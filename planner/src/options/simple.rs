@@ -4,22 +4,39 @@
 
 use std::sync::Arc;
 
+use tamp_engine::Predicate;
 use tamp_engine::layout::Road;
 use tamp_engine::math::{clamp, wrap_angle};
-use tamp_engine::Predicate;
 
 use super::{DrivingOption, EgoObs, OptionSet};
 
-/// Steering towards a target lateral position (m, world y) with the traffic's lane keeping
-/// gains, so hand-coded options drive like the rule-following actors.
-fn steer_to(obs: &EgoObs, target_y: f32) -> f32 {
+/// Steering towards a target lateral position (m, world y): a desired steering angle from
+/// the lateral and heading errors, tracked by a steering-rate servo.
+fn steer_with(obs: &EgoObs, target_y: f32, lateral_gain: f32, heading_gain: f32) -> f32 {
     let p = obs.params;
-    let cy = obs.ego.cy;
-    let e_lat = cy - target_y;
+    let e_lat = obs.ego.cy - target_y;
     let e_th = wrap_angle(obs.ego.theta);
-    let psi_des = clamp(-(p.lateral_gain * e_lat + p.heading_gain * e_th), -p.psi_max, p.psi_max);
-    clamp(p.steer_gain * (psi_des - obs.ego.psi), -p.psi_dot_max, p.psi_dot_max)
+    let psi_des = clamp(
+        -(lateral_gain * e_lat + heading_gain * e_th),
+        -p.psi_max,
+        p.psi_max,
+    );
+    clamp(
+        p.steer_gain * (psi_des - obs.ego.psi),
+        -p.psi_dot_max,
+        p.psi_dot_max,
+    )
 }
+
+/// Lane keeping with the traffic's gains, so hand-coded options drive like the actors.
+fn steer_to(obs: &EgoObs, target_y: f32) -> f32 {
+    steer_with(obs, target_y, obs.params.lateral_gain, obs.params.heading_gain)
+}
+
+/// Lane-change gains [ours]: about 2 s from lane centre to lane centre at the speed limit,
+/// without overshoot (tested below).
+const TURN_LATERAL_GAIN: f32 = 0.12;
+const TURN_HEADING_GAIN: f32 = 0.9;
 
 fn lane_centre(obs: &EgoObs, lane: u8) -> f32 {
     obs.params.layout.lane_centre_lat(Road::Main, lane)
@@ -38,7 +55,11 @@ pub struct Turn {
 
 impl DrivingOption for Turn {
     fn name(&self) -> &str {
-        if self.to_lane == 1 { "TurnLeft" } else { "TurnRight" }
+        if self.to_lane == 1 {
+            "TurnLeft"
+        } else {
+            "TurnRight"
+        }
     }
     fn letter(&self) -> char {
         if self.to_lane == 1 { 'L' } else { 'R' }
@@ -47,7 +68,15 @@ impl DrivingOption for Turn {
         obs.ego.lane != self.to_lane
     }
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
-        [0.0, steer_to(obs, lane_centre(obs, self.to_lane))]
+        [
+            0.0,
+            steer_with(
+                obs,
+                lane_centre(obs, self.to_lane),
+                TURN_LATERAL_GAIN,
+                TURN_HEADING_GAIN,
+            ),
+        ]
     }
 }
 
@@ -94,12 +123,18 @@ impl DrivingOption for StopAtGoal {
         } else {
             // The constant deceleration that ends at the stop point, once it is needed.
             let need = v * v / (2.0 * d);
-            if need >= p.idm_b { -need } else { p.idm_a * (1.0 - (v / p.speed_limit).powi(4)) }
+            if need >= p.idm_b {
+                -need
+            } else {
+                p.idm_a * (1.0 - (v / p.speed_limit).powi(4))
+            }
         };
         [clamp(a, p.accel_min, p.accel_max), keep_lane(obs)]
     }
     fn goal(&self, obs: &EgoObs) -> bool {
-        obs.ego.holds(Predicate::HasStoppedInStopRegion) && obs.ego.v <= obs.params.stop_speed && obs.option_ticks > 0
+        obs.ego.holds(Predicate::HasStoppedInStopRegion)
+            && obs.ego.v <= obs.params.stop_speed
+            && obs.option_ticks > 0
     }
 }
 
@@ -116,7 +151,10 @@ impl DrivingOption for Accelerate {
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
         let p = obs.params;
         let v = obs.ego.v / p.speed_limit;
-        [clamp(p.idm_a * (1.0 - v * v * v * v), p.accel_min, p.accel_max), keep_lane(obs)]
+        [
+            clamp(p.idm_a * (1.0 - v * v * v * v), p.accel_min, p.accel_max),
+            keep_lane(obs),
+        ]
     }
 }
 
@@ -128,11 +166,117 @@ pub fn simple_set() -> OptionSet {
         options: vec![
             Arc::new(StopAtGoal),
             Arc::new(Accelerate),
-            Arc::new(Brake { name: "StopComfortably", letter: 'C', decel: 1.0 }),
-            Arc::new(Brake { name: "StopAbruptly", letter: 'B', decel: 2.0 }),
+            Arc::new(Brake {
+                name: "StopComfortably",
+                letter: 'C',
+                decel: 1.0,
+            }),
+            Arc::new(Brake {
+                name: "StopAbruptly",
+                letter: 'B',
+                decel: 2.0,
+            }),
             Arc::new(Turn { to_lane: 1 }),
             Arc::new(Turn { to_lane: 0 }),
         ],
         default: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use tamp_engine::layout::Road;
+    use tamp_engine::scenario::{Kind, VehicleSpec, WorldSpec};
+    use tamp_engine::{AutoReset, EngineConfig, Predicate, ScenarioSet, TrafficScenario, WorldBatch};
+
+    use super::*;
+
+    fn world(x: f32, lane: u8, v: f32) -> WorldBatch {
+        let cfg = EngineConfig::default();
+        let sc = ScenarioSet::default().get("no-stopped-car").unwrap().clone();
+        let mut b = WorldBatch::new(
+            &cfg,
+            Arc::new(TrafficScenario::new(sc)),
+            1,
+            0,
+            AutoReset::Disabled,
+        )
+        .unwrap();
+        let mut spec = WorldSpec::default();
+        spec.set_ego(VehicleSpec::new(Kind::Ego, Road::Main, lane, x, v));
+        b.load_world(0, &spec);
+        b
+    }
+
+    fn drive(b: &mut WorldBatch, o: &dyn DrivingOption, ticks: usize) {
+        b.begin_option(0, None);
+        for _ in 0..ticks {
+            let u = o.act(&EgoObs::of(b, 0));
+            b.step(Some(&[u]));
+        }
+    }
+
+    #[test]
+    fn turns_change_lane_within_two_and_a_half_seconds_without_leaving_the_road() {
+        for (from, to) in [(0u8, 1u8), (1, 0)] {
+            let mut b = world(0.0, from, 11.0);
+            let turn = Turn { to_lane: to };
+            let mut max_dev: f32 = 0.0;
+            b.begin_option(0, None);
+            for _ in 0..25 {
+                let u = turn.act(&EgoObs::of(&b, 0));
+                b.step(Some(&[u]));
+                let target = b.params().layout.lane_centre_lat(Road::Main, to);
+                let start = b.params().layout.lane_centre_lat(Road::Main, from);
+                let y = b.vehicle(0, 0).unwrap().cy;
+                // Overshoot beyond the target lane centre, away from the start.
+                max_dev = max_dev.max((y - target) * (target - start).signum());
+            }
+            let ego = b.vehicle(0, 0).unwrap();
+            assert!(ego.holds(Predicate::InTargetLane), "{from}->{to}: y = {}", ego.cy);
+            assert_eq!(b.status(0).reason, tamp_engine::Reason::Running);
+            assert!(max_dev < 0.6, "{from}->{to}: overshoot {max_dev}");
+            assert!((ego.v - 11.0).abs() < 1e-4, "constant velocity");
+        }
+    }
+
+    #[test]
+    fn stop_at_goal_stops_in_the_stop_region() {
+        let mut b = world(5.0, 0, 11.0);
+        let o = StopAtGoal;
+        b.begin_option(0, None);
+        let mut reached = false;
+        for _ in 0..200 {
+            let u = o.act(&EgoObs::of(&b, 0));
+            b.step(Some(&[u]));
+            if o.goal(&EgoObs::of(&b, 0)) {
+                reached = true;
+                break;
+            }
+        }
+        assert!(reached);
+        let ego = b.vehicle(0, 0).unwrap();
+        assert!((ego.cx - 42.5).abs() < 1.0, "stopped at {}", ego.cx);
+        assert_eq!(b.status(0).reason, tamp_engine::Reason::Running);
+    }
+
+    #[test]
+    fn brakes_and_accelerate_do_what_they_say() {
+        let mut b = world(0.0, 0, 10.0);
+        drive(
+            &mut b,
+            &Brake {
+                name: "b",
+                letter: 'b',
+                decel: 2.0,
+            },
+            10,
+        );
+        assert!((b.vehicle(0, 0).unwrap().v - 8.0).abs() < 1e-4);
+        drive(&mut b, &Accelerate, 30);
+        let v = b.vehicle(0, 0).unwrap().v;
+        assert!(v > 9.5 && v <= b.params().speed_limit, "v = {v}");
     }
 }

@@ -34,6 +34,9 @@ pub struct SimBenchArgs {
     pub world: WorldArgs,
 }
 
+/// The rollout's per-chunk policy type (unused here: the ego drives manually).
+type ChunkPolicy = fn(usize, &[f32], &mut [[f32; 2]]);
+
 pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
     if args.worlds == 0 || args.steps == 0 || args.repeats == 0 {
         return Err(BadInput("--worlds, --steps and --repeats must be at least 1".into()).into());
@@ -64,7 +67,7 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
     );
     let best = with_threads(Some(threads), || -> anyhow::Result<f64> {
         let mut batch = WorldBatch::new(&cfg, generator, args.worlds, 1, AutoReset::SameStep)?;
-        let no_policy: Option<&fn(usize, &[f32], &mut [[f32; 2]])> = None;
+        let no_policy: Option<&ChunkPolicy> = None;
         batch.rollout(50, no_policy); // warm-up
         let mut best = f64::INFINITY;
         for _ in 0..args.repeats {
