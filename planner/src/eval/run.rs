@@ -87,7 +87,12 @@ impl Worker {
             Driver::EndToEnd(policy) => {
                 let mut u = [[0.0f32; 2]; 1];
                 while !world.status(0).done {
-                    u[0] = policy(&world.features()[..FEATURES]);
+                    let [a, psi_dot] = policy(&world.features()[..FEATURES]);
+                    let p = world.params();
+                    u[0] = [
+                        a.clamp(p.accel_min, p.accel_max),
+                        psi_dot.clamp(-p.psi_dot_max, p.psi_dot_max),
+                    ];
                     world.step_serial(Some(&u));
                     reward += world.rewards()[0];
                 }
