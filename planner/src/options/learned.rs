@@ -226,17 +226,12 @@ impl Generator for WaitWorlds {
         out.set_ego(me);
         let slots = [(Road::Cross, 0u8), (Road::Cross, 1u8), (Road::Main, 1 - lane)];
         let want = 1 + rng.below(3);
-        let mut placed = 0;
         let first = rng.below(3) as usize;
-        for k in 0..3 {
-            if placed == want {
-                break;
-            }
+        for k in 0..want as usize {
             let (road, l) = slots[(first + k) % 3];
             let mut v = VehicleSpec::new(Kind::Traffic, road, l, layout.stop_point[road as usize], 0.0);
             v.stopped_for = Some(rng.range_f32(0.5, 4.0));
             out.push(v);
-            placed += 1;
         }
         let n = rng.below(3);
         add_traffic(cfg, layout, rng, out, n, &|v| {

@@ -31,7 +31,7 @@ use env::{HighLevelEnv, OptionEnv, WholeTask};
 pub const PAPER_TOML: &str = include_str!("../../../configs/train/paper.toml");
 
 /// Seed of the held-out evaluation worlds (never used for training worlds).
-pub const EVAL_SEED: u64 = 0x00E7_A1_5EED;
+pub const EVAL_SEED: u64 = 0xE7A1_5EED;
 
 /// `configs/train/*.toml`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -252,6 +252,7 @@ pub fn train_ddpg_job(
         &format!("tamp train ({stem}, seed {seed})"),
     )
     .map_err(|e| anyhow::anyhow!("{e}"))?;
+    canonicalize_safetensors(&path)?;
     let seconds = start.elapsed().as_secs_f64();
     let rates = eval_option(engine, spec, &ddpg.actor_mlp(), eval_worlds)?;
     Ok(JobSummary {
@@ -263,6 +264,26 @@ pub fn train_ddpg_job(
         rates,
         baseline: None,
     })
+}
+
+/// Rewrites a safetensors file's JSON header with sorted keys, so an export is a
+/// deterministic byte string (the learners' export writes its metadata from a `HashMap`,
+/// whose order varies between runs); tensors and offsets are unchanged.
+pub fn canonicalize_safetensors(path: &Path) -> anyhow::Result<()> {
+    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let bad = || anyhow::anyhow!("{}: not a safetensors file", path.display());
+    let n = u64::from_le_bytes(bytes.get(..8).ok_or_else(bad)?.try_into().map_err(|_| bad())?) as usize;
+    let header = bytes.get(8..8 + n).ok_or_else(bad)?;
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|_| bad())?;
+    let mut text = serde_json::to_string(&value)?;
+    while !(8 + text.len()).is_multiple_of(8) {
+        text.push(' ');
+    }
+    let mut out = Vec::with_capacity(bytes.len());
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(text.as_bytes());
+    out.extend_from_slice(&bytes[8 + n..]);
+    tamp_learners::checkpoint::atomic_write(path, &out).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// Each of `n` held-out worlds of the spec's generator, first episode, under `actor`.
@@ -358,6 +379,7 @@ pub fn train_high_level_job(
         &format!("tamp train high-level ({which}, seed {seed})"),
     )
     .map_err(|e| anyhow::anyhow!("{e}"))?;
+    canonicalize_safetensors(&policy_path(out_dir, stem))?;
     let seconds = start.elapsed().as_secs_f64();
     let q = dqn.q_mlp();
     let rates = eval_high_level(
@@ -518,6 +540,20 @@ pub fn train_end_to_end_job(
 pub fn end_to_end_policy(hidden: usize) -> anyhow::Result<Mlp> {
     let dir = crate::options::learned::pretrained_dir();
     load_policy(&policy_path(&dir, &end_to_end_stem(hidden)), 2)
+}
+
+/// A control policy: features -> `[a, psi_dot]`.
+pub type ControlFn = Box<dyn Fn(&[f32]) -> [f32; 2] + Send + Sync>;
+
+/// The shipped end-to-end policy as a control function, features -> `[a, psi_dot]` (the
+/// evaluation's `end_to_end_policy` hook returns this).
+pub fn end_to_end_control(hidden: usize) -> anyhow::Result<ControlFn> {
+    let mlp = end_to_end_policy(hidden)?;
+    Ok(Box::new(move |f: &[f32]| {
+        let mut u = [0.0f32; 2];
+        mlp.forward(f, &mut u);
+        u
+    }))
 }
 
 /// Trains option `name` per the config.
