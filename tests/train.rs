@@ -73,7 +73,10 @@ fn missing_or_corrupt_policies_are_clear_errors() {
     assert!(e.contains("default.safetensors"), "{e}");
     let bad = policy_path(&d, "default");
     std::fs::write(&bad, b"not a safetensors file").unwrap();
-    let e = format!("{:#}", load_policy(&bad, 2).err().expect("corrupt: error"));
+    let Err(e) = load_policy(&bad, 2) else {
+        panic!("a corrupt file must be an error")
+    };
+    let e = format!("{e:#}");
     assert!(e.contains("default.safetensors"), "{e}");
 }
 

@@ -21,9 +21,9 @@ fn run(spec_name: &str, u: [f32; 2], n: usize) -> [usize; 4] {
     let act: Vec<f32> = (0..n).flat_map(|_| u).collect();
     for _ in 0..700 {
         env.step(Actions::Continuous(&act), &mut out);
-        for w in 0..n {
-            if !seen[w] && env.finished[w] > 0 {
-                seen[w] = true;
+        for (w, seen) in seen.iter_mut().enumerate() {
+            if !*seen && env.finished[w] > 0 {
+                *seen = true;
                 let k = match env.last_outcome[w].unwrap() {
                     Outcome::Success => 0,
                     Outcome::Violation => 1,
