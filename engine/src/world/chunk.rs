@@ -194,6 +194,21 @@ fn lanes<F: FnMut(usize)>(f: F) {
 }
 
 impl Chunk {
+    /// Slots that hold a live vehicle in at least one lane. A slot that is dead in all eight
+    /// lanes is skipped by every phase of the step: dead vehicles are frozen (no control,
+    /// no motion, no label bits), so skipping their slot changes nothing, and with five
+    /// cars in eight slots it saves about a quarter of the vehicle work.
+    #[inline(always)]
+    fn occupied(&self) -> [bool; SLOTS] {
+        std::array::from_fn(|k| u64::from_ne_bytes(self.alive[k].map(|a| a as u8)) != 0)
+    }
+
+    /// `alive` as lane masks, one per slot.
+    #[inline(always)]
+    fn alive_masks(&self) -> [M8; SLOTS] {
+        std::array::from_fn(|k| M8::from_bools(&self.alive[k]))
+    }
+
     /// Recomputes the derived centre and heading arrays of every slot of lane `l`.
     pub fn refresh_lane(&mut self, l: usize, layout: &Layout) {
         for k in 0..SLOTS {
@@ -373,8 +388,13 @@ impl Chunk {
         let mut acc = [F8::splat(0.0); SLOTS];
         let mut steer = [F8::splat(0.0); SLOTS];
         let first = if matches!(ego, EgoControl::Given(_)) { 1 } else { 0 };
+        let occ = self.occupied();
+        let alive = self.alive_masks();
         for k in first..SLOTS {
-            let (a, s) = self.manual_policy(p, k);
+            if !occ[k] {
+                continue; // never applied: `integrate` skips the slot
+            }
+            let (a, s) = self.manual_policy(p, k, &occ, &alive);
             // Parked vehicles never move. (Selected before the store: a select into memory can
             // become a masked store, which is slow (microcoded) on AMD.)
             let parked = M8::eq_u8(&self.kind[k], Kind::Parked as u8);
@@ -398,7 +418,13 @@ impl Chunk {
     /// go; lane keeping towards its lane's centre. Every branch of the law is computed and
     /// the lane's case selected, so the eight worlds run in SIMD lanes.
     #[inline(always)]
-    pub(crate) fn manual_policy(&self, p: &Params, i: usize) -> (F8, F8) {
+    pub(crate) fn manual_policy(
+        &self,
+        p: &Params,
+        i: usize,
+        occ: &[bool; SLOTS],
+        alive: &[M8; SLOTS],
+    ) -> (F8, F8) {
         let lay = &p.layout;
         let splat = F8::splat;
         let inf = splat(f32::INFINITY);
@@ -409,10 +435,10 @@ impl Chunk {
         let mut gap = inf;
         let mut v_lead = zero;
         for j in 0..SLOTS {
-            if j == i {
+            if j == i || !occ[j] {
                 continue;
             }
-            let same = M8::from_bools(&self.alive[j]) & M8::eq_u8s(&self.road[j], &self.road[i]);
+            let same = alive[j] & M8::eq_u8s(&self.road[j], &self.road[i]);
             let ds = F8(self.along[j]) - s_i;
             let g = ds - p.length;
             let beside = (F8(self.lat[j]) - lat_i).abs().lt(splat(p.follow_band));
@@ -472,12 +498,18 @@ impl Chunk {
         (acc, steer)
     }
 
-    /// Explicit Euler on the pre-step state (SPEC section 2); inactive lanes stay frozen.
+    /// Explicit Euler on the pre-step state (SPEC section 2); inactive lanes stay frozen, and
+    /// so do dead vehicles (bitwise, so that skipping an all-dead slot is exact).
     #[inline(always)]
     fn integrate(&mut self, p: &Params, acc: &[F8; SLOTS], steer: &[F8; SLOTS], active: M8) {
         // dt = 0 freezes a lane (p.dt * 1.0 is p.dt exactly).
         let dt = p.dt * active.select(F8::splat(1.0), F8::splat(0.0));
+        let occ = self.occupied();
         for k in 0..SLOTS {
+            if !occ[k] {
+                continue;
+            }
+            let moves = active & M8::from_bools(&self.alive[k]);
             let x = Pose8 {
                 px: F8(self.px[k]),
                 py: F8(self.py[k]),
@@ -494,13 +526,14 @@ impl Chunk {
                 dt,
                 &p.model,
             );
-            self.px[k] = y.px.0;
-            self.py[k] = y.py.0;
-            self.theta[k] = y.theta.0;
-            self.v[k] = y.v.0;
-            self.psi[k] = y.psi.0;
-            self.acc[k] = active.select(acc[k], F8(self.acc[k])).0;
-            self.steer_rate[k] = active.select(steer[k], F8(self.steer_rate[k])).0;
+            let keep_dead = |new: F8, old: F8| moves.select(new, old).0;
+            self.px[k] = keep_dead(y.px, x.px);
+            self.py[k] = keep_dead(y.py, x.py);
+            self.theta[k] = keep_dead(y.theta, x.theta);
+            self.v[k] = keep_dead(y.v, x.v);
+            self.psi[k] = keep_dead(y.psi, x.psi);
+            self.acc[k] = keep_dead(acc[k], F8(self.acc[k]));
+            self.steer_rate[k] = keep_dead(steer[k], F8(self.steer_rate[k]));
         }
     }
 
@@ -508,7 +541,11 @@ impl Chunk {
     #[inline(always)]
     fn refresh_and_remove(&mut self, p: &Params, active: M8) {
         let lay = &p.layout;
+        let occ = self.occupied();
         for k in 0..SLOTS {
+            if !occ[k] {
+                continue; // frozen pose: the derived arrays are still those of that pose
+            }
             let (s, c) = sin_cos8(F8(self.theta[k]));
             let cx = F8(self.px[k]) + lay.centre_offset * c;
             let cy = F8(self.py[k]) + lay.centre_offset * s;
@@ -535,10 +572,14 @@ impl Chunk {
     fn label(&mut self, p: &Params, active: M8) {
         let lay = &p.layout;
         let splat = F8::splat;
-        let alive: [M8; SLOTS] = std::array::from_fn(|k| M8::from_bools(&self.alive[k]));
+        let alive = self.alive_masks();
+        let occ = self.occupied();
         let mut in_box = [M8::FALSE; SLOTS];
         let mut n_box = I8::splat(0);
         for k in 0..SLOTS {
+            if !occ[k] {
+                continue;
+            }
             let b = alive[k]
                 & obb_overlaps_aabb8(
                     F8(self.cx[k]),
@@ -557,6 +598,11 @@ impl Chunk {
         const STICKY: u32 = P::HasEnteredStopRegion.bit() | P::HasStoppedInStopRegion.bit();
         let tick = I8(std::array::from_fn(|l| self.tick[l] as i32));
         for k in 0..SLOTS {
+            if !occ[k] {
+                // What the code below computes for dead vehicles: no bits, the rest frozen.
+                self.mask[k] = [0; LANES];
+                continue;
+            }
             let cross = !M8::eq_u8(&self.road[k], 0);
             let per_road = |main: f32, cross_road: f32| cross.select(splat(cross_road), splat(main));
             let (along, lat) = (F8(self.along[k]), F8(self.lat[k]));
@@ -571,7 +617,7 @@ impl Chunk {
             let on_route = on_surface & forward & along.ge(start - lay.half_length);
             let old = self.mask[k];
             let had_stopped = M8::has_bit(&old, P::HasStoppedInStopRegion.bit());
-            let stops_now = in_stop & v.le(splat(p.stop_speed)) & active;
+            let stops_now = in_stop & v.le(splat(p.stop_speed)) & active & alive[k];
             self.stop_tick[k] = stops_now
                 .and_not(had_stopped)
                 .select_i(tick, I8(self.stop_tick[k]))
@@ -579,7 +625,8 @@ impl Chunk {
             let inside = in_box[k];
             let entered = M8::from_bools(&self.entered_box[k]) | inside;
             self.entered_box[k] = entered.to_bools();
-            self.cleared[k] = (M8::from_bools(&self.cleared[k]) | entered.and_not(inside)).to_bools();
+            let leaves = alive[k] & entered.and_not(inside);
+            self.cleared[k] = (M8::from_bools(&self.cleared[k]) | leaves).to_bools();
             // Clear of others: the only box occupant, if any, is this vehicle.
             let clear = (n_box + inside.to_i8()).eq_zero();
             let bits = [
@@ -679,7 +726,8 @@ impl Chunk {
         let mut hit = M8::FALSE;
         let reach2 = (2.0 * lay.half_length).powi(2) + (2.0 * lay.half_width).powi(2);
         let (ex, ey, ec, es) = (F8(self.cx[0]), F8(self.cy[0]), F8(self.cos[0]), F8(self.sin[0]));
-        for j in 1..SLOTS {
+        let occ = self.occupied();
+        for j in (1..SLOTS).filter(|&j| occ[j]) {
             let (jx, jy) = (F8(self.cx[j]), F8(self.cy[j]));
             let (dx, dy) = (jx - ex, jy - ey);
             let near = M8::from_bools(&self.alive[j]) & (dx * dx + dy * dy).le(F8::splat(reach2));
@@ -782,7 +830,8 @@ impl Chunk {
         let mut best_d = [F8::splat(f32::INFINITY); 6];
         let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
         let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
-        for j in 1..SLOTS {
+        let occ = self.occupied();
+        for j in (1..SLOTS).filter(|&j| occ[j]) {
             let alive = M8::from_bools(&self.alive[j]);
             let (dx, dy) = (F8(self.cx[j]) - ex, F8(self.cy[j]) - ey);
             let main = M8::eq_u8(&self.road[j], 0);
