@@ -29,11 +29,10 @@ fn rollout(c: &mut Criterion) {
         AutoReset::SameStep,
     )
     .expect("default config is valid");
-    let manual: Option<&fn(usize, &[f32], &mut [[f32; 2]])> = None;
-    batch.rollout(50, manual); // leave the spawn state behind
+    batch.rollout_manual(50); // leave the spawn state behind
     let mut g = c.benchmark_group("sim");
     g.throughput(Throughput::Elements((WORLDS * TICKS) as u64));
-    g.bench_function("rollout_1024x10", |b| b.iter(|| batch.rollout(TICKS, manual)));
+    g.bench_function("rollout_1024x10", |b| b.iter(|| batch.rollout_manual(TICKS)));
     g.finish();
 }
 

@@ -374,7 +374,7 @@ fn rollout_equals_stepping() {
     for _ in 0..300 {
         a.step(None);
     }
-    b.rollout::<fn(usize, &[f32], &mut [[f32; 2]])>(300, None);
+    b.rollout_manual(300);
     assert_eq!(a.features(), b.features());
     // With a policy: brake in odd worlds, accelerate gently in even ones.
     let policy = |first: usize, _f: &[f32], u: &mut [[f32; 2]]| {
@@ -392,7 +392,7 @@ fn rollout_equals_stepping() {
             .collect();
         a.step(Some(&u));
     }
-    b.rollout(50, Some(&policy));
+    b.rollout(50, &policy);
     assert_eq!(a.features(), b.features());
     assert_eq!(a.rewards(), b.rewards());
 }

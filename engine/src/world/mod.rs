@@ -542,11 +542,23 @@ impl WorldBatch {
         }
     }
 
+    /// `steps` ticks of every world with the ego under the manual policy, many ticks per
+    /// worker task (no fork-join per tick).
+    pub fn rollout_manual(&mut self, steps: usize) {
+        self.rollout_with(steps, None::<&fn(usize, &[f32], &mut [[f32; 2]])>);
+    }
+
     /// `steps` ticks of every world with the policy called inside the workers: before each
     /// tick, `policy(first_world, features, controls)` sees one chunk's `[LANES, FEATURES]`
     /// features and writes its `[LANES]` controls (lanes past the batch end are padding).
-    /// `None` drives the ego with the manual policy.
-    pub fn rollout<F>(&mut self, steps: usize, policy: Option<&F>)
+    pub fn rollout<F>(&mut self, steps: usize, policy: &F)
+    where
+        F: Fn(usize, &[f32], &mut [[f32; 2]]) + Sync,
+    {
+        self.rollout_with(steps, Some(policy));
+    }
+
+    fn rollout_with<F>(&mut self, steps: usize, policy: Option<&F>)
     where
         F: Fn(usize, &[f32], &mut [[f32; 2]]) + Sync,
     {

@@ -145,10 +145,10 @@ impl EpisodeObserver for Watch {
                 (x, y)
             })
             .collect();
-        if let Some(r) = self.recorder.as_mut() {
-            if let Err(e) = r.record_plan(f64::from(step.tick) * f64::from(self.dt), &record) {
-                self.error.get_or_insert(e.into());
-            }
+        if let Some(r) = self.recorder.as_mut()
+            && let Err(e) = r.record_plan(f64::from(step.tick) * f64::from(self.dt), &record)
+        {
+            self.error.get_or_insert(e.into());
         }
         self.trees.push(record);
     }

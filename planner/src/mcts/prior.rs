@@ -87,7 +87,11 @@ impl<F: Fn(&[f32], &mut [f32]) + Send + Sync> PriorSource for Softmax<F> {
             }
         }
         for o in 0..MAX_OPTIONS {
-            out[o] = if allowed & (1 << o) != 0 { ((q[o] - max) / self.temperature).exp() } else { 0.0 };
+            out[o] = if allowed & (1 << o) != 0 {
+                ((q[o] - max) / self.temperature).exp()
+            } else {
+                0.0
+            };
         }
         normalise(out, allowed);
     }

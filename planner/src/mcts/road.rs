@@ -74,10 +74,26 @@ impl RoadEnv {
     ) -> Result<RoadEnv, EngineError> {
         assert!(lanes > 0 && lanes <= LANES);
         // The generator is never used (worlds are restored from snapshots) but a batch needs one.
-        let any = ScenarioSet::default().get("no-stopped-car").cloned().expect("embedded scenario");
-        let mut batch = WorldBatch::new(cfg, Arc::new(TrafficScenario::new(any)), lanes, 0, AutoReset::Disabled)?;
+        let any = ScenarioSet::default()
+            .get("no-stopped-car")
+            .cloned()
+            .expect("embedded scenario");
+        let mut batch = WorldBatch::new(
+            cfg,
+            Arc::new(TrafficScenario::new(any)),
+            lanes,
+            0,
+            AutoReset::Disabled,
+        )?;
         let formulas = options.register(&mut batch)?;
-        Ok(RoadEnv { batch, options, formulas, prior, option_ticks, controls: vec![[0.0; 2]; lanes] })
+        Ok(RoadEnv {
+            batch,
+            options,
+            formulas,
+            prior,
+            option_ticks,
+            controls: vec![[0.0; 2]; lanes],
+        })
     }
 
     fn prior_at(&self, w: usize) -> ([f32; MAX_OPTIONS], u8) {
@@ -118,7 +134,12 @@ impl BatchEnv for RoadEnv {
         self.prior_at(0)
     }
 
-    fn expand(&mut self, jobs: &[Option<Job<'_, WorldSnapshot>>], max_ticks: u32, out: &mut [Option<Expansion<WorldSnapshot>>]) {
+    fn expand(
+        &mut self,
+        jobs: &[Option<Job<'_, WorldSnapshot>>],
+        max_ticks: u32,
+        out: &mut [Option<Expansion<WorldSnapshot>>],
+    ) {
         let mut running: [Option<usize>; LANES] = [None; LANES];
         let mut reward = [0.0f32; LANES];
         let mut ticks = [0u32; LANES];
@@ -154,7 +175,13 @@ impl BatchEnv for RoadEnv {
         }
     }
 
-    fn rollout(&mut self, jobs: &[Option<(&WorldSnapshot, u32)>], pick: RolloutPick, rngs: &mut [Rng], out: &mut [f32]) {
+    fn rollout(
+        &mut self,
+        jobs: &[Option<(&WorldSnapshot, u32)>],
+        pick: RolloutPick,
+        rngs: &mut [Rng],
+        out: &mut [f32],
+    ) {
         let mut running: [Option<usize>; LANES] = [None; LANES];
         let mut left = [0u32; LANES];
         let mut in_option = [0u32; LANES];
@@ -179,7 +206,9 @@ impl BatchEnv for RoadEnv {
                 in_option[l] += 1;
                 if self.batch.status(l).done || left[l] == 0 {
                     running[l] = None;
-                } else if in_option[l] >= self.option_ticks || self.options.options[o].goal(&EgoObs::of(&self.batch, l)) {
+                } else if in_option[l] >= self.option_ticks
+                    || self.options.options[o].goal(&EgoObs::of(&self.batch, l))
+                {
                     let (p, allowed) = self.prior_at(l);
                     let next = pick_option(&p, allowed, pick, &mut rngs[l]);
                     self.start(l, next);
@@ -195,7 +224,18 @@ impl RoadEnv {
     fn finish(&self, l: usize, reward: f32, ticks: u32) -> Expansion<WorldSnapshot> {
         let status = self.batch.status(l);
         let terminal = if status.done { status.reason as u8 } else { 0 };
-        let (prior, allowed) = if status.done { ([0.0; MAX_OPTIONS], 0) } else { self.prior_at(l) };
-        Expansion { snapshot: self.batch.snapshot(l), reward, ticks, terminal, prior, allowed }
+        let (prior, allowed) = if status.done {
+            ([0.0; MAX_OPTIONS], 0)
+        } else {
+            self.prior_at(l)
+        };
+        Expansion {
+            snapshot: self.batch.snapshot(l),
+            reward,
+            ticks,
+            terminal,
+            prior,
+            allowed,
+        }
     }
 }

@@ -100,10 +100,21 @@ pub trait BatchEnv {
     /// Prior and allowed options at a state.
     fn evaluate(&mut self, snapshot: &Self::Snap) -> ([f32; MAX_OPTIONS], u8);
     /// Runs each lane's job to the option's termination (at most `max_ticks`).
-    fn expand(&mut self, jobs: &[Option<Job<'_, Self::Snap>>], max_ticks: u32, out: &mut [Option<Expansion<Self::Snap>>]);
+    fn expand(
+        &mut self,
+        jobs: &[Option<Job<'_, Self::Snap>>],
+        max_ticks: u32,
+        out: &mut [Option<Expansion<Self::Snap>>],
+    );
     /// From each lane's state, follows the high-level policy for at most `ticks_left` ticks or
     /// until the branch ends; writes each lane's undiscounted return.
-    fn rollout(&mut self, jobs: &[Option<(&Self::Snap, u32)>], pick: RolloutPick, rngs: &mut [Rng], out: &mut [f32]);
+    fn rollout(
+        &mut self,
+        jobs: &[Option<(&Self::Snap, u32)>],
+        pick: RolloutPick,
+        rngs: &mut [Rng],
+        out: &mut [f32],
+    );
 }
 
 /// The merged result at the root.
@@ -124,7 +135,11 @@ pub struct SearchResult {
 
 impl SearchResult {
     pub fn value(&self, o: usize) -> f64 {
-        if self.visits[o] == 0 { f64::NEG_INFINITY } else { self.value_sum[o] / f64::from(self.visits[o]) }
+        if self.visits[o] == 0 {
+            f64::NEG_INFINITY
+        } else {
+            self.value_sum[o] / f64::from(self.visits[o])
+        }
     }
 }
 
@@ -146,7 +161,9 @@ impl<E: BatchEnv> Group<E> {
         assert!(trees > 0 && trees <= env.lanes() && env.lanes() <= LANES);
         Group {
             env,
-            trees: (0..trees).map(|_| Tree::with_capacity(iterations + 1, blank)).collect(),
+            trees: (0..trees)
+                .map(|_| Tree::with_capacity(iterations + 1, blank))
+                .collect(),
             rngs: vec![Rng::new(0); LANES],
             paths: (0..trees).map(|_| Vec::with_capacity(64)).collect(),
             pending: vec![None; trees],
@@ -188,16 +205,28 @@ impl<E: BatchEnv> Group<E> {
                         option,
                     })
                 });
-                self.env.expand(&jobs[..self.env.lanes()], option_ticks, &mut self.out);
+                self.env
+                    .expand(&jobs[..self.env.lanes()], option_ticks, &mut self.out);
             }
             // New nodes.
             let mut new_nodes = [NONE; LANES];
             for t in 0..n {
-                let Some((node, option)) = self.pending[t] else { continue };
+                let Some((node, option)) = self.pending[t] else {
+                    continue;
+                };
                 let e = self.out[t].take().expect("an expansion for every job");
                 let tree = &mut self.trees[t];
                 let time = tree.ticks[node as usize] + e.ticks;
-                let id = tree.push(node, option as u8, e.reward, e.terminal, time, &e.snapshot, &e.prior, e.allowed);
+                let id = tree.push(
+                    node,
+                    option as u8,
+                    e.reward,
+                    e.terminal,
+                    time,
+                    &e.snapshot,
+                    &e.prior,
+                    e.allowed,
+                );
                 self.paths[t].push(id);
                 new_nodes[t] = id;
             }
@@ -214,7 +243,12 @@ impl<E: BatchEnv> Group<E> {
                 });
                 self.returns.iter_mut().for_each(|r| *r = 0.0);
                 if jobs.iter().any(Option::is_some) {
-                    self.env.rollout(&jobs[..self.env.lanes()], cfg.rollout, &mut self.rngs, &mut self.returns);
+                    self.env.rollout(
+                        &jobs[..self.env.lanes()],
+                        cfg.rollout,
+                        &mut self.rngs,
+                        &mut self.returns,
+                    );
                 }
             }
             for t in 0..n {
@@ -228,7 +262,6 @@ impl<E: BatchEnv> Group<E> {
             }
         }
     }
-
 }
 
 fn ticks(seconds: f32, dt: f32) -> u32 {
@@ -243,7 +276,12 @@ enum Selected {
 }
 
 /// Descends from the root; `path` receives the visited nodes (root first).
-fn select<S: Clone>(tree: &mut Tree<S>, cfg: &SearchConfig, horizon: u32, path: &mut Vec<NodeId>) -> Selected {
+fn select<S: Clone>(
+    tree: &mut Tree<S>,
+    cfg: &SearchConfig,
+    horizon: u32,
+    path: &mut Vec<NodeId>,
+) -> Selected {
     path.clear();
     let mut node: NodeId = 0;
     loop {
@@ -311,7 +349,13 @@ pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
             }
         }
     }
-    let mean = |o: usize| if visits[o] == 0 { f64::NEG_INFINITY } else { value_sum[o] / f64::from(visits[o]) };
+    let mean = |o: usize| {
+        if visits[o] == 0 {
+            f64::NEG_INFINITY
+        } else {
+            value_sum[o] / f64::from(visits[o])
+        }
+    };
     let mut best = 0;
     for o in 1..MAX_OPTIONS {
         if (visits[o], mean(o)) > (visits[best], mean(best)) {
@@ -345,7 +389,14 @@ pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
             t_global += 1;
         }
     }
-    SearchResult { visits, value_sum, best, path, path_tree, nodes }
+    SearchResult {
+        visits,
+        value_sum,
+        best,
+        path,
+        path_tree,
+        nodes,
+    }
 }
 
 /// Runs one search over all groups in parallel and merges them.
@@ -360,7 +411,10 @@ where
         first.push(t);
         t += g.trees.len();
     }
-    groups.par_iter_mut().zip(first.par_iter()).for_each(|(g, &first)| g.search(cfg, root, first));
+    groups
+        .par_iter_mut()
+        .zip(first.par_iter())
+        .for_each(|(g, &first)| g.search(cfg, root, first));
     merge(groups)
 }
 
@@ -393,7 +447,12 @@ mod tests {
         fn evaluate(&mut self, _s: &usize) -> ([f32; MAX_OPTIONS], u8) {
             (self.prior, self.allowed)
         }
-        fn expand(&mut self, jobs: &[Option<Job<'_, usize>>], max_ticks: u32, out: &mut [Option<Expansion<usize>>]) {
+        fn expand(
+            &mut self,
+            jobs: &[Option<Job<'_, usize>>],
+            max_ticks: u32,
+            out: &mut [Option<Expansion<usize>>],
+        ) {
             for (l, job) in jobs.iter().enumerate() {
                 let Some(job) = job else { continue };
                 let d = *job.snapshot;
@@ -414,7 +473,13 @@ mod tests {
                 });
             }
         }
-        fn rollout(&mut self, jobs: &[Option<(&usize, u32)>], _p: RolloutPick, _r: &mut [Rng], out: &mut [f32]) {
+        fn rollout(
+            &mut self,
+            jobs: &[Option<(&usize, u32)>],
+            _p: RolloutPick,
+            _r: &mut [Rng],
+            out: &mut [f32],
+        ) {
             for (l, j) in jobs.iter().enumerate() {
                 if j.is_some() {
                     out[l] = 0.0;
@@ -424,11 +489,22 @@ mod tests {
     }
 
     fn cfg(iterations: usize, trees: usize) -> SearchConfig {
-        SearchConfig { iterations, trees, horizon: 3.0, ..SearchConfig::default() }
+        SearchConfig {
+            iterations,
+            trees,
+            horizon: 3.0,
+            ..SearchConfig::default()
+        }
     }
 
     fn chain(lanes: usize) -> Chain {
-        Chain { best: vec![2, 0, 1], trap: 3, lanes, prior: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0], allowed: 0b1111 }
+        Chain {
+            best: vec![2, 0, 1],
+            trap: 3,
+            lanes,
+            prior: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0],
+            allowed: 0b1111,
+        }
     }
 
     fn run(env: Chain, c: &SearchConfig) -> (SearchResult, Vec<Group<Chain>>) {
@@ -446,7 +522,11 @@ mod tests {
         assert_eq!(r.path, vec![2, 0, 1]);
         // The best leaf's return is 30 and the root child's mean approaches it.
         let tree = &g[0].trees[0];
-        assert!(tree.q(tree.child[0][2]) > 20.0, "q = {}", tree.q(tree.child[0][2]));
+        assert!(
+            tree.q(tree.child[0][2]) > 20.0,
+            "q = {}",
+            tree.q(tree.child[0][2])
+        );
     }
 
     #[test]
@@ -458,7 +538,10 @@ mod tests {
         assert_ne!(trap, NONE, "with 60 root visits every option was tried");
         assert_eq!(tree.terminal[trap as usize], 3);
         assert_eq!(tree.reward[trap as usize], -200.0);
-        assert_eq!(tree.n_edges[trap as usize], 0, "nothing expanded below a terminal node");
+        assert_eq!(
+            tree.n_edges[trap as usize], 0,
+            "nothing expanded below a terminal node"
+        );
         assert_eq!(tree.q(trap), -200.0);
     }
 
@@ -483,7 +566,10 @@ mod tests {
         let c = cfg(11, 1);
         let (_, g) = run(env, &c);
         let tree = &g[0].trees[0];
-        let order: Vec<u8> = (1..tree.len()).filter(|&n| tree.parent[n] == 0).map(|n| tree.option[n]).collect();
+        let order: Vec<u8> = (1..tree.len())
+            .filter(|&n| tree.parent[n] == 0)
+            .map(|n| tree.option[n])
+            .collect();
         assert_eq!(order, vec![3, 2, 1, 0]);
         // With equal values the exploration term C P / (1 + N) prefers the larger prior.
         let mut flat = chain(1);
@@ -500,7 +586,10 @@ mod tests {
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let mk = || {
-            vec![Group::new(chain(4), 4, c.iterations, &0), Group::new(chain(4), 4, c.iterations, &0)]
+            vec![
+                Group::new(chain(4), 4, c.iterations, &0),
+                Group::new(chain(4), 4, c.iterations, &0),
+            ]
         };
         let a = one.install(|| search_groups(&mut mk(), &c, &0));
         let b = two.install(|| search_groups(&mut mk(), &c, &0));

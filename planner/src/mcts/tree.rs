@@ -116,9 +116,7 @@ impl<S: Clone> Tree<S> {
                 n += 1;
             }
         }
-        order[..n].sort_by(|&a, &b| {
-            prior[b as usize].total_cmp(&prior[a as usize]).then(a.cmp(&b))
-        });
+        order[..n].sort_by(|&a, &b| prior[b as usize].total_cmp(&prior[a as usize]).then(a.cmp(&b)));
         self.order[i] = order;
         self.n_allowed[i] = n as u8;
         if parent != NONE {
@@ -130,7 +128,11 @@ impl<S: Clone> Tree<S> {
     /// Mean return of node `n` (Q of the edge into it).
     pub fn q(&self, n: NodeId) -> f64 {
         let n = n as usize;
-        if self.visits[n] == 0 { 0.0 } else { self.value_sum[n] / f64::from(self.visits[n]) }
+        if self.visits[n] == 0 {
+            0.0
+        } else {
+            self.value_sum[n] / f64::from(self.visits[n])
+        }
     }
 
     /// The most visited child of `n` (ties: higher Q, then lower option), if any.

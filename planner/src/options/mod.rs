@@ -13,8 +13,8 @@ pub mod training;
 
 use std::sync::Arc;
 
-use tamp_engine::world::{Params, RuleError, VehicleView};
 use tamp_engine::WorldBatch;
+use tamp_engine::world::{Params, RuleError, VehicleView};
 
 /// Most options in a set (the tree's edge arrays are sized by it).
 pub const MAX_OPTIONS: usize = 8;
@@ -38,7 +38,9 @@ impl<'a> EgoObs<'a> {
         let f = tamp_engine::FEATURES;
         EgoObs {
             features: &batch.features()[w * f..(w + 1) * f],
-            ego: batch.vehicle(w, 0).expect("the ego is always alive in a live world"),
+            ego: batch
+                .vehicle(w, 0)
+                .expect("the ego is always alive in a live world"),
             params: batch.params(),
             option_ticks: batch.option_ticks(w),
             start_lane: batch.reference_lane(w),
@@ -100,6 +102,8 @@ impl OptionSet {
 
     /// Looks an option up by name (case-insensitive).
     pub fn index_of(&self, name: &str) -> Option<usize> {
-        self.options.iter().position(|o| o.name().eq_ignore_ascii_case(name))
+        self.options
+            .iter()
+            .position(|o| o.name().eq_ignore_ascii_case(name))
     }
 }

@@ -47,7 +47,13 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     let (options, prior) = build_options(args.low_level, args.prior, &cfg)?;
     println!(
         "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, threads {}",
-        args.searches, cfg.search.trees, cfg.search.iterations, cfg.search.horizon, options.name, args.prior, threads
+        args.searches,
+        cfg.search.trees,
+        cfg.search.iterations,
+        cfg.search.horizon,
+        options.name,
+        args.prior,
+        threads
     );
     let mut times = with_threads(Some(threads), || -> anyhow::Result<Vec<f64>> {
         let mut world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
@@ -69,7 +75,12 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     })??;
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
-    println!("  min {:.2} ms, median {:.2} ms, max {:.2} ms", times[0], median, times[times.len() - 1]);
+    println!(
+        "  min {:.2} ms, median {:.2} ms, max {:.2} ms",
+        times[0],
+        median,
+        times[times.len() - 1]
+    );
     println!("search_ms_median: {median:.3}");
     Ok(())
 }

@@ -34,9 +34,6 @@ pub struct SimBenchArgs {
     pub world: WorldArgs,
 }
 
-/// The rollout's per-chunk policy type (unused here: the ego drives manually).
-type ChunkPolicy = fn(usize, &[f32], &mut [[f32; 2]]);
-
 pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
     if args.worlds == 0 || args.steps == 0 || args.repeats == 0 {
         return Err(BadInput("--worlds, --steps and --repeats must be at least 1".into()).into());
@@ -67,8 +64,7 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
     );
     let best = with_threads(Some(threads), || -> anyhow::Result<f64> {
         let mut batch = WorldBatch::new(&cfg, generator, args.worlds, 1, AutoReset::SameStep)?;
-        let no_policy: Option<&ChunkPolicy> = None;
-        batch.rollout(50, no_policy); // warm-up
+        batch.rollout_manual(50); // warm-up
         let mut best = f64::INFINITY;
         for _ in 0..args.repeats {
             let t = Instant::now();
@@ -77,7 +73,7 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
                     batch.step(None);
                 }
             } else {
-                batch.rollout(args.steps, no_policy);
+                batch.rollout_manual(args.steps);
             }
             best = best.min(t.elapsed().as_secs_f64());
         }
