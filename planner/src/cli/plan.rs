@@ -48,9 +48,9 @@ pub struct PlanArgs {
     /// Root-parallel trees (default: configs/planner.toml).
     #[arg(long)]
     pub trees: Option<usize>,
-    #[arg(long, value_enum, default_value_t = PriorKind::Manual)]
+    #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
     pub prior: PriorKind,
-    #[arg(long, value_enum, default_value_t = LowLevel::Simple)]
+    #[arg(long, value_enum, default_value_t = LowLevel::Learned)]
     pub low_level: LowLevel,
     /// Record the episode (scene, per-tick channels, every search tree) as MCAP.
     #[arg(long, value_name = "FILE.mcap")]

@@ -22,9 +22,9 @@ pub struct PlanBenchArgs {
     pub trees: Option<usize>,
     #[arg(long)]
     pub threads: Option<usize>,
-    #[arg(long, value_enum, default_value_t = PriorKind::Manual)]
+    #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
     pub prior: PriorKind,
-    #[arg(long, value_enum, default_value_t = LowLevel::Simple)]
+    #[arg(long, value_enum, default_value_t = LowLevel::Learned)]
     pub low_level: LowLevel,
     #[command(flatten)]
     pub world: WorldArgs,
@@ -63,7 +63,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         let mut times = Vec::with_capacity(args.searches);
         let mut nodes = 0;
         for w in 0..args.searches {
-            world.step(None); // a little variety in the root states
+            // Each search starts from a different world's initial state (an episode's first search).
             let root = world.snapshot(w);
             let t = Instant::now();
             let r = planner.plan(&root);
