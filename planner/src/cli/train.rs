@@ -161,14 +161,16 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     let engine = common.world.engine()?;
     let out = tc.out_dir.clone();
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
-    // Options first, then the largest end-to-end net, the high levels (which wait for the
-    // options), and the remaining end-to-end nets.
-    let mut queue: VecDeque<Job> = tc.options.iter().map(|o| Job::Option(o.clone())).collect();
+    // The largest end-to-end net first (the longest job: 256 hidden units cost ~5x the
+    // others per step), then the options, the high levels (which wait for the options), and
+    // the remaining end-to-end nets.
     let mut e2e = tc.end_to_end_hidden.clone();
     e2e.sort_unstable_by(|a, b| b.cmp(a));
+    let mut queue: VecDeque<Job> = VecDeque::new();
     if let Some(h) = e2e.first() {
         queue.push_back(Job::EndToEnd(*h));
     }
+    queue.extend(tc.options.iter().map(|o| Job::Option(o.clone())));
     for s in &tc.high_level_sets {
         queue.push_back(Job::HighLevel(s.clone()));
     }

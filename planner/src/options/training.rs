@@ -123,7 +123,17 @@ pub fn stop_law(obs: &EgoObs) -> f32 {
     let stopped = obs.ego.holds(tamp_engine::Predicate::HasStoppedInStopRegion);
     let v = obs.ego.v;
     let d = p.layout.stop_point[0] - obs.ego.cx;
-    if stopped || d < -p.layout.half_length {
+    if stopped {
+        // After the stop: cross only with priority, into a clear intersection (global rule 2).
+        let beyond = obs.ego.cx > p.layout.box_x[1] + p.layout.half_length;
+        let may_go = obs.ego.holds(tamp_engine::Predicate::HigherPriority)
+            && obs.ego.holds(tamp_engine::Predicate::IntersectionIsClear);
+        if beyond || obs.ego.holds(tamp_engine::Predicate::InIntersection) || may_go {
+            accelerate(obs)
+        } else {
+            p.accel_min
+        }
+    } else if d < -p.layout.half_length {
         accelerate(obs)
     } else if d <= 0.05 {
         p.accel_min
