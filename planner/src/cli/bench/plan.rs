@@ -56,7 +56,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         threads
     );
     let mut times = with_threads(Some(threads), || -> anyhow::Result<Vec<f64>> {
-        let mut world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
+        let world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
         let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
         // Warm-up search.
         planner.plan(&world.snapshot(0));
