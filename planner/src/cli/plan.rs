@@ -48,6 +48,9 @@ pub struct PlanArgs {
     /// Root-parallel trees (default: configs/planner.toml).
     #[arg(long)]
     pub trees: Option<usize>,
+    /// How new leaves are evaluated (default: configs/planner.toml): rollout | value.
+    #[arg(long, value_enum)]
+    pub leaf: Option<crate::mcts::Leaf>,
     #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
     pub prior: PriorKind,
     #[arg(long, value_enum, default_value_t = LowLevel::Learned)]
@@ -172,6 +175,9 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     }
     if let Some(t) = args.trees {
         cfg.search.trees = t;
+    }
+    if let Some(l) = args.leaf {
+        cfg.search.leaf = l;
     }
     if cfg.search.iterations == 0 || cfg.search.trees == 0 {
         return Err(BadInput("--iterations and --trees must be at least 1".into()).into());

@@ -6,6 +6,11 @@ use crate::options::{EgoObs, MAX_OPTIONS};
 pub trait PriorSource: Send + Sync {
     fn name(&self) -> &str;
     fn prior(&self, obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]);
+    /// A value estimate V(s) = max over allowed options of Q(s, o), where the prior has a
+    /// Q-function (the learned one); used by `leaf = "value"` instead of rollouts.
+    fn value(&self, _obs: &EgoObs, _allowed: u8) -> Option<f32> {
+        None
+    }
 }
 
 fn normalise(out: &mut [f32; MAX_OPTIONS], allowed: u8) {
@@ -94,5 +99,13 @@ impl<F: Fn(&[f32], &mut [f32]) + Send + Sync> PriorSource for Softmax<F> {
             };
         }
         normalise(out, allowed);
+    }
+    fn value(&self, obs: &EgoObs, allowed: u8) -> Option<f32> {
+        let mut q = [0.0f32; MAX_OPTIONS];
+        (self.q)(obs.features, &mut q);
+        (0..MAX_OPTIONS)
+            .filter(|o| allowed & (1 << o) != 0)
+            .map(|o| q[o])
+            .reduce(f32::max)
     }
 }

@@ -175,6 +175,10 @@ impl BatchEnv for RoadEnv {
         }
     }
 
+    fn leaf_values(&mut self, jobs: &[Option<(&WorldSnapshot, u32)>], out: &mut [f32]) -> bool {
+        self.values(jobs, out)
+    }
+
     fn rollout(
         &mut self,
         jobs: &[Option<(&WorldSnapshot, u32)>],
@@ -221,6 +225,21 @@ impl BatchEnv for RoadEnv {
 }
 
 impl RoadEnv {
+    /// `BatchEnv::leaf_values` for the road: the prior's value estimate of each lane's state.
+    fn values(&mut self, jobs: &[Option<(&WorldSnapshot, u32)>], out: &mut [f32]) -> bool {
+        for (l, job) in jobs.iter().enumerate() {
+            if let Some((snap, _)) = job {
+                self.batch.restore(l, snap);
+                let allowed = allowed_options(&self.options, &self.batch, l);
+                match self.prior.value(&EgoObs::of(&self.batch, l), allowed) {
+                    Some(v) => out[l] = v,
+                    None => return false,
+                }
+            }
+        }
+        true
+    }
+
     fn finish(&self, l: usize, reward: f32, ticks: u32) -> Expansion<WorldSnapshot> {
         let status = self.batch.status(l);
         let terminal = if status.done { status.reason as u8 } else { 0 };

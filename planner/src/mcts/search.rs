@@ -35,6 +35,17 @@ pub enum RolloutPick {
     Greedy,
 }
 
+/// How a new leaf is evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Leaf {
+    /// Roll out with the high-level policy to the horizon or the end of the branch (the paper).
+    Rollout,
+    /// The high-level Q-function's max_o Q(s, o) (AlphaZero-style); falls back to rollouts
+    /// where the prior has no Q-function.
+    Value,
+}
+
 /// Every search parameter; see `configs/planner.toml` for the defaults and their sources.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -56,6 +67,7 @@ pub struct SearchConfig {
     /// Execute the plan's first option for this long, then replan, s (the paper: 1 s).
     pub replan_every: f32,
     pub rollout: RolloutPick,
+    pub leaf: Leaf,
     /// Temperature of the learned prior softmax(Q / tau).
     pub prior_temperature: f32,
     /// The "Manual" prior's weight on the default option (the rest shared uniformly).
@@ -115,6 +127,11 @@ pub trait BatchEnv {
         rngs: &mut [Rng],
         out: &mut [f32],
     );
+    /// Value estimates of each lane's state, if the environment has them (`leaf = "value"`);
+    /// false when it has none (then the search rolls out).
+    fn leaf_values(&mut self, _jobs: &[Option<(&Self::Snap, u32)>], _out: &mut [f32]) -> bool {
+        false
+    }
 }
 
 /// The merged result at the root.
@@ -242,7 +259,10 @@ impl<E: BatchEnv> Group<E> {
                     (tree.terminal[id as usize] == 0 && left > 0).then(|| (&tree.snapshot[id as usize], left))
                 });
                 self.returns.iter_mut().for_each(|r| *r = 0.0);
-                if jobs.iter().any(Option::is_some) {
+                let valued = cfg.leaf == Leaf::Value
+                    && jobs.iter().any(Option::is_some)
+                    && self.env.leaf_values(&jobs[..self.env.lanes()], &mut self.returns);
+                if !valued && jobs.iter().any(Option::is_some) {
                     self.env.rollout(
                         &jobs[..self.env.lanes()],
                         cfg.rollout,
@@ -486,6 +506,15 @@ mod tests {
                 }
             }
         }
+        fn leaf_values(&mut self, jobs: &[Option<(&usize, u32)>], out: &mut [f32]) -> bool {
+            // A value estimate of 5 per remaining level, to tell it apart from the rollout's 0.
+            for (l, j) in jobs.iter().enumerate() {
+                if let &Some((&d, _)) = j {
+                    out[l] = 5.0 * (3 - d.min(3)) as f32;
+                }
+            }
+            true
+        }
     }
 
     fn cfg(iterations: usize, trees: usize) -> SearchConfig {
@@ -578,6 +607,19 @@ mod tests {
         flat.prior = [0.7, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0];
         let (r, _) = run(flat, &cfg(40, 1));
         assert_eq!(r.best, 0);
+    }
+
+    #[test]
+    fn value_leaves_replace_rollouts() {
+        // One iteration: the root's first child (option 0, wrong at depth 0: -1) is valued
+        // -1 + 5 * 2 remaining levels with `leaf = value`, -1 + 0 with rollouts.
+        for (leaf, want) in [(Leaf::Value, 9.0), (Leaf::Rollout, -1.0)] {
+            let c = SearchConfig { leaf, ..cfg(1, 1) };
+            let (_, g) = run(chain(1), &c);
+            let tree = &g[0].trees[0];
+            assert_eq!(tree.len(), 2);
+            assert_eq!(tree.value_sum[1], want, "{leaf:?}");
+        }
     }
 
     #[test]

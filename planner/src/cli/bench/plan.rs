@@ -20,6 +20,9 @@ pub struct PlanBenchArgs {
     pub iterations: Option<usize>,
     #[arg(long)]
     pub trees: Option<usize>,
+    /// How new leaves are evaluated (default: configs/planner.toml): rollout | value.
+    #[arg(long, value_enum)]
+    pub leaf: Option<crate::mcts::Leaf>,
     #[arg(long)]
     pub threads: Option<usize>,
     #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
@@ -43,16 +46,20 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     if let Some(t) = args.trees {
         cfg.search.trees = t;
     }
+    if let Some(l) = args.leaf {
+        cfg.search.leaf = l;
+    }
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let (options, prior) = build_options(args.low_level, args.prior, &cfg)?;
     println!(
-        "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, threads {}",
+        "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
         cfg.search.trees,
         cfg.search.iterations,
         cfg.search.horizon,
         options.name,
         args.prior,
+        cfg.search.leaf,
         threads
     );
     let mut times = with_threads(Some(threads), || -> anyhow::Result<Vec<f64>> {
