@@ -915,30 +915,30 @@ impl Chunk {
                 *c = present.select(x, zero);
             }
         }
-        for x in col.iter_mut() {
-            *x = clamp8(*x, -1.0, 1.0);
-        }
         if self.live.iter().all(|&l| l) {
-            transpose_into_rows(&col, out);
+            clamped_rows(&col, out);
         } else {
             // The last chunk of a batch: only its live lanes have rows.
             for l in (0..LANES).filter(|&l| self.live[l]) {
                 let row = &mut out[l * FEATURES..(l + 1) * FEATURES];
                 for (o, x) in row.iter_mut().zip(&col) {
-                    *o = x.0[l];
+                    *o = clamp(x.0[l], -1.0, 1.0);
                 }
             }
         }
     }
 }
 
-/// Writes the feature columns (one `F8` per feature, one lane per world) as the eight rows
-/// of `out`: `out[l * FEATURES + f] = col[f].0[l]`. Pure data movement, so every
-/// instruction set gives the same bits. On x86-64 it runs as 4x4 SSE transposes (SSE is
-/// baseline there, so both copies of the step can use it): about a quarter of the stores
-/// and none of the lane extracts of the scalar loop, which took a fifth of the step.
+/// Writes the feature columns (one `F8` per feature, one lane per world), clamped to
+/// [-1, 1], as the eight rows of `out`: `out[l * FEATURES + f] = clamp(col[f].0[l])`.
+/// The transpose is pure data movement, so every instruction set gives the same bits. On
+/// x86-64 it runs as 4x4 SSE transposes (SSE is baseline there, so both copies of the step
+/// can use it): a quarter of the stores and none of the lane extracts of the scalar loop,
+/// which took a fifth of the step. The clamp is done here, four columns at a time, because
+/// a separate clamp loop over all 96 columns was loop-vectorised across columns into a
+/// mess of shuffles (another tenth of the step).
 #[inline(always)]
-fn transpose_into_rows(col: &[F8; FEATURES], out: &mut [f32]) {
+fn clamped_rows(col: &[F8; FEATURES], out: &mut [f32]) {
     let out = &mut out[..LANES * FEATURES];
     #[cfg(target_arch = "x86_64")]
     {
@@ -949,8 +949,9 @@ fn transpose_into_rows(col: &[F8; FEATURES], out: &mut [f32]) {
             for half in [0, 4] {
                 // SAFETY: every pointer is in bounds: `half + 4 <= LANES` floats of a column,
                 // and `f + 4 <= FEATURES` floats of a row of `out` (length checked above).
+                let c: [F8; 4] = std::array::from_fn(|i| clamp8(col[f + i], -1.0, 1.0));
                 unsafe {
-                    let r: [_; 4] = std::array::from_fn(|i| _mm_loadu_ps(col[f + i].0.as_ptr().add(half)));
+                    let r: [_; 4] = std::array::from_fn(|i| _mm_loadu_ps(c[i].0.as_ptr().add(half)));
                     let lo01 = _mm_unpacklo_ps(r[0], r[1]); // f0l0 f1l0 f0l1 f1l1
                     let lo23 = _mm_unpacklo_ps(r[2], r[3]);
                     let hi01 = _mm_unpackhi_ps(r[0], r[1]); // f0l2 f1l2 f0l3 f1l3
@@ -971,7 +972,7 @@ fn transpose_into_rows(col: &[F8; FEATURES], out: &mut [f32]) {
     #[cfg(not(target_arch = "x86_64"))]
     for (l, row) in out.chunks_exact_mut(FEATURES).enumerate() {
         for (o, x) in row.iter_mut().zip(col) {
-            *o = x.0[l];
+            *o = clamp(x.0[l], -1.0, 1.0);
         }
     }
 }
