@@ -62,6 +62,9 @@ pub struct RunArgs {
     /// Planner config (TOML); default: the embedded configs/planner.toml.
     #[arg(long, value_name = "FILE")]
     pub planner_config: Option<PathBuf>,
+    /// How the search evaluates new leaves, overriding the planner config: rollout | value.
+    #[arg(long, value_enum)]
+    pub leaf: Option<crate::mcts::Leaf>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -107,7 +110,10 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
                 .map_err(|err| anyhow::anyhow!(BadInput(format!("{file}: environment {:?}: {err:#}", e.id))))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let planner_cfg = load_planner_config(&args.planner_config)?;
+    let mut planner_cfg = load_planner_config(&args.planner_config)?;
+    if let Some(leaf) = args.leaf {
+        planner_cfg.search.leaf = leaf;
+    }
     let header = RunHeader {
         format: FORMAT.into(),
         config_toml,
