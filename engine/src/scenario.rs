@@ -147,6 +147,29 @@ pub fn feasible_gap(cfg: &EngineConfig, follower: &VehicleSpec, leader: &Vehicle
     gap >= brake + cfg.traffic.min_gap
 }
 
+/// A random traffic vehicle anywhere on either road (either lane), before its stop point on the
+/// reference speed curve or past the intersection at the speed limit; never between the stop
+/// point and the end of the box. The traffic distribution of every generator.
+pub fn sample_traffic(cfg: &EngineConfig, layout: &Layout, rng: &mut Rng) -> VehicleSpec {
+    let road = if rng.chance(0.5) { Road::Main } else { Road::Cross };
+    let lane = rng.below(2) as u8;
+    let r = road as usize;
+    let half = layout.half_length;
+    // Allowed centre spans: before the stop point, and after the intersection box.
+    let before = [layout.section[r][0] + half, layout.stop_point[r]];
+    let after = [layout.box_s[r][1] + half + 0.5, layout.section[r][1] - half];
+    let len_before = (before[1] - before[0]).max(0.0);
+    let len_after = (after[1] - after[0]).max(0.0);
+    let u = rng.range_f32(0.0, len_before + len_after);
+    let (s, v) = if u < len_before {
+        let s = before[0] + u;
+        (s, reference_speed(cfg, layout.stop_point[r] - s))
+    } else {
+        (after[0] + (u - len_before), cfg.road.speed_limit)
+    };
+    VehicleSpec::new(Kind::Traffic, road, lane, s, v)
+}
+
 /// The paper's environments: the ego, an optional stopped car ahead, and random traffic.
 #[derive(Clone, Debug)]
 pub struct TrafficScenario {
@@ -163,27 +186,6 @@ impl TrafficScenario {
         let lane = rng.below(2) as u8;
         let x = rng.range_f32(self.config.ego_x[0], self.config.ego_x[1]);
         VehicleSpec::new(Kind::Ego, Road::Main, lane, x, cfg.road.speed_limit)
-    }
-
-    /// A random traffic vehicle anywhere on either road, on its reference speed curve.
-    fn sample_traffic(cfg: &EngineConfig, layout: &Layout, rng: &mut Rng) -> VehicleSpec {
-        let road = if rng.chance(0.5) { Road::Main } else { Road::Cross };
-        let lane = rng.below(2) as u8;
-        let r = road as usize;
-        let half = layout.half_length;
-        // Allowed centre spans: before the stop point, and after the intersection box.
-        let before = [layout.section[r][0] + half, layout.stop_point[r]];
-        let after = [layout.box_s[r][1] + half + 0.5, layout.section[r][1] - half];
-        let len_before = (before[1] - before[0]).max(0.0);
-        let len_after = (after[1] - after[0]).max(0.0);
-        let u = rng.range_f32(0.0, len_before + len_after);
-        let (s, v) = if u < len_before {
-            let s = before[0] + u;
-            (s, reference_speed(cfg, layout.stop_point[r] - s))
-        } else {
-            (after[0] + (u - len_before), cfg.road.speed_limit)
-        };
-        VehicleSpec::new(Kind::Traffic, road, lane, s, v)
     }
 
     /// Whether `cand` can join `spec`: no shared lane position closer than a feasible gap.
@@ -216,7 +218,7 @@ impl Generator for TrafficScenario {
         let n = c.cars[0] + rng.below(c.cars[1] - c.cars[0] + 1);
         for _ in 0..n {
             for _ in 0..c.spawn_tries {
-                let cand = Self::sample_traffic(cfg, layout, rng);
+                let cand = sample_traffic(cfg, layout, rng);
                 if Self::fits(cfg, out, &cand) {
                     out.push(cand);
                     break;

@@ -14,7 +14,7 @@ use std::sync::Arc;
 use tamp_engine::config::EngineConfig;
 use tamp_engine::layout::{Layout, Road};
 use tamp_engine::rng::Rng;
-use tamp_engine::scenario::{feasible_gap, reference_speed};
+use tamp_engine::scenario::feasible_gap;
 use tamp_engine::{Generator, Kind, VehicleSpec, WorldSpec};
 
 use super::EgoObs;
@@ -167,26 +167,7 @@ pub fn drive_in_lane(obs: &EgoObs) -> [f32; 2] {
     [a, steer_to_lane(obs, obs.start_lane)]
 }
 
-/// A random rule-following vehicle anywhere on either road, on its reference speed curve
-/// (the same distribution as `TrafficScenario`'s traffic).
-pub fn sample_traffic(cfg: &EngineConfig, layout: &Layout, rng: &mut Rng) -> VehicleSpec {
-    let road = if rng.chance(0.5) { Road::Main } else { Road::Cross };
-    let lane = rng.below(2) as u8;
-    let r = road as usize;
-    let half = layout.half_length;
-    let before = [layout.section[r][0] + half, layout.stop_point[r]];
-    let after = [layout.box_s[r][1] + half + 0.5, layout.section[r][1] - half];
-    let len_before = (before[1] - before[0]).max(0.0);
-    let len_after = (after[1] - after[0]).max(0.0);
-    let u = rng.range_f32(0.0, len_before + len_after);
-    let (s, v) = if u < len_before {
-        let s = before[0] + u;
-        (s, reference_speed(cfg, layout.stop_point[r] - s))
-    } else {
-        (after[0] + (u - len_before), cfg.road.speed_limit)
-    };
-    VehicleSpec::new(Kind::Traffic, road, lane, s, v)
-}
+pub use tamp_engine::scenario::sample_traffic;
 
 /// Whether `cand` keeps a feasible gap to every vehicle of `spec` in its lane.
 pub fn fits(cfg: &EngineConfig, spec: &WorldSpec, cand: &VehicleSpec) -> bool {
