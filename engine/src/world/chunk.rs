@@ -1036,53 +1036,15 @@ mod tests {
     use crate::world::rules::Rules;
     use crate::{EngineConfig, ScenarioSet, TrafficScenario};
 
-    /// Owned per-step outputs of one chunk.
-    struct Outputs {
-        features: Vec<f32>,
-        final_features: Vec<f32>,
-        reward: Vec<f32>,
-        terminated: Vec<bool>,
-        truncated: Vec<bool>,
-        reason: Vec<Reason>,
-        episode_return: Vec<f32>,
-        ticks: Vec<u32>,
-    }
-
-    impl Outputs {
-        fn new() -> Outputs {
-            Outputs {
-                features: vec![0.0; LANES * FEATURES],
-                final_features: vec![0.0; LANES * FEATURES],
-                reward: vec![0.0; LANES],
-                terminated: vec![false; LANES],
-                truncated: vec![false; LANES],
-                reason: vec![Reason::Running; LANES],
-                episode_return: vec![0.0; LANES],
-                ticks: vec![0; LANES],
-            }
-        }
-
-        fn view(&mut self) -> StepOut<'_> {
-            StepOut {
-                features: &mut self.features,
-                final_features: &mut self.final_features,
-                reward: &mut self.reward,
-                terminated: &mut self.terminated,
-                truncated: &mut self.truncated,
-                reason: &mut self.reason,
-                episode_return: &mut self.episode_return,
-                ticks: &mut self.ticks,
-            }
-        }
-
-        fn bits(&self) -> Vec<u32> {
-            let f = self
-                .features
-                .iter()
-                .chain(&self.final_features)
-                .chain(&self.reward);
-            f.map(|x| x.to_bits()).collect()
-        }
+    /// The per-step outputs' bits of one chunk (features, final features, rewards).
+    fn bits(out: &mut crate::world::Outputs) -> Vec<u32> {
+        let o = out.chunk(0);
+        o.features
+            .iter()
+            .chain(o.final_features.iter())
+            .chain(o.reward.iter())
+            .map(|x| x.to_bits())
+            .collect()
     }
 
     /// `step` (dispatched: the AVX2 copy on a CPU that has it) and `step_impl` called here
@@ -1110,7 +1072,10 @@ mod tests {
             }
             a.start_episodes([true; LANES], &ctx);
             let mut b = a.clone();
-            let (mut out_a, mut out_b) = (Outputs::new(), Outputs::new());
+            let (mut out_a, mut out_b) = (
+                crate::world::Outputs::new(LANES),
+                crate::world::Outputs::new(LANES),
+            );
             for t in 0..600 {
                 let u: [[f32; 2]; LANES] = std::array::from_fn(|l| {
                     [
@@ -1123,11 +1088,11 @@ mod tests {
                 } else {
                     EgoControl::Given(&u)
                 };
-                a.step(ego, &ctx, &mut out_a.view(), &mut spec);
-                b.step_impl(ego, &ctx, &mut out_b.view(), &mut spec);
+                a.step(ego, &ctx, &mut out_a.chunk(0), &mut spec);
+                b.step_impl(ego, &ctx, &mut out_b.chunk(0), &mut spec);
                 // Debug prints every f32 in its shortest round-trip form: equal text is equal bits.
                 assert_eq!(format!("{a:?}"), format!("{b:?}"), "{auto_reset:?} tick {t}");
-                assert_eq!(out_a.bits(), out_b.bits(), "{auto_reset:?} tick {t}");
+                assert_eq!(bits(&mut out_a), bits(&mut out_b), "{auto_reset:?} tick {t}");
             }
         }
     }

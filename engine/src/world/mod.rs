@@ -208,7 +208,7 @@ pub(crate) struct StepOut<'a> {
 /// Per-step outputs of the whole batch, padded to whole chunks; read them through
 /// `WorldBatch`'s accessors, which trim the padding.
 #[derive(Clone, Debug)]
-struct Outputs {
+pub(crate) struct Outputs {
     features: Vec<f32>,
     final_features: Vec<f32>,
     reward: Vec<f32>,
@@ -220,7 +220,7 @@ struct Outputs {
 }
 
 impl Outputs {
-    fn new(padded: usize) -> Outputs {
+    pub(crate) fn new(padded: usize) -> Outputs {
         Outputs {
             features: vec![0.0; padded * FEATURES],
             final_features: vec![0.0; padded * FEATURES],
@@ -266,7 +266,7 @@ impl Outputs {
             )
     }
 
-    fn chunk(&mut self, c: usize) -> StepOut<'_> {
+    pub(crate) fn chunk(&mut self, c: usize) -> StepOut<'_> {
         let f = c * LANES * FEATURES..(c + 1) * LANES * FEATURES;
         let w = c * LANES..(c + 1) * LANES;
         StepOut {
