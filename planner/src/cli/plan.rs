@@ -32,16 +32,9 @@ pub enum LowLevel {
     Simple,
 }
 
-#[derive(Args, Debug)]
-pub struct PlanArgs {
-    /// Scenario name (see configs/scenarios.toml).
-    #[arg(long)]
-    pub scenario: String,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Which world of the scenario (world index).
-    #[arg(long, default_value_t = 0)]
-    pub world: u64,
+/// The search settings a command may override, and the option set and prior it plans with.
+#[derive(Args, Debug, Clone)]
+pub struct SearchArgs {
     /// Iterations per tree (default: configs/planner.toml).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -55,6 +48,39 @@ pub struct PlanArgs {
     pub prior: PriorKind,
     #[arg(long, value_enum, default_value_t = LowLevel::Learned)]
     pub low_level: LowLevel,
+}
+
+impl SearchArgs {
+    /// Applies the overrides to `cfg`; zero iterations or trees is bad input.
+    pub fn apply(&self, cfg: &mut PlannerConfig) -> anyhow::Result<()> {
+        if let Some(i) = self.iterations {
+            cfg.search.iterations = i;
+        }
+        if let Some(t) = self.trees {
+            cfg.search.trees = t;
+        }
+        if let Some(l) = self.leaf {
+            cfg.search.leaf = l;
+        }
+        if cfg.search.iterations == 0 || cfg.search.trees == 0 {
+            return Err(BadInput("--iterations and --trees must be at least 1".into()).into());
+        }
+        Ok(())
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct PlanArgs {
+    /// Scenario name (see configs/scenarios.toml).
+    #[arg(long)]
+    pub scenario: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Which world of the scenario (world index).
+    #[arg(long, default_value_t = 0)]
+    pub world: u64,
+    #[command(flatten)]
+    pub search: SearchArgs,
     /// Record the episode (scene, per-tick channels, every search tree) as MCAP.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
@@ -170,20 +196,9 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     let engine = args.world_args.engine()?;
     let generator = args.world_args.generator(&args.scenario)?;
     let mut cfg = load_planner_config(&args.planner_config)?;
-    if let Some(i) = args.iterations {
-        cfg.search.iterations = i;
-    }
-    if let Some(t) = args.trees {
-        cfg.search.trees = t;
-    }
-    if let Some(l) = args.leaf {
-        cfg.search.leaf = l;
-    }
-    if cfg.search.iterations == 0 || cfg.search.trees == 0 {
-        return Err(BadInput("--iterations and --trees must be at least 1".into()).into());
-    }
+    args.search.apply(&mut cfg)?;
     cfg.search.seed = args.seed;
-    let (options, prior) = build_options(args.low_level, args.prior, &cfg)?;
+    let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
     let mut world = WorldBatch::new(&engine, generator, 1, args.seed, AutoReset::Disabled)?;
     world.reset_world(0, args.world, 0);
     let formulas = options.register(&mut world)?;
@@ -195,7 +210,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         args.world,
         cfg.search.trees,
         cfg.search.iterations,
-        args.prior,
+        args.search.prior,
         planner.options.name,
         planner.options.letters()
     );

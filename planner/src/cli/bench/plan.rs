@@ -6,7 +6,7 @@ use clap::Args;
 use tamp_engine::{AutoReset, WorldBatch};
 
 use crate::cli::BadInput;
-use crate::cli::plan::{LowLevel, PriorKind, build_options};
+use crate::cli::plan::{SearchArgs, build_options};
 use crate::cli::world_args::{WorldArgs, with_threads};
 use crate::config::PlannerConfig;
 use crate::mcts::Planner;
@@ -17,18 +17,9 @@ pub struct PlanBenchArgs {
     #[arg(long, default_value_t = 40)]
     pub searches: usize,
     #[arg(long)]
-    pub iterations: Option<usize>,
-    #[arg(long)]
-    pub trees: Option<usize>,
-    /// How new leaves are evaluated (default: configs/planner.toml): rollout | value.
-    #[arg(long, value_enum)]
-    pub leaf: Option<crate::mcts::Leaf>,
-    #[arg(long)]
     pub threads: Option<usize>,
-    #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
-    pub prior: PriorKind,
-    #[arg(long, value_enum, default_value_t = LowLevel::Learned)]
-    pub low_level: LowLevel,
+    #[command(flatten)]
+    pub search: SearchArgs,
     #[command(flatten)]
     pub world: WorldArgs,
 }
@@ -40,17 +31,9 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     let engine = args.world.engine()?;
     let generator = args.world.generator("stopped-car")?;
     let mut cfg = PlannerConfig::default();
-    if let Some(i) = args.iterations {
-        cfg.search.iterations = i;
-    }
-    if let Some(t) = args.trees {
-        cfg.search.trees = t;
-    }
-    if let Some(l) = args.leaf {
-        cfg.search.leaf = l;
-    }
+    args.search.apply(&mut cfg)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-    let (options, prior) = build_options(args.low_level, args.prior, &cfg)?;
+    let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
     println!(
         "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
@@ -58,7 +41,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         cfg.search.iterations,
         cfg.search.horizon,
         options.name,
-        args.prior,
+        args.search.prior,
         cfg.search.leaf,
         threads
     );
