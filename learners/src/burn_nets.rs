@@ -5,12 +5,18 @@
 //! inner (non-autodiff) backend (`Module::valid`, `Tensor::inner`), the losses are written with
 //! few tensor ops, and soft target updates operate on inner tensors only.
 
+use std::collections::BTreeMap;
+use std::path::Path;
+
 use burn::module::{Module, Param};
 use burn::nn::{Linear, LinearConfig};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer, OptimizerRecord};
+use burn::store::ModuleRecord;
 use burn::tensor::activation::{relu, tanh};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Bytes, Device, Int, Tensor, TensorData};
 
+use crate::Error;
+use crate::checkpoint::{self, Manifest};
 use crate::mlp::{Layer, Mlp, OutputActivation};
 use crate::replay::Batch;
 
@@ -276,23 +282,148 @@ impl BurnDdpg {
         (a, self.critic_target.to_mlp(OutputActivation::Identity, None))
     }
 
-    /// Burn-native (burnpack) files for networks and optimiser state under `dir`.
-    pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
-        let e = |x: burn::store::RecordError| x.to_string();
-        self.actor.clone().save_file(dir.join("actor.bpk")).map_err(e)?;
-        self.critic.clone().save_file(dir.join("critic.bpk")).map_err(e)?;
-        self.actor_target
-            .clone()
-            .save_file(dir.join("actor_target.bpk"))
-            .map_err(e)?;
-        self.critic_target
-            .clone()
-            .save_file(dir.join("critic_target.bpk"))
-            .map_err(e)?;
-        self.actor_opt.save(dir.join("actor_opt.bpk")).map_err(e)?;
-        self.critic_opt.save(dir.join("critic_opt.bpk")).map_err(e)?;
+    /// The four networks and two Adam states as burnpack files (burn's own recorder, in memory;
+    /// `dir` only names the files in errors): `actor.bpk`, `critic.bpk`, `actor_target.bpk`,
+    /// `critic_target.bpk`, `actor_opt.bpk`, `critic_opt.bpk`.
+    pub fn to_burnpack(&self, dir: &Path) -> Result<Vec<BurnFile>, Error> {
+        Ok(vec![
+            module_file(dir, "actor.bpk", &self.actor)?,
+            module_file(dir, "critic.bpk", &self.critic)?,
+            module_file(dir, "actor_target.bpk", &self.actor_target)?,
+            module_file(dir, "critic_target.bpk", &self.critic_target)?,
+            optimizer_file(dir, "actor_opt.bpk", &self.actor_opt)?,
+            optimizer_file(dir, "critic_opt.bpk", &self.critic_opt)?,
+        ])
+    }
+
+    /// Write [`BurnDdpg::to_burnpack`]'s files into `dir` (each atomically).
+    pub fn save(&self, dir: &Path) -> Result<(), Error> {
+        for f in self.to_burnpack(dir)? {
+            checkpoint::atomic_write(&dir.join(f.name), &f.bytes)?;
+        }
         Ok(())
     }
+
+    /// Restore networks and optimiser states from the files [`BurnDdpg::to_burnpack`] wrote
+    /// (checked against `manifest`; `optimizer_tensors` holds the recorded state-tensor counts).
+    /// The parameter ids come back with the networks, so the Adam states (keyed by id) attach to
+    /// the same parameters as before the save.
+    pub fn load_burnpack(
+        &mut self,
+        dir: &Path,
+        manifest: &Manifest,
+        optimizer_tensors: &BTreeMap<String, usize>,
+    ) -> Result<(), Error> {
+        self.actor = load_module(dir, "actor.bpk", manifest, &self.actor)?;
+        self.critic = load_module(dir, "critic.bpk", manifest, &self.critic)?;
+        self.actor_target = load_module(dir, "actor_target.bpk", manifest, &self.actor_target)?;
+        self.critic_target = load_module(dir, "critic_target.bpk", manifest, &self.critic_target)?;
+        self.actor_opt = load_optimizer(dir, "actor_opt.bpk", manifest, optimizer_tensors, &self.actor_opt)?;
+        self.critic_opt = load_optimizer(
+            dir,
+            "critic_opt.bpk",
+            manifest,
+            optimizer_tensors,
+            &self.critic_opt,
+        )?;
+        Ok(())
+    }
+}
+
+/// One file of a burn-engine checkpoint, recorded by burn's own recorder (burnpack format).
+#[derive(Clone, Debug)]
+pub struct BurnFile {
+    /// File name inside the checkpoint directory.
+    pub name: &'static str,
+    /// The burnpack bytes.
+    pub bytes: Vec<u8>,
+    /// For an optimiser record, the number of state tensors it holds. `state.json` keeps it and
+    /// loading checks it, because burn's `load_record` silently drops states it cannot rebuild.
+    pub optimizer_tensors: Option<usize>,
+}
+
+fn module_file(dir: &Path, name: &'static str, m: &BurnMlp) -> Result<BurnFile, Error> {
+    let bytes = m
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| Error::checkpoint(&dir.join(name), e.to_string()))?;
+    Ok(BurnFile {
+        name,
+        bytes: bytes.to_vec(),
+        optimizer_tensors: None,
+    })
+}
+
+fn optimizer_file(dir: &Path, name: &'static str, o: &ModuleOptimizer) -> Result<BurnFile, Error> {
+    let record = o.to_record();
+    let n = record.len();
+    let bytes = record
+        .into_bytes()
+        .map_err(|e| Error::checkpoint(&dir.join(name), e.to_string()))?;
+    Ok(BurnFile {
+        name,
+        bytes: bytes.to_vec(),
+        optimizer_tensors: Some(n),
+    })
+}
+
+/// `template` with the parameters (values and ids) of the burnpack file `dir/name`; burn
+/// validates names and shapes (a record from another network shape is an error, not a panic).
+fn load_module(dir: &Path, name: &str, manifest: &Manifest, template: &BurnMlp) -> Result<BurnMlp, Error> {
+    let (path, bytes) = checkpoint::read_checked(dir, name, manifest)?;
+    let bad =
+        |e: burn::store::RecordError| Error::checkpoint(&path, format!("not a usable burnpack network: {e}"));
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(bad)?;
+    template.clone().try_load_record(record).map_err(bad)
+}
+
+/// `template`'s optimiser with the state of the burnpack file `dir/name`.
+fn load_optimizer(
+    dir: &Path,
+    name: &str,
+    manifest: &Manifest,
+    counts: &BTreeMap<String, usize>,
+    template: &ModuleOptimizer,
+) -> Result<ModuleOptimizer, Error> {
+    let (path, bytes) = checkpoint::read_checked(dir, name, manifest)?;
+    let want = *counts.get(name).ok_or_else(|| {
+        Error::checkpoint(
+            &path,
+            "state.json records no optimiser tensor count for this file",
+        )
+    })?;
+    let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes))
+        .map_err(|e| Error::checkpoint(&path, format!("not a usable burnpack optimiser record: {e}")))?;
+    let got = record.len();
+    if got != want {
+        return Err(Error::checkpoint(
+            &path,
+            format!("optimiser record holds {got} state tensors, state.json recorded {want}"),
+        ));
+    }
+    // burn expects well-formed records here (it `expect`s parameter ids); a file that passed the
+    // manifest check is one we wrote, but an old or hand-made one must not abort the process.
+    let loaded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        template.clone().load_record(record)
+    }))
+    .map_err(|_| {
+        Error::checkpoint(
+            &path,
+            "burn could not rebuild the optimiser state from this record",
+        )
+    })?;
+    let rebuilt = loaded.to_record().len();
+    if rebuilt != got {
+        return Err(Error::checkpoint(
+            &path,
+            format!(
+                "burn rebuilt only {rebuilt} of the record's {got} optimiser state tensors \
+                 (a record of another optimiser or burn version)"
+            ),
+        ));
+    }
+    Ok(loaded)
 }
 
 /// Double-DQN's online and target Q-networks and optimiser in burn.
@@ -356,5 +487,28 @@ impl BurnDqn {
     /// Target network as a plain MLP.
     pub fn target_mlp(&self) -> Mlp {
         self.q_target.to_mlp(OutputActivation::Identity, None)
+    }
+
+    /// Networks and Adam state as burnpack files: `q.bpk`, `q_target.bpk`, `q_opt.bpk` (see
+    /// [`BurnDdpg::to_burnpack`]).
+    pub fn to_burnpack(&self, dir: &Path) -> Result<Vec<BurnFile>, Error> {
+        Ok(vec![
+            module_file(dir, "q.bpk", &self.q)?,
+            module_file(dir, "q_target.bpk", &self.q_target)?,
+            optimizer_file(dir, "q_opt.bpk", &self.opt)?,
+        ])
+    }
+
+    /// Restore from [`BurnDqn::to_burnpack`]'s files (see [`BurnDdpg::load_burnpack`]).
+    pub fn load_burnpack(
+        &mut self,
+        dir: &Path,
+        manifest: &Manifest,
+        optimizer_tensors: &BTreeMap<String, usize>,
+    ) -> Result<(), Error> {
+        self.q = load_module(dir, "q.bpk", manifest, &self.q)?;
+        self.q_target = load_module(dir, "q_target.bpk", manifest, &self.q_target)?;
+        self.opt = load_optimizer(dir, "q_opt.bpk", manifest, optimizer_tensors, &self.opt)?;
+        Ok(())
     }
 }

@@ -1,22 +1,48 @@
-//! Checkpoint plumbing: atomic writes, named `f32` tensor files (safetensors), the PyTorch-layout
-//! export with metadata, and [`Mlp::from_safetensors`].
+//! Checkpoint plumbing: atomic writes, named `f32` tensor files (safetensors), the manifest,
+//! the PyTorch-layout export with metadata, and [`Mlp::from_safetensors`].
 //!
-//! A training checkpoint is a directory:
-//! * `state.json`: config, counters, generator and noise state, current observations, the
-//!   environment's own state (when it can provide one) and a format tag;
-//! * `tensors.safetensors`: networks, target networks and Adam moments (fast engine);
-//! * `replay.safetensors`: the replay buffer's arrays;
-//! * burn engine only: `*.bpk` burnpack files written by burn's own recorder (informational; the
-//!   resume path reads the plain tensors so both engines resume identically).
+//! A training checkpoint is a directory. Both engines write
+//! * `replay.safetensors`: the replay buffer's filled prefix (`obs`, `act`, `reward`,
+//!   `next_obs`, `discount`; head and length are in `state.json`);
+//! * `state.json`, last: format tag, algorithm, config (including `engine`), dimensions and
+//!   bounds, seed, step / update counters, update credit, the xoshiro generator, the OU noise
+//!   (DDPG), the current observations, episode statistics, last losses, the environment's own
+//!   state (when it provides one), and `files`, the manifest: size and FNV-1a-64 hash of every
+//!   other file of this save.
 //!
-//! Every file is written to a temporary name, fsynced and renamed, and the directory is fsynced,
-//! so a crash leaves either the previous or the new checkpoint, never a torn one.
+//! and then, per engine:
+//! * `engine = "fast"`: `tensors.safetensors` with the networks and target networks in
+//!   PyTorch naming (`actor.0.weight [out, in]`, ..., `critic_target.*`; DQN: `q.*`,
+//!   `q_target.*`) and the Adam moments (`actor_adam_m.*`, `..._v.*`; DQN `adam_m.*`,
+//!   `adam_v.*`); the Adam step counts are in `state.json`.
+//! * `engine = "burn"`: burn's native burnpack files, recorded by burn's own recorder
+//!   (`Module::into_record`, `ModuleOptimizer::to_record`, serialised to bytes and written
+//!   atomically here): DDPG `actor.bpk`, `critic.bpk`, `actor_target.bpk`, `critic_target.bpk`,
+//!   `actor_opt.bpk`, `critic_opt.bpk`; DQN `q.bpk`, `q_target.bpk`, `q_opt.bpk`. The network
+//!   records carry burn's parameter ids, which key the optimiser records (Adam's step count and
+//!   both moments per parameter), so a resumed optimiser continues exactly where it stopped.
+//!   `state.json` also records each optimiser file's state-tensor count, because burn's
+//!   `load_record` silently drops states it cannot rebuild; a count mismatch is an error.
+//!
+//! Why the fast engine does not use burnpack as well: burn's `OptimizerRecord` can only be
+//! produced by a burn `ModuleOptimizer` that has stepped (its fields are private and keyed by
+//! burn parameter ids), so the fast engine's own Adam moments cannot be written into it; its
+//! networks alone could be, but then one checkpoint would mix two formats for no gain. The fast
+//! engine's tensors stay plain safetensors, which Python reads directly.
+//!
+//! Every file is written to a temporary name, fsynced and renamed, and the directory is fsynced.
+//! Each file is therefore either the old or the new version; `state.json` comes last and its
+//! manifest names the exact bytes of the other files, so a checkpoint torn by a crash between
+//! two renames, a truncated or corrupt file, or a file from another save is reported as an
+//! [`Error::Checkpoint`] naming the file, never loaded silently and never a panic. (Checkpoints
+//! written before the manifest existed load without that check.)
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors};
+use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::mlp::{Layer, Mlp, OutputActivation};
@@ -106,10 +132,15 @@ impl TensorMap {
             path: path.to_path_buf(),
             source: e,
         })?;
-        let st = SafeTensors::deserialize(&bytes)
+        Self::parse(&bytes, path)
+    }
+
+    /// Parse safetensors `bytes` read from `path` (named in errors).
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<(Self, HashMap<String, String>), Error> {
+        let st = SafeTensors::deserialize(bytes)
             .map_err(|e| Error::checkpoint(path, format!("not a valid safetensors file: {e}")))?;
         let (_, meta) =
-            SafeTensors::read_metadata(&bytes).map_err(|e| Error::checkpoint(path, e.to_string()))?;
+            SafeTensors::read_metadata(bytes).map_err(|e| Error::checkpoint(path, e.to_string()))?;
         let mut map = TensorMap::default();
         for (name, view) in st.tensors() {
             if view.dtype() != Dtype::F32 {
@@ -280,11 +311,104 @@ impl Mlp {
     }
 }
 
-/// The checkpoint file names inside a checkpoint directory.
+/// `state.json`: counters, generator, noise, environment state, manifest (written last).
+pub const STATE: &str = "state.json";
+/// The fast engine's networks and Adam moments.
+pub const TENSORS: &str = "tensors.safetensors";
+/// The replay buffer.
+pub const REPLAY: &str = "replay.safetensors";
+
+/// The paths of [`STATE`], [`TENSORS`] and [`REPLAY`] inside a checkpoint directory.
 pub fn files(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    (
-        dir.join("state.json"),
-        dir.join("tensors.safetensors"),
-        dir.join("replay.safetensors"),
-    )
+    (dir.join(STATE), dir.join(TENSORS), dir.join(REPLAY))
+}
+
+/// 64-bit FNV-1a of `bytes` (the checkpoint manifest's integrity check; not cryptographic).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// One entry of the manifest in `state.json`: what a checkpoint file must be.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileSum {
+    /// Length in bytes.
+    pub bytes: u64,
+    /// [`fnv1a64`] of the contents, as 16 lower-case hex digits.
+    pub fnv1a64: String,
+}
+
+impl FileSum {
+    /// The entry for `bytes`.
+    pub fn of(bytes: &[u8]) -> Self {
+        Self {
+            bytes: bytes.len() as u64,
+            fnv1a64: format!("{:016x}", fnv1a64(bytes)),
+        }
+    }
+}
+
+/// File name -> [`FileSum`] of every checkpoint file besides `state.json`.
+pub type Manifest = BTreeMap<String, FileSum>;
+
+/// Writes the files of one checkpoint into `dir` atomically and collects their [`Manifest`]
+/// (which then goes into `state.json`, written last).
+pub(crate) struct CheckpointWriter<'a> {
+    dir: &'a Path,
+    pub(crate) manifest: Manifest,
+}
+
+impl<'a> CheckpointWriter<'a> {
+    pub(crate) fn new(dir: &'a Path) -> Self {
+        Self {
+            dir,
+            manifest: Manifest::new(),
+        }
+    }
+
+    /// Write `dir/name` atomically and record it in the manifest.
+    pub(crate) fn write(&mut self, name: &str, bytes: &[u8]) -> Result<(), Error> {
+        atomic_write(&self.dir.join(name), bytes)?;
+        self.manifest.insert(name.to_string(), FileSum::of(bytes));
+        Ok(())
+    }
+}
+
+/// Read `dir/name` and check it against `manifest` (an empty manifest, as in checkpoints written
+/// before the manifest existed, skips the check). A missing file, or one whose size or hash
+/// differs from what `state.json` recorded (corrupt, truncated, or left from another save), is an
+/// [`Error::Checkpoint`] naming the file.
+pub(crate) fn read_checked(dir: &Path, name: &str, manifest: &Manifest) -> Result<(PathBuf, Vec<u8>), Error> {
+    let path = dir.join(name);
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(Error::checkpoint(
+                &path,
+                "file is missing (incomplete checkpoint directory)",
+            ));
+        }
+        Err(e) => return Err(Error::Io { path, source: e }),
+    };
+    if !manifest.is_empty() {
+        let want = manifest
+            .get(name)
+            .ok_or_else(|| Error::checkpoint(&path, "file is not listed in state.json's manifest"))?;
+        let got = FileSum::of(&bytes);
+        if got != *want {
+            return Err(Error::checkpoint(
+                &path,
+                format!(
+                    "file has {} bytes (FNV-1a {}), state.json expects {} bytes (FNV-1a {}): \
+                     corrupt, truncated or from another save",
+                    got.bytes, got.fnv1a64, want.bytes, want.fnv1a64
+                ),
+            ));
+        }
+    }
+    Ok((path, bytes))
 }

@@ -8,13 +8,14 @@
 //! first `warmup_steps` transitions use uniform random actions (as in SB3 / CleanRL) and no
 //! updates. Critic input is `[obs, action]`.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::burn_nets::{AdamSettings, BurnDdpg};
-use crate::checkpoint::{self, ExportMeta, TensorMap};
+use crate::checkpoint::{self, CheckpointWriter, ExportMeta, Manifest, TensorMap};
 use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
 use crate::noise::OuNoise;
 use crate::replay::{Batch, ReplayBuffer};
@@ -255,6 +256,12 @@ struct State {
     replay_head: usize,
     replay_len: usize,
     env_state: Option<serde_json::Value>,
+    /// Size and hash of every other file of the checkpoint (empty in older checkpoints).
+    #[serde(default)]
+    files: Manifest,
+    /// Burn engine: state-tensor count of each optimiser file.
+    #[serde(default)]
+    optimizer_tensors: BTreeMap<String, usize>,
 }
 
 /// A DDPG learner: networks, replay, exploration and counters.
@@ -608,61 +615,94 @@ impl Ddpg {
         Ok(report)
     }
 
-    fn tensors(&self) -> TensorMap {
+    /// The fast engine's networks and Adam moments as named tensors.
+    fn fast_tensors(f: &FastNets) -> TensorMap {
         let mut map = TensorMap::default();
-        let (actor, critic, at, ct, moments) = match &self.nets {
-            Nets::Fast(f) => (
-                f.actor.clone(),
-                f.critic.clone(),
-                f.actor_t.clone(),
-                f.critic_t.clone(),
-                Some((&f.actor_opt, &f.critic_opt)),
-            ),
-            Nets::Burn(b) => {
-                let (at, ct) = b.target_mlps();
-                (b.actor_mlp(), b.critic_mlp(), at, ct, None)
-            }
-        };
-        checkpoint::put_mlp(&mut map, "actor", &actor);
-        checkpoint::put_mlp(&mut map, "critic", &critic);
-        checkpoint::put_mlp(&mut map, "actor_target", &at);
-        checkpoint::put_mlp(&mut map, "critic_target", &ct);
-        if let Some((ao, co)) = moments {
-            for (name, g) in [
-                ("actor_adam_m", &ao.m),
-                ("actor_adam_v", &ao.v),
-                ("critic_adam_m", &co.m),
-                ("critic_adam_v", &co.v),
-            ] {
-                for (l, (w, b)) in g.weight.iter().zip(&g.bias).enumerate() {
-                    map.put(format!("{name}.{}.weight", 2 * l), vec![w.len()], w.clone());
-                    map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
-                }
+        checkpoint::put_mlp(&mut map, "actor", &f.actor);
+        checkpoint::put_mlp(&mut map, "critic", &f.critic);
+        checkpoint::put_mlp(&mut map, "actor_target", &f.actor_t);
+        checkpoint::put_mlp(&mut map, "critic_target", &f.critic_t);
+        for (name, g) in [
+            ("actor_adam_m", &f.actor_opt.m),
+            ("actor_adam_v", &f.actor_opt.v),
+            ("critic_adam_m", &f.critic_opt.m),
+            ("critic_adam_v", &f.critic_opt.v),
+        ] {
+            for (l, (w, b)) in g.weight.iter().zip(&g.bias).enumerate() {
+                map.put(format!("{name}.{}.weight", 2 * l), vec![w.len()], w.clone());
+                map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
             }
         }
         map
     }
 
-    /// Write a resumable checkpoint into `dir` (atomic per file; `state.json` is written last so
-    /// its presence marks a complete checkpoint). `env`'s state is included when it provides one.
-    pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
-        if let Nets::Burn(_) = self.nets {
-            return Err(Error::Unsupported(
-                "checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into(),
-            ));
-        }
-        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
-        let (ao, co) = match &self.nets {
-            Nets::Fast(f) => (f.actor_opt.time, f.critic_opt.time),
-            Nets::Burn(_) => (0, 0),
+    /// Restore the fast engine from [`Ddpg::fast_tensors`]' file.
+    fn load_fast(fast: &mut FastNets, st: &State, bytes: &[u8], f: &Path) -> Result<(), Error> {
+        let (mut map, _) = TensorMap::parse(bytes, f)?;
+        let mut aw = vec![st.obs_dim];
+        aw.extend(&st.config.hidden);
+        aw.push(st.act_dim);
+        let mut cw = vec![st.obs_dim + st.act_dim];
+        cw.extend(&st.config.hidden);
+        cw.push(1);
+        let mut actor = checkpoint::take_mlp(&mut map, "actor", &aw, OutputActivation::Tanh, f)?;
+        let mut actor_t = checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
+        actor.set_bounds(&st.low, &st.high);
+        actor_t.set_bounds(&st.low, &st.high);
+        let critic = checkpoint::take_mlp(&mut map, "critic", &cw, OutputActivation::Identity, f)?;
+        let critic_t = checkpoint::take_mlp(&mut map, "critic_target", &cw, OutputActivation::Identity, f)?;
+        let mut take_moments = |name: &str, like: &Mlp| -> Result<Grads, Error> {
+            let mut g = Grads::zeros_like(like);
+            for l in 0..like.layers.len() {
+                g.weight[l] = map.take(
+                    &format!("{name}.{}.weight", 2 * l),
+                    like.layers[l].weight.len(),
+                    f,
+                )?;
+                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), like.layers[l].bias.len(), f)?;
+            }
+            Ok(g)
         };
-        let bytes = self
-            .tensors()
-            .to_bytes(None)
-            .map_err(|e| Error::checkpoint(&tensors_p, e))?;
-        checkpoint::atomic_write(&tensors_p, &bytes)?;
+        fast.actor_opt.m = take_moments("actor_adam_m", &actor)?;
+        fast.actor_opt.v = take_moments("actor_adam_v", &actor)?;
+        fast.critic_opt.m = take_moments("critic_adam_m", &critic)?;
+        fast.critic_opt.v = take_moments("critic_adam_v", &critic)?;
+        fast.actor_opt.time = st.actor_adam_time;
+        fast.critic_opt.time = st.critic_adam_time;
+        fast.actor = actor;
+        fast.actor_t = actor_t;
+        fast.critic = critic;
+        fast.critic_t = critic_t;
+        Ok(())
+    }
+
+    /// Write a resumable checkpoint into `dir` (see [`crate::checkpoint`] for the files of each
+    /// engine; atomic per file; `state.json`, with the manifest of the other files, is written
+    /// last). `env`'s state is included when it provides one.
+    pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
+        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let mut out = CheckpointWriter::new(dir);
+        let mut optimizer_tensors = BTreeMap::new();
+        let (ao, co) = match &self.nets {
+            Nets::Fast(f) => {
+                let bytes = Self::fast_tensors(f)
+                    .to_bytes(None)
+                    .map_err(|e| Error::checkpoint(&tensors_p, e))?;
+                out.write(checkpoint::TENSORS, &bytes)?;
+                (f.actor_opt.time, f.critic_opt.time)
+            }
+            Nets::Burn(b) => {
+                for f in b.to_burnpack(dir)? {
+                    if let Some(n) = f.optimizer_tensors {
+                        optimizer_tensors.insert(f.name.to_string(), n);
+                    }
+                    out.write(f.name, &f.bytes)?;
+                }
+                (0, 0)
+            }
+        };
         let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
-        checkpoint::atomic_write(&replay_p, &bytes)?;
+        out.write(checkpoint::REPLAY, &bytes)?;
         let st = State {
             format: "tamp-learners-checkpoint-v1".into(),
             algo: "ddpg".into(),
@@ -686,6 +726,8 @@ impl Ddpg {
             replay_head: self.replay.head,
             replay_len: self.replay.len,
             env_state: env.and_then(|e| e.save_state()),
+            files: out.manifest,
+            optimizer_tensors,
         };
         let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         checkpoint::atomic_write(&state_p, &json)
@@ -694,7 +736,7 @@ impl Ddpg {
     /// Load a checkpoint written by [`Ddpg::save_checkpoint`]; restores `env`'s state too when
     /// the checkpoint holds one.
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
-        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let state_p = dir.join(checkpoint::STATE);
         let text = std::fs::read(&state_p).map_err(|e| Error::Io {
             path: state_p.clone(),
             source: e,
@@ -722,46 +764,16 @@ impl Ddpg {
             st.seed,
         )
         .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
-        let (mut map, _) = TensorMap::read(&tensors_p)?;
-        let mut aw = vec![st.obs_dim];
-        aw.extend(&st.config.hidden);
-        aw.push(st.act_dim);
-        let mut cw = vec![st.obs_dim + st.act_dim];
-        cw.extend(&st.config.hidden);
-        cw.push(1);
-        let f = &tensors_p;
-        let mut actor = checkpoint::take_mlp(&mut map, "actor", &aw, OutputActivation::Tanh, f)?;
-        let mut actor_t = checkpoint::take_mlp(&mut map, "actor_target", &aw, OutputActivation::Tanh, f)?;
-        actor.set_bounds(&st.low, &st.high);
-        actor_t.set_bounds(&st.low, &st.high);
-        let critic = checkpoint::take_mlp(&mut map, "critic", &cw, OutputActivation::Identity, f)?;
-        let critic_t = checkpoint::take_mlp(&mut map, "critic_target", &cw, OutputActivation::Identity, f)?;
-        let Nets::Fast(fast) = &mut me.nets else {
-            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
-        };
-        let mut take_moments = |name: &str, like: &Mlp| -> Result<Grads, Error> {
-            let mut g = Grads::zeros_like(like);
-            for l in 0..like.layers.len() {
-                g.weight[l] = map.take(
-                    &format!("{name}.{}.weight", 2 * l),
-                    like.layers[l].weight.len(),
-                    f,
-                )?;
-                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), like.layers[l].bias.len(), f)?;
+        match &mut me.nets {
+            Nets::Fast(fast) => {
+                let (path, bytes) = checkpoint::read_checked(dir, checkpoint::TENSORS, &st.files)?;
+                Self::load_fast(fast, &st, &bytes, &path)?;
             }
-            Ok(g)
-        };
-        fast.actor_opt.m = take_moments("actor_adam_m", &actor)?;
-        fast.actor_opt.v = take_moments("actor_adam_v", &actor)?;
-        fast.critic_opt.m = take_moments("critic_adam_m", &critic)?;
-        fast.critic_opt.v = take_moments("critic_adam_v", &critic)?;
-        fast.actor_opt.time = st.actor_adam_time;
-        fast.critic_opt.time = st.critic_adam_time;
-        fast.actor = actor;
-        fast.actor_t = actor_t;
-        fast.critic = critic;
-        fast.critic_t = critic_t;
-        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+            Nets::Burn(b) => b.load_burnpack(dir, &st.files, &st.optimizer_tensors)?,
+        }
+        let (replay_p, bytes) = checkpoint::read_checked(dir, checkpoint::REPLAY, &st.files)?;
+        me.replay =
+            crate::replay_io::from_bytes(&bytes, &replay_p, st.replay_head, st.replay_len, &me.replay)?;
         if st.obs.len() != me.obs.len() {
             return Err(Error::checkpoint(
                 &state_p,

@@ -7,13 +7,14 @@
 //! Exploration: Boltzmann (`softmax(Q / temperature)`, the paper's) or linearly decayed
 //! epsilon-greedy; the first `warmup_steps` transitions use uniform random actions and no updates.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::burn_nets::{AdamSettings, BurnDqn};
-use crate::checkpoint::{self, ExportMeta, TensorMap};
+use crate::checkpoint::{self, CheckpointWriter, ExportMeta, Manifest, TensorMap};
 use crate::ddpg::Engine;
 use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
 use crate::replay::{Batch, ReplayBuffer};
@@ -244,6 +245,12 @@ struct State {
     replay_head: usize,
     replay_len: usize,
     env_state: Option<serde_json::Value>,
+    /// Size and hash of every other file of the checkpoint (empty in older checkpoints).
+    #[serde(default)]
+    files: Manifest,
+    /// Burn engine: state-tensor count of the optimiser file.
+    #[serde(default)]
+    optimizer_tensors: BTreeMap<String, usize>,
 }
 
 /// A double-DQN learner.
@@ -567,27 +574,40 @@ impl Dqn {
         Ok(report)
     }
 
-    /// Write a resumable checkpoint into `dir` (fast engine).
+    /// Write a resumable checkpoint into `dir` (see [`crate::checkpoint`] for the files of each
+    /// engine; atomic per file; `state.json`, with the manifest of the other files, is written
+    /// last).
     pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
-        let Nets::Fast(f) = &self.nets else {
-            return Err(Error::Unsupported(
-                "checkpoints of the burn engine (use engine = \"fast\" for resumable runs)".into(),
-            ));
-        };
         let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
-        let mut map = TensorMap::default();
-        checkpoint::put_mlp(&mut map, "q", &f.q);
-        checkpoint::put_mlp(&mut map, "q_target", &f.q_t);
-        for (name, g) in [("adam_m", &f.opt.m), ("adam_v", &f.opt.v)] {
-            for (l, (w, b)) in g.weight.iter().zip(&g.bias).enumerate() {
-                map.put(format!("{name}.{}.weight", 2 * l), vec![w.len()], w.clone());
-                map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
+        let mut out = CheckpointWriter::new(dir);
+        let mut optimizer_tensors = BTreeMap::new();
+        let adam_time = match &self.nets {
+            Nets::Fast(f) => {
+                let mut map = TensorMap::default();
+                checkpoint::put_mlp(&mut map, "q", &f.q);
+                checkpoint::put_mlp(&mut map, "q_target", &f.q_t);
+                for (name, g) in [("adam_m", &f.opt.m), ("adam_v", &f.opt.v)] {
+                    for (l, (w, b)) in g.weight.iter().zip(&g.bias).enumerate() {
+                        map.put(format!("{name}.{}.weight", 2 * l), vec![w.len()], w.clone());
+                        map.put(format!("{name}.{}.bias", 2 * l), vec![b.len()], b.clone());
+                    }
+                }
+                let bytes = map.to_bytes(None).map_err(|e| Error::checkpoint(&tensors_p, e))?;
+                out.write(checkpoint::TENSORS, &bytes)?;
+                f.opt.time
             }
-        }
-        let bytes = map.to_bytes(None).map_err(|e| Error::checkpoint(&tensors_p, e))?;
-        checkpoint::atomic_write(&tensors_p, &bytes)?;
+            Nets::Burn(b) => {
+                for f in b.to_burnpack(dir)? {
+                    if let Some(n) = f.optimizer_tensors {
+                        optimizer_tensors.insert(f.name.to_string(), n);
+                    }
+                    out.write(f.name, &f.bytes)?;
+                }
+                0
+            }
+        };
         let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
-        checkpoint::atomic_write(&replay_p, &bytes)?;
+        out.write(checkpoint::REPLAY, &bytes)?;
         let st = State {
             format: "tamp-learners-checkpoint-v1".into(),
             algo: "dqn".into(),
@@ -603,10 +623,12 @@ impl Dqn {
             obs: self.obs.clone(),
             stats: self.stats.clone(),
             last_loss: self.last_loss,
-            adam_time: f.opt.time,
+            adam_time,
             replay_head: self.replay.head,
             replay_len: self.replay.len,
             env_state: env.and_then(|e| e.save_state()),
+            files: out.manifest,
+            optimizer_tensors,
         };
         let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         checkpoint::atomic_write(&state_p, &json)
@@ -614,7 +636,7 @@ impl Dqn {
 
     /// Load a checkpoint written by [`Dqn::save_checkpoint`] (and restore `env`'s state).
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
-        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let state_p = dir.join(checkpoint::STATE);
         let text = std::fs::read(&state_p).map_err(|e| Error::Io {
             path: state_p.clone(),
             source: e,
@@ -635,26 +657,32 @@ impl Dqn {
             .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
         let mut me = Self::new(st.config.clone(), st.obs_dim, st.num_actions, st.seed)
             .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
-        let (mut map, _) = TensorMap::read(&tensors_p)?;
-        let mut w = vec![st.obs_dim];
-        w.extend(&st.config.hidden);
-        w.push(st.num_actions);
-        let f = &tensors_p;
-        let q = checkpoint::take_mlp(&mut map, "q", &w, OutputActivation::Identity, f)?;
-        let q_t = checkpoint::take_mlp(&mut map, "q_target", &w, OutputActivation::Identity, f)?;
-        let Nets::Fast(fast) = &mut me.nets else {
-            return Err(Error::checkpoint(&state_p, "checkpoint engine is not `fast`"));
-        };
-        for (name, g) in [("adam_m", &mut fast.opt.m), ("adam_v", &mut fast.opt.v)] {
-            for l in 0..q.layers.len() {
-                g.weight[l] = map.take(&format!("{name}.{}.weight", 2 * l), q.layers[l].weight.len(), f)?;
-                g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), q.layers[l].bias.len(), f)?;
+        match &mut me.nets {
+            Nets::Fast(fast) => {
+                let (f, bytes) = checkpoint::read_checked(dir, checkpoint::TENSORS, &st.files)?;
+                let f = &f;
+                let (mut map, _) = TensorMap::parse(&bytes, f)?;
+                let mut w = vec![st.obs_dim];
+                w.extend(&st.config.hidden);
+                w.push(st.num_actions);
+                let q = checkpoint::take_mlp(&mut map, "q", &w, OutputActivation::Identity, f)?;
+                let q_t = checkpoint::take_mlp(&mut map, "q_target", &w, OutputActivation::Identity, f)?;
+                for (name, g) in [("adam_m", &mut fast.opt.m), ("adam_v", &mut fast.opt.v)] {
+                    for l in 0..q.layers.len() {
+                        g.weight[l] =
+                            map.take(&format!("{name}.{}.weight", 2 * l), q.layers[l].weight.len(), f)?;
+                        g.bias[l] = map.take(&format!("{name}.{}.bias", 2 * l), q.layers[l].bias.len(), f)?;
+                    }
+                }
+                fast.opt.time = st.adam_time;
+                fast.q = q;
+                fast.q_t = q_t;
             }
+            Nets::Burn(b) => b.load_burnpack(dir, &st.files, &st.optimizer_tensors)?,
         }
-        fast.opt.time = st.adam_time;
-        fast.q = q;
-        fast.q_t = q_t;
-        me.replay = crate::replay_io::from_file(&replay_p, st.replay_head, st.replay_len, &me.replay)?;
+        let (replay_p, bytes) = checkpoint::read_checked(dir, checkpoint::REPLAY, &st.files)?;
+        me.replay =
+            crate::replay_io::from_bytes(&bytes, &replay_p, st.replay_head, st.replay_len, &me.replay)?;
         if st.obs.len() != me.obs.len() {
             return Err(Error::checkpoint(
                 &state_p,

@@ -20,13 +20,15 @@ pub(crate) fn to_bytes(rb: &ReplayBuffer) -> Result<Vec<u8>, String> {
     m.to_bytes(None)
 }
 
-pub(crate) fn from_file(
+/// The replay buffer stored in `bytes` (read from `path`, which errors name).
+pub(crate) fn from_bytes(
+    bytes: &[u8],
     path: &Path,
     head: usize,
     len: usize,
     like: &ReplayBuffer,
 ) -> Result<ReplayBuffer, Error> {
-    let (mut m, _) = TensorMap::read(path)?;
+    let (mut m, _) = TensorMap::parse(bytes, path)?;
     let mut rb = ReplayBuffer::new(like.capacity, like.obs_dim, like.act_dim);
     if len > rb.capacity || head >= rb.capacity {
         return Err(Error::checkpoint(

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use tamp_learners::envs::{CartPole, Pendulum};
-use tamp_learners::{Ddpg, DdpgConfig, Dqn, DqnConfig, Error, Mlp, Rng, VecEnv};
+use tamp_learners::{CurveRow, Ddpg, DdpgConfig, Dqn, DqnConfig, Engine, Error, Mlp, Rng, VecEnv};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tamp-learners-{}-{name}", std::process::id()));
@@ -84,6 +84,249 @@ fn dqn_resume_is_bitwise_identical() {
     assert_eq!(c.q_mlp(), a.q_mlp());
     assert_eq!(c.updates(), a.updates());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A curve row as bits (NaN returns compare equal to themselves).
+fn row_bits(r: &CurveRow) -> (u64, u64, u64, u64, u32, u32) {
+    (
+        r.step,
+        r.updates,
+        r.episodes,
+        r.recent_return.to_bits(),
+        r.loss.to_bits(),
+        r.actor_loss.to_bits(),
+    )
+}
+
+fn rows_after(curve: &[CurveRow], step: u64) -> Vec<(u64, u64, u64, u64, u32, u32)> {
+    curve.iter().filter(|r| r.step > step).map(row_bits).collect()
+}
+
+const BURN_DDPG_FILES: [&str; 6] = [
+    "actor.bpk",
+    "critic.bpk",
+    "actor_target.bpk",
+    "critic_target.bpk",
+    "actor_opt.bpk",
+    "critic_opt.bpk",
+];
+
+/// Edit `state.json` in `dir` as JSON.
+fn edit_state(dir: &std::path::Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = dir.join("state.json");
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn ddpg_burn_engine_resume_is_bitwise_identical() {
+    let cfg = DdpgConfig {
+        engine: Engine::Burn,
+        ..ddpg_cfg()
+    };
+    let (lo, hi) = ([-2.0f32], [2.0f32]);
+    // Uninterrupted: 600 steps (500 burn updates).
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+    let ra = a.train(&mut env, 600, &mut ()).unwrap();
+    // Stopped at 300 (200 updates: both Adam states are live), saved, dropped, loaded, resumed.
+    let dir = tmp("ddpg-burn-resume");
+    let mut env1 = Pendulum::new(2);
+    let mut b = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+    b.train(&mut env1, 300, &mut ()).unwrap();
+    b.save_checkpoint(&dir, Some(&env1)).unwrap();
+    drop((b, env1));
+    for f in BURN_DDPG_FILES
+        .iter()
+        .chain(&["state.json", "replay.safetensors"])
+    {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    assert!(!dir.join("tensors.safetensors").exists());
+    let mut env2 = Pendulum::new(2);
+    let mut c = Ddpg::load_checkpoint(&dir, Some(&mut env2)).unwrap();
+    assert_eq!((c.steps(), c.updates()), (300, 200));
+    let rc = c.train(&mut env2, 300, &mut ()).unwrap();
+    assert_eq!((c.steps(), c.updates()), (a.steps(), a.updates()));
+    assert_eq!(c.actor_mlp(), a.actor_mlp(), "actor differs after resume");
+    assert_eq!(c.critic_mlp(), a.critic_mlp(), "critic differs after resume");
+    assert_eq!(env2.save_state(), env.save_state());
+    // Losses logged after the resume point, and the next actions, are the same bits.
+    assert_eq!(rows_after(&rc.curve, 300), rows_after(&ra.curve, 300));
+    assert_eq!(rc.curve.len(), 6);
+    let obs: Vec<f32> = (0..30).map(|k| (k as f32 * 0.37).sin()).collect();
+    let (mut xa, mut xc) = (vec![0.0; 10], vec![0.0; 10]);
+    a.act(&obs, 10, &mut xa);
+    c.act(&obs, 10, &mut xc);
+    assert_eq!(
+        xa.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        xc.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(c.update(), a.update(), "the next update's losses differ");
+    // Control: the same checkpoint with the Adam states dropped (the manifest and the recorded
+    // counts removed so it loads) resumes to different weights, so the comparison above does
+    // depend on burn's optimiser record.
+    let fresh = tmp("ddpg-burn-fresh-opt");
+    let b0 = Ddpg::new(cfg, 3, 1, &lo, &hi, 42).unwrap();
+    b0.save_checkpoint(&fresh, None).unwrap(); // before any update: empty optimiser records
+    for f in ["actor_opt.bpk", "critic_opt.bpk"] {
+        std::fs::copy(fresh.join(f), dir.join(f)).unwrap();
+    }
+    edit_state(&dir, |v| {
+        v["files"] = serde_json::json!({});
+        v["optimizer_tensors"] = serde_json::json!({"actor_opt.bpk": 0, "critic_opt.bpk": 0});
+    });
+    let mut env3 = Pendulum::new(2);
+    let mut d = Ddpg::load_checkpoint(&dir, Some(&mut env3)).unwrap();
+    d.train(&mut env3, 300, &mut ()).unwrap();
+    assert_ne!(d.actor_mlp(), a.actor_mlp());
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&fresh);
+}
+
+#[test]
+fn dqn_burn_engine_resume_is_bitwise_identical() {
+    let cfg = DqnConfig {
+        hidden: vec![16],
+        warmup_steps: 100,
+        target_update_every: 50,
+        num_envs: 3,
+        log_every: 60,
+        engine: Engine::Burn,
+        ..Default::default()
+    };
+    let mut env = CartPole::new(3);
+    let mut a = Dqn::new(cfg.clone(), 4, 2, 7).unwrap();
+    let ra = a.train(&mut env, 900, &mut ()).unwrap();
+    // Checkpoints every 150 steps and at the end of the 450-step run; resume from the last.
+    let dir = tmp("dqn-burn-resume");
+    let mut env1 = CartPole::new(3);
+    let mut b = Dqn::new(
+        DqnConfig {
+            checkpoint_every: 150,
+            ..cfg.clone()
+        },
+        4,
+        2,
+        7,
+    )
+    .unwrap();
+    b.set_checkpoint_dir(Some(dir.clone()));
+    b.train(&mut env1, 450, &mut ()).unwrap();
+    drop((b, env1));
+    for f in [
+        "q.bpk",
+        "q_target.bpk",
+        "q_opt.bpk",
+        "state.json",
+        "replay.safetensors",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let mut env2 = CartPole::new(3);
+    let mut c = Dqn::load_checkpoint(&dir, Some(&mut env2)).unwrap();
+    assert_eq!(c.steps(), 450);
+    let rc = c.train(&mut env2, 450, &mut ()).unwrap();
+    assert_eq!(c.q_mlp(), a.q_mlp(), "Q-network differs after resume");
+    assert_eq!((c.steps(), c.updates()), (a.steps(), a.updates()));
+    assert_eq!(rows_after(&rc.curve, 450), rows_after(&ra.curve, 450));
+    assert!(!rc.curve.is_empty());
+    assert_eq!(env2.save_state(), env.save_state());
+    let obs: Vec<f32> = (0..40).map(|k| 0.1 * (k as f32 * 0.71).cos()).collect();
+    let (mut ga, mut gc) = (vec![0; 10], vec![0; 10]);
+    a.act_greedy(&obs, 10, &mut ga);
+    c.act_greedy(&obs, 10, &mut gc);
+    assert_eq!(ga, gc);
+    assert_eq!(
+        c.update().map(f32::to_bits),
+        a.update().map(f32::to_bits),
+        "the next update's loss differs"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn corrupt_and_mismatched_burn_checkpoints_are_clear_errors() {
+    let cfg = DdpgConfig {
+        engine: Engine::Burn,
+        ..ddpg_cfg()
+    };
+    let dir = tmp("burn-corrupt");
+    let later = tmp("burn-corrupt-later");
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(cfg, 3, 1, &[-2.0], &[2.0], 1).unwrap();
+    a.train(&mut env, 150, &mut ()).unwrap();
+    a.save_checkpoint(&dir, Some(&env)).unwrap();
+    a.train(&mut env, 10, &mut ()).unwrap();
+    a.save_checkpoint(&later, Some(&env)).unwrap();
+    assert!(Ddpg::load_checkpoint(&dir, None).is_ok());
+    let good: Vec<(String, Vec<u8>)> = BURN_DDPG_FILES
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read(dir.join(f)).unwrap()))
+        .collect();
+    let restore = || {
+        for (f, b) in &good {
+            std::fs::write(dir.join(f), b).unwrap();
+        }
+    };
+    let expect = |file: &str, words: &[&str]| {
+        let e = fail(Ddpg::load_checkpoint(&dir, None));
+        let m = e.to_string();
+        assert!(matches!(e, Error::Checkpoint { .. }), "{m}");
+        assert!(m.contains(file), "{m}");
+        for w in words {
+            assert!(m.contains(w), "`{w}` not in: {m}");
+        }
+    };
+    // With the manifest: truncated, garbage, missing, and a valid file from another save.
+    for (k, f) in BURN_DDPG_FILES.iter().enumerate() {
+        let b = &good[k].1;
+        std::fs::write(dir.join(f), &b[..b.len() / 2]).unwrap();
+        expect(f, &["state.json expects"]);
+        std::fs::write(dir.join(f), b"garbage").unwrap();
+        expect(f, &["state.json expects"]);
+        std::fs::remove_file(dir.join(f)).unwrap();
+        expect(f, &["missing"]);
+        std::fs::copy(later.join(f), dir.join(f)).unwrap();
+        expect(f, &["from another save"]);
+        restore();
+    }
+    // Without the manifest (as a hand-edited state.json would be), burn's own parsing and our
+    // structural checks still name the file instead of panicking.
+    edit_state(&dir, |v| v["files"] = serde_json::json!({}));
+    assert!(Ddpg::load_checkpoint(&dir, None).is_ok());
+    for (k, f) in BURN_DDPG_FILES.iter().enumerate() {
+        let b = &good[k].1;
+        for cut in [0, 4, 20, b.len() / 2, b.len() - 1] {
+            std::fs::write(dir.join(f), &b[..cut]).unwrap();
+            expect(f, &["burnpack"]);
+        }
+        std::fs::write(dir.join(f), vec![0xA5u8; b.len()]).unwrap();
+        expect(f, &["burnpack"]);
+        restore();
+    }
+    // A network of another shape (the critic's record in the actor's file).
+    std::fs::copy(dir.join("critic.bpk"), dir.join("actor.bpk")).unwrap();
+    expect("actor.bpk", &["shape mismatch"]);
+    restore();
+    // A network record where an optimiser record belongs, and a wrong recorded count.
+    std::fs::copy(dir.join("actor.bpk"), dir.join("actor_opt.bpk")).unwrap();
+    expect("actor_opt.bpk", &["optimiser"]);
+    restore();
+    edit_state(&dir, |v| {
+        v["optimizer_tensors"]["critic_opt.bpk"] = serde_json::json!(3)
+    });
+    expect("critic_opt.bpk", &["state.json recorded 3"]);
+    edit_state(&dir, |v| {
+        v["optimizer_tensors"]
+            .as_object_mut()
+            .unwrap()
+            .remove("critic_opt.bpk");
+    });
+    expect("critic_opt.bpk", &["no optimiser tensor count"]);
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&later);
 }
 
 #[test]
