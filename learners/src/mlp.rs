@@ -137,10 +137,16 @@ impl Mlp {
                 &cur[..layer.in_dim]
             };
             let last = l + 1 == n;
-            for (j, (o, b)) in nxt[..layer.out_dim].iter_mut().zip(&layer.bias).enumerate() {
-                let s = b + dot(&layer.weight[j * layer.in_dim..(j + 1) * layer.in_dim], input);
-                *o = if last { s } else { s.max(0.0) };
-            }
+            affine_k(
+                &layer.weight,
+                &layer.bias,
+                layer.in_dim,
+                layer.out_dim,
+                input,
+                1,
+                &mut nxt[..layer.out_dim],
+                !last,
+            );
             std::mem::swap(&mut cur, &mut nxt);
         }
         let o = self.out_dim();
@@ -210,11 +216,149 @@ fn affine_body(
     out: &mut [f32],
     relu: bool,
 ) {
+    let act = |s: f32| if relu { s.max(0.0) } else { s };
     for (xb, ob) in x.chunks_exact(i).zip(out.chunks_exact_mut(o)).take(n) {
-        for ((v, w_j), b) in ob.iter_mut().zip(w.chunks_exact(i)).zip(bias) {
-            let s = b + dot(w_j, xb);
-            *v = if relu { s.max(0.0) } else { s };
+        // Four rows at a time share each load of the input: four independent accumulator
+        // chains instead of one keeps the adders busy. Every output keeps `dot`'s order.
+        let (ob4, ob_rest) = ob.as_chunks_mut::<4>();
+        let (b4, b_rest) = bias[..o].as_chunks::<4>();
+        for (blk, (v4, bb)) in ob4.iter_mut().zip(b4).enumerate() {
+            let rows = &w[4 * blk * i..4 * (blk + 1) * i];
+            let d = dot4(rows, i, xb);
+            for r in 0..4 {
+                v4[r] = act(bb[r] + d[r]);
+            }
         }
+        let done = 4 * ob4.len();
+        for (k, (v, b)) in ob_rest.iter_mut().zip(b_rest).enumerate() {
+            let j = done + k;
+            *v = act(b + dot(&w[j * i..(j + 1) * i], xb));
+        }
+    }
+}
+
+/// `dot` of four consecutive rows of `rows` (`[4, i]`) with `x`, each bitwise equal to `dot`.
+///
+/// Written with explicit vectors because the auto-vectoriser transposes this loop nest
+/// across rows (shuffles and broadcasts) instead of vectorising along `k`.
+#[inline(always)]
+fn dot4(rows: &[f32], i: usize, x: &[f32]) -> [f32; 4] {
+    let (r0, rest) = rows.split_at(i);
+    let (r1, rest) = rest.split_at(i);
+    let (r2, r3) = rest.split_at(i);
+    let r = [r0, r1, r2, &r3[..i]];
+    let x = &x[..i];
+    let body = i - i % 8;
+    let acc = dot4_chunks(r, x, body);
+    std::array::from_fn(|j| {
+        let mut s = 0.0;
+        for (w, v) in r[j][body..].iter().zip(&x[body..]) {
+            s += w * v;
+        }
+        let a = &acc[j];
+        s + ((a[0] + a[4]) + (a[1] + a[5])) + ((a[2] + a[6]) + (a[3] + a[7]))
+    })
+}
+
+/// The 8-lane accumulators of `dot` for four rows over the first `body` (a multiple of 8)
+/// elements: lane `k` sums `w[8c + k] * x[8c + k]` over chunks `c` in order.
+#[inline(always)]
+fn dot4_chunks(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
+    debug_assert!(body % 8 == 0 && x.len() >= body && r.iter().all(|r| r.len() >= body));
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present (checked above); every row and `x` hold `body` values.
+            return unsafe { simd::dot4_chunks_avx2(r, x, body) };
+        }
+        // SAFETY: SSE2 is part of x86-64; every row and `x` hold `body` values.
+        unsafe { simd::dot4_chunks_sse2(r, x, body) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let mut acc = [[0.0f32; 8]; 4];
+        for c in (0..body).step_by(8) {
+            for (a, w) in acc.iter_mut().zip(r) {
+                for k in 0..8 {
+                    a[k] += w[c + k] * x[c + k];
+                }
+            }
+        }
+        acc
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::*;
+
+    /// One 8-wide register per row: lanes `0..8` of `dot`'s accumulators.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn dot4_chunks_avx2(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
+        let (mut a0, mut a1, mut a2, mut a3) = (
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+            _mm256_setzero_ps(),
+        );
+        let (p0, p1, p2, p3, px) = (
+            r[0].as_ptr(),
+            r[1].as_ptr(),
+            r[2].as_ptr(),
+            r[3].as_ptr(),
+            x.as_ptr(),
+        );
+        let mut c = 0;
+        while c < body {
+            // SAFETY: c + 8 <= body <= every slice's length.
+            unsafe {
+                let xv = _mm256_loadu_ps(px.add(c));
+                a0 = _mm256_add_ps(a0, _mm256_mul_ps(_mm256_loadu_ps(p0.add(c)), xv));
+                a1 = _mm256_add_ps(a1, _mm256_mul_ps(_mm256_loadu_ps(p1.add(c)), xv));
+                a2 = _mm256_add_ps(a2, _mm256_mul_ps(_mm256_loadu_ps(p2.add(c)), xv));
+                a3 = _mm256_add_ps(a3, _mm256_mul_ps(_mm256_loadu_ps(p3.add(c)), xv));
+            }
+            c += 8;
+        }
+        let mut out = [[0.0f32; 8]; 4];
+        // SAFETY: each destination holds 8 floats.
+        unsafe {
+            _mm256_storeu_ps(out[0].as_mut_ptr(), a0);
+            _mm256_storeu_ps(out[1].as_mut_ptr(), a1);
+            _mm256_storeu_ps(out[2].as_mut_ptr(), a2);
+            _mm256_storeu_ps(out[3].as_mut_ptr(), a3);
+        }
+        out
+    }
+
+    /// Two 4-wide registers per row (lanes `0..4` and `4..8`): the same sums as AVX2's.
+    pub(super) unsafe fn dot4_chunks_sse2(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
+        // SAFETY: SSE2 is part of x86-64.
+        let zero = unsafe { _mm_setzero_ps() };
+        let (mut lo, mut hi) = ([zero; 4], [zero; 4]);
+        let mut c = 0;
+        while c < body {
+            // SAFETY: c + 8 <= body <= every slice's length.
+            unsafe {
+                let xl = _mm_loadu_ps(x.as_ptr().add(c));
+                let xh = _mm_loadu_ps(x.as_ptr().add(c + 4));
+                for j in 0..4 {
+                    let p = r[j].as_ptr().add(c);
+                    lo[j] = _mm_add_ps(lo[j], _mm_mul_ps(_mm_loadu_ps(p), xl));
+                    hi[j] = _mm_add_ps(hi[j], _mm_mul_ps(_mm_loadu_ps(p.add(4)), xh));
+                }
+            }
+            c += 8;
+        }
+        let mut out = [[0.0f32; 8]; 4];
+        for j in 0..4 {
+            // SAFETY: each half of a destination holds 4 floats.
+            unsafe {
+                _mm_storeu_ps(out[j].as_mut_ptr(), lo[j]);
+                _mm_storeu_ps(out[j].as_mut_ptr().add(4), hi[j]);
+            }
+        }
+        out
     }
 }
 
@@ -545,6 +689,33 @@ mod tests {
                 let y = mlp.out_offset[j] as f64 + mlp.out_scale[j] as f64 * z.tanh();
                 assert!((y - one[j] as f64).abs() < 1e-5);
                 assert!((y - batch[3 * s + j] as f64).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn four_row_kernels_are_bitwise_equal_to_dot() {
+        let mut rng = Rng::new(3);
+        for i in [1, 7, 8, 13, 96, 100, 133] {
+            let rows: Vec<f32> = (0..4 * i).map(|_| rng.normal() as f32).collect();
+            let x: Vec<f32> = (0..i).map(|_| rng.normal() as f32).collect();
+            let want: [f32; 4] = std::array::from_fn(|r| dot(&rows[r * i..(r + 1) * i], &x));
+            assert_eq!(
+                dot4(&rows, i, &x).map(f32::to_bits),
+                want.map(f32::to_bits),
+                "i = {i}"
+            );
+            #[cfg(target_arch = "x86_64")]
+            {
+                let body = i - i % 8;
+                let r = [&rows[..i], &rows[i..2 * i], &rows[2 * i..3 * i], &rows[3 * i..]];
+                // SAFETY: SSE2 is part of x86-64; the slices hold `body` values.
+                let sse = unsafe { simd::dot4_chunks_sse2(r, &x, body) };
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: AVX2 checked just above.
+                    let avx = unsafe { simd::dot4_chunks_avx2(r, &x, body) };
+                    assert_eq!(sse, avx, "i = {i}");
+                }
             }
         }
     }
