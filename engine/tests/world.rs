@@ -495,3 +495,26 @@ fn running_the_stop_sign_is_a_violation() {
     assert_eq!(reason, Reason::Violation);
     assert!(x > 45.0 && x < 46.2, "rejected on leaving the region: centre {x}");
 }
+
+#[test]
+fn an_option_started_after_a_lane_change_sees_its_own_reference_lane() {
+    // The world's reference lane is 0 but the ego drives in lane 1 (a finished lane change).
+    // Starting an option makes lane 1 the reference: `in_initial_lane` must hold at once, so
+    // "G in_initial_lane" is not rejected on its first tick, and the features (lateral offset
+    // from the reference lane, the predicate columns) describe the new reference.
+    let cfg = EngineConfig::default();
+    let mut spec = spec_of(ego_at(5.0, 1, 0.0), &[]);
+    spec.reference_lane = 0;
+    let mut b = placed(&cfg, &spec);
+    let f = b.add_option_formula("G in_initial_lane").unwrap();
+    assert!(!b.vehicle(0, 0).unwrap().holds(P::InInitialLane));
+    b.begin_option(0, Some(f));
+    assert_eq!(b.reference_lane(0), 1);
+    assert!(b.vehicle(0, 0).unwrap().holds(P::InInitialLane));
+    assert!(!b.option_violated(0));
+    let fresh = placed(&cfg, &spec_of(ego_at(5.0, 1, 0.0), &[]));
+    assert_eq!(b.features(), fresh.features(), "features after begin_option");
+    b.step(Some(&HOLD));
+    assert!(!b.option_violated(0));
+    assert_ne!(b.status(0).reason, Reason::Violation);
+}

@@ -687,7 +687,7 @@ impl Chunk {
 
     /// The ego's option-specific lane predicates (`in_initial_lane`, `in_target_lane`).
     #[inline(always)]
-    fn label_ego_lanes(&mut self, p: &Params, l: usize) {
+    pub(crate) fn label_ego_lanes(&mut self, p: &Params, l: usize) {
         let lay = &p.layout;
         let m = self.mask[0][l] & !(P::InInitialLane.bit() | P::InTargetLane.bit());
         if !self.alive[0][l] {

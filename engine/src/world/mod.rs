@@ -362,6 +362,8 @@ pub struct WorldBatch {
     n_worlds: usize,
     chunks: Vec<Chunk>,
     out: Outputs,
+    /// Per chunk: its features need rewriting (scratch of the batched restore / option start).
+    dirty: Vec<bool>,
 }
 
 impl WorldBatch {
@@ -388,6 +390,7 @@ impl WorldBatch {
             n_worlds,
             chunks: vec![Chunk::new(); n_chunks],
             out: Outputs::new(n_chunks * LANES),
+            dirty: vec![false; n_chunks],
         };
         batch.reset_all();
         Ok(batch)
@@ -684,24 +687,58 @@ impl WorldBatch {
         self.chunks[c].write_features(&self.params, self.out.chunk(c).features);
     }
 
-    /// Starts an option in world w: its formula (`None` for none) starts fresh on the current
-    /// state, and the current lane becomes the reference lane.
-    pub fn begin_option(&mut self, w: usize, formula: Option<u8>) {
-        let (c, l) = (w / LANES, w % LANES);
-        let ch = &mut self.chunks[c];
-        ch.ref_lane[l] = ch.lane[0][l];
-        ch.option_ticks[l] = 0;
-        let slot = rules::MAX_MONITORS - 1;
-        match formula.and_then(|f| self.rules.options.get(f as usize).map(|t| (f, t))) {
-            Some((f, table)) => {
-                ch.option_formula[l] = f;
-                ch.monitors[l][slot] = table.step(table.initial(), ch.mask[0][l]);
-            }
-            None => {
-                ch.option_formula[l] = rules::NO_FORMULA;
-                ch.monitors[l][slot] = 0;
+    /// Overwrites several worlds with snapshots, like [`WorldBatch::restore`] for each, but
+    /// rewrites each touched chunk's features once instead of once per world (the search
+    /// restores a whole chunk of lanes at a time).
+    pub fn restore_many<'a>(&mut self, items: impl IntoIterator<Item = (usize, &'a WorldSnapshot)>) {
+        for (w, s) in items {
+            let (c, l) = (w / LANES, w % LANES);
+            self.chunks[c].restore(l, s, &self.params.layout);
+            self.dirty[c] = true;
+        }
+        self.write_dirty_features();
+    }
+
+    /// Rewrites the features of the chunks marked dirty.
+    fn write_dirty_features(&mut self) {
+        for c in 0..self.chunks.len() {
+            if std::mem::take(&mut self.dirty[c]) {
+                self.chunks[c].write_features(&self.params, self.out.chunk(c).features);
             }
         }
+    }
+
+    /// Starts an option in world w: its formula (`None` for none) starts fresh on the current
+    /// state, and the current lane becomes the reference lane (so `in_initial_lane`,
+    /// `in_target_lane` and the features relative to the reference lane are relabelled
+    /// before the formula's first step and the policy's first look).
+    pub fn begin_option(&mut self, w: usize, formula: Option<u8>) {
+        self.begin_options([(w, formula)]);
+    }
+
+    /// [`WorldBatch::begin_option`] for several worlds, rewriting each touched chunk's
+    /// features once.
+    pub fn begin_options(&mut self, items: impl IntoIterator<Item = (usize, Option<u8>)>) {
+        let slot = rules::MAX_MONITORS - 1;
+        for (w, formula) in items {
+            let (c, l) = (w / LANES, w % LANES);
+            let ch = &mut self.chunks[c];
+            ch.ref_lane[l] = ch.lane[0][l];
+            ch.option_ticks[l] = 0;
+            ch.label_ego_lanes(&self.params, l);
+            match formula.and_then(|f| self.rules.options.get(f as usize).map(|t| (f, t))) {
+                Some((f, table)) => {
+                    ch.option_formula[l] = f;
+                    ch.monitors[l][slot] = table.step(table.initial(), ch.mask[0][l]);
+                }
+                None => {
+                    ch.option_formula[l] = rules::NO_FORMULA;
+                    ch.monitors[l][slot] = 0;
+                }
+            }
+            self.dirty[c] = true;
+        }
+        self.write_dirty_features();
     }
 
     /// The lane the running option of world w started in (its reference lane).

@@ -103,8 +103,12 @@ impl RoadEnv {
         (p, allowed)
     }
 
-    fn start(&mut self, w: usize, option: usize) {
-        self.batch.begin_option(w, self.formulas[option]);
+    /// Starts `option[l]` in every lane where `which[l]` (one feature rewrite for all).
+    fn start_all(&mut self, option: &[Option<usize>; LANES], which: &[bool; LANES]) {
+        let formulas = &self.formulas;
+        self.batch.begin_options(
+            (0..LANES).filter_map(|l| option[l].filter(|_| which[l]).map(|o| (l, formulas[o]))),
+        );
     }
 
     /// Controls of every lane: its option's policy where `option[l]` is set, zero elsewhere.
@@ -143,10 +147,19 @@ impl BatchEnv for RoadEnv {
         let mut running: [Option<usize>; LANES] = [None; LANES];
         let mut reward = [0.0f32; LANES];
         let mut ticks = [0u32; LANES];
+        self.batch.restore_many(
+            jobs.iter()
+                .enumerate()
+                .filter_map(|(l, j)| j.as_ref().map(|j| (l, j.snapshot))),
+        );
+        let formulas = &self.formulas;
+        self.batch.begin_options(
+            jobs.iter()
+                .enumerate()
+                .filter_map(|(l, j)| j.as_ref().map(|j| (l, formulas[j.option]))),
+        );
         for (l, job) in jobs.iter().enumerate() {
             if let Some(job) = job {
-                self.batch.restore(l, job.snapshot);
-                self.start(l, job.option);
                 running[l] = Some(job.option);
             }
         }
@@ -189,20 +202,24 @@ impl BatchEnv for RoadEnv {
         let mut running: [Option<usize>; LANES] = [None; LANES];
         let mut left = [0u32; LANES];
         let mut in_option = [0u32; LANES];
+        self.batch.restore_many(
+            jobs.iter()
+                .enumerate()
+                .filter_map(|(l, j)| j.map(|(s, _)| (l, s))),
+        );
         for (l, job) in jobs.iter().enumerate() {
-            if let Some((snap, ticks_left)) = job {
-                self.batch.restore(l, snap);
+            if let Some((_, ticks_left)) = job {
                 let (p, allowed) = self.prior_at(l);
-                let o = pick_option(&p, allowed, pick, &mut rngs[l]);
-                self.start(l, o);
-                running[l] = Some(o);
+                running[l] = Some(pick_option(&p, allowed, pick, &mut rngs[l]));
                 left[l] = *ticks_left;
                 out[l] = 0.0;
             }
         }
+        self.start_all(&running, &[true; LANES]);
         while running.iter().any(Option::is_some) {
             self.act(&running);
             self.batch.step_serial(Some(&self.controls));
+            let mut restart = [false; LANES];
             for l in 0..self.controls.len() {
                 let Some(o) = running[l] else { continue };
                 out[l] += self.batch.rewards()[l];
@@ -214,11 +231,13 @@ impl BatchEnv for RoadEnv {
                     || self.options.options[o].goal(&EgoObs::of(&self.batch, l))
                 {
                     let (p, allowed) = self.prior_at(l);
-                    let next = pick_option(&p, allowed, pick, &mut rngs[l]);
-                    self.start(l, next);
-                    running[l] = Some(next);
+                    running[l] = Some(pick_option(&p, allowed, pick, &mut rngs[l]));
+                    restart[l] = true;
                     in_option[l] = 0;
                 }
+            }
+            if restart.contains(&true) {
+                self.start_all(&running, &restart);
             }
         }
     }
@@ -227,9 +246,13 @@ impl BatchEnv for RoadEnv {
 impl RoadEnv {
     /// `BatchEnv::leaf_values` for the road: the prior's value estimate of each lane's state.
     fn values(&mut self, jobs: &[Option<(&WorldSnapshot, u32)>], out: &mut [f32]) -> bool {
+        self.batch.restore_many(
+            jobs.iter()
+                .enumerate()
+                .filter_map(|(l, j)| j.map(|(s, _)| (l, s))),
+        );
         for (l, job) in jobs.iter().enumerate() {
-            if let Some((snap, _)) = job {
-                self.batch.restore(l, snap);
+            if job.is_some() {
                 let allowed = allowed_options(&self.options, &self.batch, l);
                 match self.prior.value(&EgoObs::of(&self.batch, l), allowed) {
                     Some(v) => out[l] = v,
