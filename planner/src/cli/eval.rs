@@ -137,12 +137,17 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         generators,
     };
     println!(
-        "eval: {} environments x {} rows x {} worlds{}; {} trees x {} iterations",
+        "eval: {} environments x {} rows x {} worlds{}; {} trees{} x {} iterations",
         setup.config.envs.len(),
         setup.config.rows.len(),
         setup.config.worlds,
         shard.map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count)),
         planner_cfg.search.trees,
+        if planner_cfg.search.leaf == crate::mcts::Leaf::Value {
+            " (one where the learned prior values the leaves)"
+        } else {
+            ""
+        },
         planner_cfg.search.iterations
     );
     let (run, mut timing) = with_threads(args.threads, || evaluate(&setup, &planner_cfg, !args.quiet))??;

@@ -208,7 +208,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         args.scenario,
         args.seed,
         args.world,
-        cfg.search.trees,
+        planner.trees(),
         cfg.search.iterations,
         args.search.prior,
         planner.options.name,

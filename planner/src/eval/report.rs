@@ -146,12 +146,17 @@ pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
     let mut out = String::from("# Table 1: evaluation\n\n");
     let _ = writeln!(
         out,
-        "{} worlds per environment, seed {}; search: {} trees x {} iterations to {} s, replanning every {} s. \
+        "{} worlds per environment, seed {}; search: {} trees{} x {} iterations to {} s, replanning every {} s. \
          Mean reward with a percentile-bootstrap 95% interval ({} resamples, seed {}); std is the sample \
          standard deviation. Paper: Paxton et al. (IROS 2017), Table 1.\n",
         run.header.worlds,
         config.seed,
         run.header.search.trees,
+        if run.header.search.leaf == crate::mcts::Leaf::Value {
+            " (one where the learned prior values the leaves)"
+        } else {
+            ""
+        },
         run.header.search.iterations,
         run.header.search.horizon,
         run.header.search.replan_every,

@@ -25,12 +25,24 @@ use prior::PriorSource;
 use road::RoadEnv;
 use search::{Group, search_groups};
 
+/// Trees a search with `cfg` and `prior` runs: `cfg.trees`, or one where every leaf gets a
+/// value (then the search draws no random numbers and more trees would be copies of one).
+pub fn searched_trees(cfg: &SearchConfig, prior: &dyn PriorSource) -> usize {
+    if cfg.leaf == Leaf::Value && prior.has_value() {
+        1
+    } else {
+        cfg.trees
+    }
+}
+
 /// A reusable planner: its groups (one batch of `LANES` worlds each) and trees are allocated
 /// once and reused by every search.
 pub struct Planner {
     pub cfg: SearchConfig,
     pub options: OptionSet,
     groups: Vec<Group<RoadEnv>>,
+    /// Trees actually searched: `cfg.trees`, or 1 where valued leaves make them copies.
+    trees: usize,
 }
 
 impl Planner {
@@ -43,14 +55,20 @@ impl Planner {
     ) -> Result<Planner, EngineError> {
         let option_ticks = ((cfg.option_duration / engine.time.dt).round() as u32).max(1);
         let mut groups = Vec::new();
-        let mut left = cfg.trees;
+        let trees = searched_trees(&cfg, prior.as_ref());
+        let mut left = trees;
         while left > 0 {
             let n = left.min(LANES);
             let env = RoadEnv::new(engine, options.clone(), prior.clone(), n, option_ticks)?;
             groups.push(Group::new(env, n, cfg.iterations, blank));
             left -= n;
         }
-        Ok(Planner { cfg, options, groups })
+        Ok(Planner {
+            cfg,
+            options,
+            groups,
+            trees,
+        })
     }
 
     /// One search from `root`.
@@ -70,7 +88,8 @@ impl Planner {
         panic!("tree index out of range")
     }
 
+    /// Trees actually searched (see `SearchConfig::trees`).
     pub fn trees(&self) -> usize {
-        self.cfg.trees
+        self.trees
     }
 }

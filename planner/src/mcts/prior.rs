@@ -11,6 +11,10 @@ pub trait PriorSource: Send + Sync {
     fn value(&self, _obs: &EgoObs, _allowed: u8) -> Option<f32> {
         None
     }
+    /// Whether `value` gives estimates (then `leaf = "value"` never rolls out).
+    fn has_value(&self) -> bool {
+        false
+    }
 }
 
 fn normalise(out: &mut [f32; MAX_OPTIONS], allowed: u8) {
@@ -103,9 +107,15 @@ impl<F: Fn(&[f32], &mut [f32]) + Send + Sync> PriorSource for Softmax<F> {
     fn value(&self, obs: &EgoObs, allowed: u8) -> Option<f32> {
         let mut q = [0.0f32; MAX_OPTIONS];
         (self.q)(obs.features, &mut q);
+        // Where no option may start the node is a dead end for the search; its best Q over
+        // all options still estimates it (and keeps valued searches free of rollouts).
+        let allowed = if allowed == 0 { u8::MAX } else { allowed };
         (0..MAX_OPTIONS)
             .filter(|o| allowed & (1 << o) != 0)
             .map(|o| q[o])
             .reduce(f32::max)
+    }
+    fn has_value(&self) -> bool {
+        true
     }
 }

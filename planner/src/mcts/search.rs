@@ -52,7 +52,9 @@ pub enum Leaf {
 pub struct SearchConfig {
     /// Iterations per tree (the paper: 100).
     pub iterations: usize,
-    /// Root-parallel trees R, merged at the root.
+    /// Root-parallel trees R, merged at the root. Their diversity comes from the seeded
+    /// rollouts only: a search whose leaves all get values (`leaf = "value"` with a learned
+    /// prior) is deterministic, its R trees would be copies, and `Planner` runs one.
     pub trees: usize,
     /// Exploration constant C (the paper: 1).
     pub c: f64,
@@ -619,6 +621,28 @@ mod tests {
             let tree = &g[0].trees[0];
             assert_eq!(tree.len(), 2);
             assert_eq!(tree.value_sum[1], want, "{leaf:?}");
+        }
+    }
+
+    #[test]
+    fn value_leaf_trees_are_replicas_of_one() {
+        // Valued leaves draw no random numbers, so every root-parallel tree grows the same
+        // tree: R trees merge to R times one tree's statistics (why `Planner` runs one).
+        let c1 = SearchConfig {
+            leaf: Leaf::Value,
+            ..cfg(60, 1)
+        };
+        let c4 = SearchConfig {
+            trees: 4,
+            ..c1.clone()
+        };
+        let (one, _) = run(chain(1), &c1);
+        let (four, g) = run(chain(4), &c4);
+        assert_eq!(four.best, one.best);
+        assert_eq!(four.path, one.path);
+        assert_eq!(four.visits, one.visits.map(|v| 4 * v));
+        for t in 1..4 {
+            assert_eq!(g[0].trees[t].visits, g[0].trees[0].visits);
         }
     }
 

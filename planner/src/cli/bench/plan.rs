@@ -37,7 +37,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     println!(
         "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
-        cfg.search.trees,
+        crate::mcts::searched_trees(&cfg.search, prior.as_ref()),
         cfg.search.iterations,
         cfg.search.horizon,
         options.name,
