@@ -5,6 +5,7 @@ use clap::{Args, Subcommand};
 mod learn;
 mod ltl;
 mod plan;
+mod record;
 mod sim;
 
 #[derive(Args, Debug)]
@@ -23,6 +24,8 @@ enum Which {
     Ltl(ltl::LtlBenchArgs),
     /// DDPG / DQN update throughput; last line `ddpg_updates_per_s: N`.
     Learn(learn::LearnBenchArgs),
+    /// What recording costs a one-world `tamp sim`; last line `record_overhead_ratio: R`.
+    Record(record::RecordBenchArgs),
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -31,5 +34,6 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         Which::Sim(a) => sim::run(a),
         Which::Ltl(a) => ltl::run(a),
         Which::Learn(a) => learn::run(a),
+        Which::Record(a) => record::run(a),
     }
 }
