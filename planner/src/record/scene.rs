@@ -9,6 +9,8 @@ use tamp_engine::layout::Layout;
 use tamp_engine::world::VehicleView;
 use tamp_engine::{Kind, SLOTS};
 
+use super::json;
+
 /// The frame every entity is drawn in (metres, z up).
 pub const FRAME: &str = "world";
 
@@ -425,6 +427,160 @@ pub fn vehicles_scene<I: Iterator<Item = VehicleView>>(l: &Layout, t: Time, vehi
         entities.push(e);
     }
     SceneUpdate::replacing(t, entities)
+}
+
+/// The constant text of `vehicles_scene`'s entities (field names, sizes, colours), built once
+/// per recording for `write_vehicles_scene`.
+pub struct VehiclesText {
+    /// Heights of the arrow, the cube and the label, as JSON numbers.
+    z: [String; 3],
+    /// After the arrow's pose: its dimensions and colour, then the cube up to its position.
+    arrow: String,
+    /// After the cube's pose: its size, up to its colour.
+    size: String,
+    /// The cube's colour per kind (`Kind::Ego`, `Traffic`, `Parked`).
+    colors: [String; 3],
+    /// After the label's pose, up to its text.
+    text: String,
+}
+
+fn number(v: f32) -> String {
+    let mut out = Vec::new();
+    json::f32(&mut out, v);
+    String::from_utf8(out).expect("JSON text is UTF-8")
+}
+
+fn color_text(c: Color) -> String {
+    format!(
+        "{{\"r\":{},\"g\":{},\"b\":{},\"a\":{}}}",
+        number(c.r),
+        number(c.g),
+        number(c.b),
+        number(c.a)
+    )
+}
+
+fn kind_index(kind: Kind) -> usize {
+    match kind {
+        Kind::Ego => 0,
+        Kind::Traffic => 1,
+        Kind::Parked => 2,
+    }
+}
+
+impl VehiclesText {
+    pub fn new(l: &Layout) -> VehiclesText {
+        let h = VEHICLE_HEIGHT;
+        VehiclesText {
+            z: [number(h + 0.1), number(0.5 * h), number(h + 1.2)],
+            arrow: format!(
+                "}}}},\"shaft_length\":{},\"shaft_diameter\":{},\"head_length\":{},\"head_diameter\":{},\
+                 \"color\":{}}}],\"cubes\":[{{\"pose\":{{\"position\":{{\"x\":",
+                number(1.5),
+                number(0.25),
+                number(0.8),
+                number(0.6),
+                color_text(MARKING)
+            ),
+            size: format!(
+                "}}}},\"size\":{{\"x\":{},\"y\":{},\"z\":{}}},\"color\":",
+                number(2.0 * l.half_length),
+                number(2.0 * l.half_width),
+                number(h)
+            ),
+            colors: [EGO, TRAFFIC, PARKED].map(color_text),
+            text: format!(
+                "}},\"orientation\":{{\"x\":{z},\"y\":{z},\"z\":{z},\"w\":{w}}}}},\"billboard\":true,\
+                 \"font_size\":{},\"scale_invariant\":true,\"color\":{},\"text\":",
+                number(14.0),
+                color_text(MARKING),
+                z = number(0.0),
+                w = number(1.0),
+            ),
+        }
+    }
+}
+
+fn write_time(out: &mut Vec<u8>, t: Time) {
+    json::raw(out, "{\"sec\":");
+    json::uint(out, t.sec);
+    json::raw(out, ",\"nsec\":");
+    json::uint(out, u64::from(t.nsec));
+    out.push(b'}');
+}
+
+/// Writes `vehicles_scene(l, t, vehicles)` as JSON to `out`: the same bytes `serde_json` writes,
+/// without its per-field work (a recorded tick's largest message).
+pub fn write_vehicles_scene<I: Iterator<Item = VehicleView>>(
+    out: &mut Vec<u8>,
+    text: &VehiclesText,
+    t: Time,
+    vehicles: I,
+) {
+    use std::io::Write;
+    json::raw(out, "{\"deletions\":[{\"timestamp\":");
+    write_time(out, t);
+    json::raw(out, ",\"type\":1,\"id\":\"\"}],\"entities\":[");
+    let (mut x, mut y, mut qz, mut qw) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (i, v) in vehicles.enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        let q = Quat::yaw(v.theta);
+        for (buf, value) in [(&mut x, v.cx), (&mut y, v.cy), (&mut qz, q.z), (&mut qw, q.w)] {
+            buf.clear();
+            json::f32(buf, value);
+        }
+        let kind = kind_name(v.kind);
+        json::raw(out, "{\"timestamp\":");
+        write_time(out, t);
+        json::raw(out, ",\"frame_id\":");
+        json::string(out, FRAME);
+        json::raw(out, ",\"id\":\"vehicle/");
+        json::uint(out, v.slot as u64);
+        json::raw(
+            out,
+            "\",\"lifetime\":{\"sec\":0,\"nsec\":0},\"frame_locked\":false,\
+             \"metadata\":[{\"key\":\"kind\",\"value\":\"",
+        );
+        json::raw(out, kind);
+        json::raw(out, "\"},{\"key\":\"slot\",\"value\":\"");
+        json::uint(out, v.slot as u64);
+        json::raw(out, "\"}],\"arrows\":[{\"pose\":{\"position\":{\"x\":");
+        // Arrow, then cube: position and heading.
+        for (k, rest) in [(0, text.arrow.as_str()), (1, text.size.as_str())] {
+            out.extend_from_slice(&x);
+            json::raw(out, ",\"y\":");
+            out.extend_from_slice(&y);
+            json::raw(out, ",\"z\":");
+            json::raw(out, &text.z[k]);
+            json::raw(out, "},\"orientation\":{\"x\":0.0,\"y\":0.0,\"z\":");
+            out.extend_from_slice(&qz);
+            json::raw(out, ",\"w\":");
+            out.extend_from_slice(&qw);
+            json::raw(out, rest);
+        }
+        json::raw(out, &text.colors[kind_index(v.kind)]);
+        json::raw(
+            out,
+            "}],\"spheres\":[],\"cylinders\":[],\"lines\":[],\"triangles\":[],\
+             \"texts\":[{\"pose\":{\"position\":{\"x\":",
+        );
+        out.extend_from_slice(&x);
+        json::raw(out, ",\"y\":");
+        out.extend_from_slice(&y);
+        json::raw(out, ",\"z\":");
+        json::raw(out, &text.z[2]);
+        json::raw(out, &text.text);
+        // The label, as `vehicles_scene` formats it (digits, letters, '.', '-': nothing to escape).
+        let _ = if v.kind == Kind::Ego {
+            write!(out, "\"ego {:.1} m/s\"", v.v)
+        } else {
+            write!(out, "\"{} {:.1} m/s\"", v.slot, v.v)
+        };
+        json::raw(out, "}],\"models\":[]}");
+    }
+    json::raw(out, "]}");
 }
 
 /// The ego's planned path as a line (or nothing: the previous path is removed).

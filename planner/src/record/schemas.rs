@@ -1,193 +1,381 @@
 //! JSON schemas of the recording's own (non-Foxglove) channels, built from the engine's
 //! vocabularies (`Predicate::ALL`, `REWARD_TERMS`) so they cannot drift from the messages.
+//!
+//! Written as JSON text directly (every recording embeds them, and building `serde_json::Value`
+//! trees cost a short recording more than its messages); unit tests parse them.
 
-use serde_json::{Value, json};
 use tamp_engine::Predicate;
 use tamp_engine::world::REWARD_TERMS;
 
+use super::json;
+
 pub struct Schemas {
-    pub layout: Value,
-    pub info: Value,
-    pub ego: Value,
-    pub predicates: Value,
-    pub monitors: Value,
-    pub reward: Value,
-    pub option: Value,
-    pub tree: Value,
+    pub layout: String,
+    pub info: String,
+    pub ego: String,
+    pub predicates: String,
+    pub monitors: String,
+    pub reward: String,
+    pub option: String,
+    pub tree: String,
 }
 
-fn object(title: &str, description: &str, props: Value) -> Value {
-    let required: Vec<String> = props
-        .as_object()
-        .map(|m| m.keys().cloned().collect())
-        .unwrap_or_default();
-    json!({
-        "$schema": "http://json-schema.org/draft-07/schema#",
-        "title": title,
-        "description": description,
-        "type": "object",
-        "properties": props,
-        "required": required,
-    })
-}
-
-fn num() -> Value {
-    json!({"type": "number"})
-}
-
-fn num_or_null() -> Value {
-    json!({"type": ["number", "null"]})
-}
-
-fn int() -> Value {
-    json!({"type": "integer", "minimum": 0})
-}
-
-fn pair() -> Value {
-    json!({"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2})
-}
-
-fn predicates() -> Value {
-    let mut props = serde_json::Map::new();
-    for p in Predicate::ALL {
-        props.insert(p.name().into(), json!({"type": "boolean"}));
+/// `{"key": value, ...}` from (key, JSON text of the value) pairs, in order.
+fn obj(fields: &[(&str, &str)]) -> String {
+    let mut out = Vec::with_capacity(64 * fields.len());
+    out.push(b'{');
+    for (i, (k, v)) in fields.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        json::string(&mut out, k);
+        out.push(b':');
+        json::raw(&mut out, v);
     }
-    let names: Vec<&str> = Predicate::ALL.iter().map(|p| p.name()).collect();
-    json!({"type": "object", "properties": props, "required": names, "additionalProperties": false})
+    out.push(b'}');
+    String::from_utf8(out).expect("JSON text is UTF-8")
 }
 
-fn terms(description: &str) -> Value {
-    let mut props = serde_json::Map::new();
-    for t in REWARD_TERMS {
-        props.insert(t.into(), num_or_null());
+/// A JSON array of strings.
+fn strings<'a>(items: impl IntoIterator<Item = &'a str>) -> String {
+    let mut out = vec![b'['];
+    for (i, s) in items.into_iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        json::string(&mut out, s);
     }
-    json!({"type": "object", "description": description, "properties": props, "required": REWARD_TERMS})
+    out.push(b']');
+    String::from_utf8(out).expect("JSON text is UTF-8")
+}
+
+fn text(s: &str) -> String {
+    let mut out = Vec::with_capacity(s.len() + 2);
+    json::string(&mut out, s);
+    String::from_utf8(out).expect("JSON text is UTF-8")
+}
+
+const DRAFT_07: &str = r#""http://json-schema.org/draft-07/schema#""#;
+
+/// A top-level object schema whose every property is required.
+fn object(title: &str, description: &str, props: &[(&str, &str)]) -> String {
+    obj(&[
+        ("$schema", DRAFT_07),
+        ("title", &text(title)),
+        ("description", &text(description)),
+        ("type", r#""object""#),
+        ("properties", &obj(props)),
+        ("required", &strings(props.iter().map(|(k, _)| *k))),
+    ])
+}
+
+const NUM: &str = r#"{"type":"number"}"#;
+const NUM_OR_NULL: &str = r#"{"type":["number","null"]}"#;
+const INT: &str = r#"{"type":"integer","minimum":0}"#;
+const BOOL: &str = r#"{"type":"boolean"}"#;
+const STRING: &str = r#"{"type":"string"}"#;
+const PAIR: &str = r#"{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2}"#;
+const PAIRS: &str =
+    r#"{"type":"array","items":{"type":"array","items":{"type":"number"},"minItems":2,"maxItems":2}}"#;
+const STRINGS: &str = r#"{"type":"array","items":{"type":"string"}}"#;
+const TICK: &str = r#"{"type":"integer","minimum":0,"description":"ticks since reset"}"#;
+const TIME: &str = r#"{"type":"number","description":"simulated time, s"}"#;
+
+fn described(kind: &str, description: &str) -> String {
+    obj(&[("type", &text(kind)), ("description", &text(description))])
+}
+
+fn predicates() -> String {
+    let props: Vec<(&str, &str)> = Predicate::ALL.iter().map(|p| (p.name(), BOOL)).collect();
+    obj(&[
+        ("type", r#""object""#),
+        ("properties", &obj(&props)),
+        ("required", &strings(Predicate::ALL.iter().map(|p| p.name()))),
+        ("additionalProperties", "false"),
+    ])
+}
+
+fn terms(description: &str) -> String {
+    let props: Vec<(&str, &str)> = REWARD_TERMS.iter().map(|t| (*t, NUM_OR_NULL)).collect();
+    obj(&[
+        ("type", r#""object""#),
+        ("description", &text(description)),
+        ("properties", &obj(&props)),
+        ("required", &strings(REWARD_TERMS.iter().copied())),
+    ])
 }
 
 pub fn all() -> Schemas {
-    let tick = json!({"type": "integer", "minimum": 0, "description": "ticks since reset"});
-    let time = json!({"type": "number", "description": "simulated time, s"});
+    let m = |d: &str| described("number", d);
+    let preds = predicates();
     Schemas {
         layout: object(
             "tamp.Layout",
             "Road geometry and run constants (metres, seconds)",
-            json!({
-                "dt": num(), "lane_width": num(), "box_x": pair(), "box_y": pair(),
-                "section": {"type": "array", "items": pair(), "description": "per road (main, cross): section along s"},
-                "surface_lat": {"type": "array", "items": pair()},
-                "stop_region": {"type": "array", "items": pair()},
-                "stop_point": pair(),
-                "vehicle_length": num(), "vehicle_width": num(), "speed_limit": num(),
-                "seed": int(), "worlds": int(),
-                "rules": {"type": "array", "items": {"type": "string"}},
-                "predicates": {"type": "array", "items": {"type": "string"}},
-                "reward_terms": {"type": "array", "items": {"type": "string"}},
-            }),
+            &[
+                ("dt", NUM),
+                ("lane_width", NUM),
+                ("box_x", PAIR),
+                ("box_y", PAIR),
+                (
+                    "section",
+                    &obj(&[
+                        ("type", r#""array""#),
+                        ("items", PAIR),
+                        ("description", r#""per road (main, cross): section along s""#),
+                    ]),
+                ),
+                ("surface_lat", PAIRS),
+                ("stop_region", PAIRS),
+                ("stop_point", PAIR),
+                ("vehicle_length", NUM),
+                ("vehicle_width", NUM),
+                ("speed_limit", NUM),
+                ("seed", INT),
+                ("worlds", INT),
+                ("rules", STRINGS),
+                ("predicates", STRINGS),
+                ("reward_terms", STRINGS),
+            ],
         ),
-        info: json!({
-            "$schema": "http://json-schema.org/draft-07/schema#",
-            "title": "tamp.RunInfo",
-            "description": "Free-form run information (scenario, seed, command)",
-            "type": "object",
-            "additionalProperties": {"type": "string"},
-        }),
+        info: obj(&[
+            ("$schema", DRAFT_07),
+            ("title", r#""tamp.RunInfo""#),
+            (
+                "description",
+                r#""Free-form run information (scenario, seed, command)""#,
+            ),
+            ("type", r#""object""#),
+            ("additionalProperties", STRING),
+        ]),
         ego: object(
             "tamp.EgoState",
             "The ego's state, last control and episode status",
-            json!({
-                "tick": tick, "time_s": time,
-                "world": int(), "world_index": int(),
-                "x": {"type": "number", "description": "rear axle x, m"},
-                "y": {"type": "number", "description": "rear axle y, m"},
-                "theta": {"type": "number", "description": "heading, rad"},
-                "v": {"type": "number", "description": "speed, m/s"},
-                "psi": {"type": "number", "description": "steering angle, rad"},
-                "cx": {"type": "number", "description": "footprint centre x, m"},
-                "cy": {"type": "number", "description": "footprint centre y, m"},
-                "lane": int(),
-                "v_ref": {"type": "number", "description": "reference speed, m/s"},
-                "a": {"type": "number", "description": "last control: acceleration, m/s^2"},
-                "psi_dot": {"type": "number", "description": "last control: steering rate, rad/s"},
-                "reward": num_or_null(), "episode_return": num_or_null(),
-                "done": {"type": "boolean"},
-                "reason": {"type": "string", "enum": ["running", "goal", "collision", "violation", "off_road", "timeout"]},
-            }),
+            &[
+                ("tick", TICK),
+                ("time_s", TIME),
+                ("world", INT),
+                ("world_index", INT),
+                ("x", &m("rear axle x, m")),
+                ("y", &m("rear axle y, m")),
+                ("theta", &m("heading, rad")),
+                ("v", &m("speed, m/s")),
+                ("psi", &m("steering angle, rad")),
+                ("cx", &m("footprint centre x, m")),
+                ("cy", &m("footprint centre y, m")),
+                ("lane", INT),
+                ("v_ref", &m("reference speed, m/s")),
+                ("a", &m("last control: acceleration, m/s^2")),
+                ("psi_dot", &m("last control: steering rate, rad/s")),
+                ("reward", NUM_OR_NULL),
+                ("episode_return", NUM_OR_NULL),
+                ("done", BOOL),
+                (
+                    "reason",
+                    &obj(&[
+                        ("type", r#""string""#),
+                        (
+                            "enum",
+                            &strings(["running", "goal", "collision", "violation", "off_road", "timeout"]),
+                        ),
+                    ]),
+                ),
+            ],
         ),
         predicates: object(
             "tamp.Predicates",
             "Every predicate of every vehicle (Predicate::ALL)",
-            json!({
-                "tick": tick, "time_s": time,
-                "ego": predicates(),
-                "vehicles": {"type": "array", "items": {
-                    "type": "object",
-                    "properties": {
-                        "slot": int(),
-                        "kind": {"type": "string", "enum": ["ego", "traffic", "parked"]},
-                        "predicates": predicates(),
-                    },
-                    "required": ["slot", "kind", "predicates"],
-                }},
-            }),
+            &[
+                ("tick", TICK),
+                ("time_s", TIME),
+                ("ego", &preds),
+                (
+                    "vehicles",
+                    &obj(&[
+                        ("type", r#""array""#),
+                        (
+                            "items",
+                            &obj(&[
+                                ("type", r#""object""#),
+                                (
+                                    "properties",
+                                    &obj(&[
+                                        ("slot", INT),
+                                        (
+                                            "kind",
+                                            &obj(&[
+                                                ("type", r#""string""#),
+                                                ("enum", &strings(["ego", "traffic", "parked"])),
+                                            ]),
+                                        ),
+                                        ("predicates", &preds),
+                                    ]),
+                                ),
+                                ("required", &strings(["slot", "kind", "predicates"])),
+                            ]),
+                        ),
+                    ]),
+                ),
+            ],
         ),
         monitors: object(
             "tamp.Monitors",
             "Monitor state and three-valued verdict of each global LTL rule, and the running option's formula",
-            json!({
-                "tick": tick, "time_s": time,
-                "rules": {"type": "array", "items": {
-                    "type": "object",
-                    "properties": {
-                        "index": int(), "formula": {"type": "string"}, "state": int(),
-                        "verdict": {"type": "string", "enum": ["accept", "reject", "undecided"]},
-                    },
-                    "required": ["index", "formula", "state", "verdict"],
-                }},
-                "option": {"oneOf": [{"type": "null"}, {
-                    "type": "object",
-                    "properties": {"option": {"type": "string"}, "state": int(), "violated": {"type": "boolean"}},
-                    "required": ["option", "state", "violated"],
-                }]},
-            }),
+            &[
+                ("tick", TICK),
+                ("time_s", TIME),
+                (
+                    "rules",
+                    &obj(&[
+                        ("type", r#""array""#),
+                        (
+                            "items",
+                            &obj(&[
+                                ("type", r#""object""#),
+                                (
+                                    "properties",
+                                    &obj(&[
+                                        ("index", INT),
+                                        ("formula", STRING),
+                                        ("state", INT),
+                                        (
+                                            "verdict",
+                                            &obj(&[
+                                                ("type", r#""string""#),
+                                                ("enum", &strings(["accept", "reject", "undecided"])),
+                                            ]),
+                                        ),
+                                    ]),
+                                ),
+                                ("required", &strings(["index", "formula", "state", "verdict"])),
+                            ]),
+                        ),
+                    ]),
+                ),
+                (
+                    "option",
+                    &obj(&[(
+                        "oneOf",
+                        &format!(
+                            "[{{\"type\":\"null\"}},{}]",
+                            obj(&[
+                                ("type", r#""object""#),
+                                (
+                                    "properties",
+                                    &obj(&[("option", STRING), ("state", INT), ("violated", BOOL)]),
+                                ),
+                                ("required", &strings(["option", "state", "violated"])),
+                            ])
+                        ),
+                    )]),
+                ),
+            ],
         ),
         reward: object(
             "tamp.Reward",
             "Reward terms of the last step (unweighted and as -w*t^2), the step reward and the return",
-            json!({
-                "tick": tick, "time_s": time,
-                "terms": terms("unweighted terms"),
-                "weighted": terms("contributions -w * t^2"),
-                "reward": num_or_null(), "episode_return": num_or_null(),
-            }),
+            &[
+                ("tick", TICK),
+                ("time_s", TIME),
+                ("terms", &terms("unweighted terms")),
+                ("weighted", &terms("contributions -w * t^2")),
+                ("reward", NUM_OR_NULL),
+                ("episode_return", NUM_OR_NULL),
+            ],
         ),
         option: object(
             "tamp.Option",
             "The running option",
-            json!({
-                "tick": tick, "time_s": time,
-                "option": {"type": ["string", "null"]},
-                "option_ticks": int(),
-            }),
+            &[
+                ("tick", TICK),
+                ("time_s", TIME),
+                ("option", r#"{"type":["string","null"]}"#),
+                ("option_ticks", INT),
+            ],
         ),
         tree: object(
             "tamp.SearchTree",
             "One planning step's search tree (root first) and the chosen path (node ids)",
-            json!({
-                "step": int(), "time_s": time,
-                "nodes": {"type": "array", "items": {
-                    "type": "object",
-                    "properties": {
-                        "id": int(),
-                        "parent": {"type": ["integer", "null"], "minimum": 0},
-                        "option": {"type": "string"},
-                        "visits": int(),
-                        "value": num_or_null(),
-                        "terminal": {"type": ["string", "null"], "description": "collision, violation, goal, ..."},
-                    },
-                    "required": ["id", "parent", "option", "visits", "value", "terminal"],
-                }},
-                "chosen_path": {"type": "array", "items": int()},
-            }),
+            &[
+                ("step", INT),
+                ("time_s", TIME),
+                (
+                    "nodes",
+                    &obj(&[
+                        ("type", r#""array""#),
+                        (
+                            "items",
+                            &obj(&[
+                                ("type", r#""object""#),
+                                (
+                                    "properties",
+                                    &obj(&[
+                                        ("id", INT),
+                                        ("parent", r#"{"type":["integer","null"],"minimum":0}"#),
+                                        ("option", STRING),
+                                        ("visits", INT),
+                                        ("value", NUM_OR_NULL),
+                                        (
+                                            "terminal",
+                                            r#"{"type":["string","null"],"description":"collision, violation, goal, ..."}"#,
+                                        ),
+                                    ]),
+                                ),
+                                (
+                                    "required",
+                                    &strings(["id", "parent", "option", "visits", "value", "terminal"]),
+                                ),
+                            ]),
+                        ),
+                    ]),
+                ),
+                (
+                    "chosen_path",
+                    r#"{"type":"array","items":{"type":"integer","minimum":0}}"#,
+                ),
+            ],
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_schema_is_a_json_object_schema() {
+        let s = all();
+        for (name, text) in [
+            ("tamp.Layout", &s.layout),
+            ("tamp.RunInfo", &s.info),
+            ("tamp.EgoState", &s.ego),
+            ("tamp.Predicates", &s.predicates),
+            ("tamp.Monitors", &s.monitors),
+            ("tamp.Reward", &s.reward),
+            ("tamp.Option", &s.option),
+            ("tamp.SearchTree", &s.tree),
+        ] {
+            let v: serde_json::Value = serde_json::from_str(text).expect(name);
+            assert_eq!(v["title"], name);
+            assert_eq!(v["type"], "object");
+            if let Some(props) = v["properties"].as_object() {
+                let required: Vec<&str> = v["required"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|r| r.as_str().unwrap())
+                    .collect();
+                assert_eq!(props.len(), required.len(), "{name}");
+                assert!(required.iter().all(|r| props.contains_key(*r)), "{name}");
+            }
+        }
+        let p: serde_json::Value = serde_json::from_str(&s.predicates).unwrap();
+        let ego = p["properties"]["ego"]["properties"].as_object().unwrap();
+        assert_eq!(ego.len(), Predicate::ALL.len());
+        let r: serde_json::Value = serde_json::from_str(&s.reward).unwrap();
+        assert_eq!(
+            r["properties"]["terms"]["required"].as_array().unwrap().len(),
+            REWARD_TERMS.len()
+        );
     }
 }
