@@ -12,9 +12,10 @@ use serde::{Deserialize, Serialize};
 use crate::cli::BadInput;
 use crate::cli::world_args::WorldArgs;
 use crate::options::learned::pretrained_dir;
+use crate::train::manifest::{self, ship_dir};
 use crate::train::{
-    HighPolicy, JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_level, eval_options, high_level_set,
-    rates_table, train_end_to_end_job, train_high_level_job, train_option_job,
+    JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_levels, eval_options, rates_table,
+    train_end_to_end_job, train_high_level_job, train_option_job,
 };
 
 #[derive(Args, Debug)]
@@ -62,9 +63,14 @@ enum TrainCommand {
         /// Option set: learned or simple.
         #[arg(long, default_value = "learned")]
         set: String,
-        /// Where the option policies are (default: the output directory).
+        /// Where the option policies are (default: the output directory; with --ship,
+        /// configs/pretrained/).
         #[arg(long, value_name = "DIR")]
         policies: Option<PathBuf>,
+        /// Copy the policy to configs/pretrained/ and replace (or add) its entry in
+        /// manifest.toml, whose [config] becomes --config's text.
+        #[arg(long)]
+        ship: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -273,14 +279,9 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
 
 /// Copies the policies of a finished run to configs/pretrained/ with manifest.toml.
 fn ship_to_pretrained(out: &Path, summary: &Summary) -> anyhow::Result<()> {
-    let dest = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pretrained");
+    let dest = ship_dir();
     std::fs::create_dir_all(&dest).map_err(|e| anyhow::anyhow!("{}: {e}", dest.display()))?;
-    let mut m = String::from(
-        "# Shipped policies: produced by the command below; `tamp plan --low-level learned --prior learned`\n\
-         # and evaluation load them from here. Success rates: held-out worlds (seed EVAL_SEED) of each\n\
-         # policy's own generator; the high level: greedy over the options on full-task worlds, no search,\n\
-         # with Uniform over the same options as its baseline.\n",
-    );
+    let mut m = String::from(manifest::HEADER);
     m.push_str(&format!(
         "[run]\nconfig = {:?}\nseed = {}\ncommit = {:?}\ncommand = {:?}\nseconds = {:.1}\n\n",
         summary.config, summary.seed, summary.commit, summary.command, summary.seconds
@@ -288,34 +289,9 @@ fn ship_to_pretrained(out: &Path, summary: &Summary) -> anyhow::Result<()> {
     for j in &summary.jobs {
         let src = out.join(&j.file);
         std::fs::copy(&src, dest.join(&j.file)).map_err(|e| anyhow::anyhow!("{}: {e}", src.display()))?;
-        let r = &j.rates;
-        m.push_str(&format!(
-            "[[policy]]\nname = {:?}\nfile = {:?}\nsteps = {}\nseed = {}\ntrain_seconds = {:.1}\neval_worlds = {}\n\
-             success_pct = {:.1}\nviolation_pct = {:.1}\ncollision_pct = {:.1}\nother_pct = {:.1}\nmean_return = {:.1}\n",
-            j.name,
-            j.file,
-            j.steps,
-            j.seed,
-            j.seconds,
-            r.worlds,
-            r.pct(r.success),
-            r.pct(r.violation),
-            r.pct(r.collision),
-            r.pct(r.other),
-            r.mean_return
-        ));
-        if let Some(b) = &j.baseline {
-            m.push_str(&format!(
-                "uniform_success_pct = {:.1}\nuniform_mean_return = {:.1}\n",
-                b.pct(b.success),
-                b.mean_return
-            ));
-        }
-        m.push('\n');
+        m.push_str(&manifest::policy_block(j));
     }
-    m.push_str("[config]\ntext = '''\n");
-    m.push_str(&summary.config_text);
-    m.push_str("'''\n");
+    m.push_str(&manifest::config_block(&summary.config_text));
     let path = dest.join("manifest.toml");
     std::fs::write(&path, m).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     println!("shipped {} policies to {}", summary.jobs.len(), dest.display());
@@ -341,6 +317,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         TrainCommand::HighLevel {
             set,
             policies,
+            ship,
             common,
         } => {
             let (tc, _) = load_config(&common)?;
@@ -348,9 +325,28 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 return Err(BadInput(format!("unknown --set `{set}` (learned, simple)")).into());
             }
             let engine = common.world.engine()?;
-            let policies = policies.unwrap_or_else(|| tc.out_dir.clone());
+            let default = if ship { ship_dir() } else { tc.out_dir.clone() };
+            let policies = policies.unwrap_or(default);
             let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, None)?;
-            print_summary(&[s]);
+            print_summary(&[s.clone()]);
+            if ship {
+                let config_text = match &common.config {
+                    Some(p) => Some(
+                        std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+                    ),
+                    None => None,
+                };
+                let command = std::env::args().collect::<Vec<_>>().join(" ");
+                manifest::ship_one(
+                    &tc.out_dir,
+                    &ship_dir(),
+                    &s,
+                    &git_commit(),
+                    &command,
+                    config_text.as_deref(),
+                )?;
+                println!("shipped {} to {}", s.file, ship_dir().display());
+            }
             Ok(())
         }
         TrainCommand::EndToEnd { hidden, common } => {
@@ -374,19 +370,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let engine = world.engine()?;
             let dir = policies.unwrap_or_else(pretrained_dir);
             let mut rows = eval_options(&engine, &dir, worlds).map_err(|e| BadInput(format!("{e:#}")))?;
-            let (set, stem) = high_level_set("learned", &dir)?;
-            let qpath = crate::options::learned::policy_path(&dir, stem);
-            if qpath.is_file() {
-                let q = crate::options::learned::load_policy(&qpath, set.len())?;
-                rows.push((
-                    "HighLevel greedy".into(),
-                    eval_high_level(&engine, &set, HighPolicy::Greedy(&q), 10, worlds)?,
-                ));
-                rows.push((
-                    "HighLevel uniform".into(),
-                    eval_high_level(&engine, &set, HighPolicy::Uniform, 10, worlds)?,
-                ));
-            }
+            rows.extend(eval_high_levels(&engine, &dir, 10, worlds)?);
             print!("{}", rates_table(&rows));
             Ok(())
         }

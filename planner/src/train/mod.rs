@@ -7,6 +7,7 @@
 //! batch is deterministic, so training again reproduces the exported files bitwise.
 
 pub mod env;
+pub mod manifest;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -504,6 +505,39 @@ pub fn eval_high_level(
     Ok(rates)
 }
 
+/// Greedy and Uniform rows (`tamp train eval`) for each high level found in `dir`: over the
+/// learned options (`high_level`) and over the Simple set (`high_level_simple`).
+pub fn eval_high_levels(
+    engine: &EngineConfig,
+    dir: &Path,
+    option_ticks: u32,
+    n: usize,
+) -> anyhow::Result<Vec<(String, Rates)>> {
+    let mut rows = Vec::new();
+    for which in ["learned", "simple"] {
+        let (set, stem) = high_level_set(which, dir)?;
+        let qpath = policy_path(dir, stem);
+        if !qpath.is_file() {
+            continue;
+        }
+        let q = load_policy(&qpath, set.len())?;
+        let label = if which == "learned" {
+            "HighLevel"
+        } else {
+            "HighLevel simple"
+        };
+        rows.push((
+            format!("{label} greedy"),
+            eval_high_level(engine, &set, HighPolicy::Greedy(&q), option_ticks, n)?,
+        ));
+        rows.push((
+            format!("{label} uniform"),
+            eval_high_level(engine, &set, HighPolicy::Uniform, option_ticks, n)?,
+        ));
+    }
+    Ok(rows)
+}
+
 /// The end-to-end baseline's policy file stem for a hidden width.
 pub fn end_to_end_stem(hidden: usize) -> String {
     format!("end_to_end_{hidden}")
@@ -592,12 +626,12 @@ pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Resu
 /// A table of rates, one row per policy.
 pub fn rates_table(rows: &[(String, Rates)]) -> String {
     let mut s = format!(
-        "{:<18} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9}\n",
+        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9}\n",
         "policy", "worlds", "success%", "violation%", "collision%", "other%", "return"
     );
     for (name, r) in rows {
         s.push_str(&format!(
-            "{:<18} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1}\n",
+            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1}\n",
             name,
             r.worlds,
             r.pct(r.success),
