@@ -52,12 +52,13 @@ pub mod read;
 pub mod scene;
 mod schemas;
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, OnceLock, mpsc};
 
 use mcap::write::NoSeek;
 use serde::Serialize;
@@ -137,25 +138,31 @@ pub struct TreeRecord {
     pub chosen_path: Vec<usize>,
 }
 
-struct Channels {
-    road: u16,
-    vehicles: u16,
-    path: u16,
-    layout: u16,
-    info: u16,
-    ego: u16,
-    predicates: u16,
-    ltl: u16,
-    reward: u16,
-    option: u16,
-    tree: u16,
+/// The recording's channels, in the order they are added to the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Topic {
+    Road,
+    Vehicles,
+    Path,
+    Layout,
+    Info,
+    Ego,
+    Predicates,
+    Ltl,
+    Reward,
+    Option,
+    Tree,
 }
+
+const TOPICS: usize = 11;
 
 /// The constant text of the per-tick messages (field names and vocabularies, escaped once).
 struct Text {
     vehicles: scene::VehiclesText,
     /// Per predicate (`Predicate::ALL` order): `"name":false` and `"name":true`.
     preds: Vec<[String; 2]>,
+    /// The `{name: bool}` objects of the masks seen so far (an episode sees a few dozen).
+    pred_objects: RefCell<Vec<(u32, Box<[u8]>)>>,
     /// Per global rule: its formula and `{"index":i,"formula":"...","state":`.
     rules: Vec<(String, String)>,
     /// Per reward term: `"name":`.
@@ -188,6 +195,7 @@ impl Text {
         Text {
             vehicles: scene::VehiclesText::new(&batch.params().layout),
             preds,
+            pred_objects: RefCell::new(Vec::new()),
             rules,
             terms: REWARD_TERMS.iter().map(|t| json::key(t)).collect(),
         }
@@ -202,8 +210,17 @@ fn write_tick(out: &mut Vec<u8>, tick: u32, time_s: f32) {
     json::f32(out, time_s);
 }
 
+/// Masks whose predicate objects `Text` keeps.
+const PRED_OBJECTS: usize = 64;
+
 /// A predicate mask as `{name: bool}` in `Predicate::ALL` order.
 fn write_preds(out: &mut Vec<u8>, text: &Text, mask: u32) {
+    let mut known = text.pred_objects.borrow_mut();
+    if let Some((_, object)) = known.iter().find(|(m, _)| *m == mask) {
+        out.extend_from_slice(object);
+        return;
+    }
+    let start = out.len();
     out.push(b'{');
     for (i, (p, kv)) in Predicate::ALL.iter().zip(&text.preds).enumerate() {
         if i > 0 {
@@ -212,6 +229,9 @@ fn write_preds(out: &mut Vec<u8>, text: &Text, mask: u32) {
         json::raw(out, &kv[usize::from(p.holds(mask))]);
     }
     out.push(b'}');
+    if known.len() < PRED_OBJECTS {
+        known.push((mask, out[start..].into()));
+    }
 }
 
 /// `/ego/state` (`tamp.EgoState`).
@@ -374,26 +394,89 @@ fn write_option(out: &mut Vec<u8>, tick: u32, time_s: f32, running_option: Optio
     out.push(b'}');
 }
 
-type McapWriter = mcap::Writer<NoSeek<BufWriter<File>>>;
+/// One message's place in a `Job::Messages` batch.
+#[derive(Clone, Copy, Debug)]
+struct Head {
+    topic: Topic,
+    sequence: u32,
+    log_ns: u64,
+    len: u32,
+}
+
+/// What the recorder's writer thread is asked to do, in order.
+enum Job {
+    /// Messages (one tick's, or one call's): their bytes back to back, and their heads.
+    Messages {
+        data: Vec<u8>,
+        heads: Vec<Head>,
+    },
+    Metadata(mcap::records::Metadata),
+    /// Close the current chunk and flush it to the file; `done` hears when it is there.
+    Flush {
+        done: Option<mpsc::Sender<()>>,
+    },
+}
 
 /// Writes one world's episode to an MCAP file.
+///
+/// The calling thread only writes the messages' JSON, gathering them until the next chunk
+/// closes (every `FLUSH_TICKS` ticks); a writer thread owns the MCAP writer (zstd, indexes,
+/// the file) and gets each such batch through a bounded queue, in order, so compression
+/// overlaps the simulation and the threads meet once per chunk, not once per message.
+/// `finish` (or dropping the recorder) waits for it to write everything.
 pub struct Recorder {
     path: PathBuf,
-    writer: Option<McapWriter>,
-    ch: Channels,
+    /// `None` once finished or failed.
+    jobs: Option<mpsc::SyncSender<Job>>,
+    /// Buffers the writer thread is done with, for the next batches.
+    spare: mpsc::Receiver<(Vec<u8>, Vec<Head>)>,
+    thread: Option<std::thread::JoinHandle<Result<(), mcap::McapError>>>,
+    /// The messages gathered since the last `send`.
+    out: Gathered,
     text: Text,
     dt: f32,
     dt_ns: u64,
-    buf: Vec<u8>,
     /// The recorded world's vehicles of the current tick.
     views: Vec<VehicleView>,
-    sequence: u32,
     /// (episode, tick) of the last recorded tick: the same state is not recorded twice.
     last: Option<(u32, u32)>,
     had_path: bool,
     plan_steps: u32,
     ticks: u32,
 }
+
+/// Messages written but not yet handed to the writer thread.
+struct Gathered {
+    data: Vec<u8>,
+    heads: Vec<Head>,
+    sequence: u32,
+}
+
+impl Gathered {
+    /// Adds a message whose JSON `write` appends.
+    fn push(&mut self, topic: Topic, log_ns: u64, write: impl FnOnce(&mut Vec<u8>)) {
+        let start = self.data.len();
+        write(&mut self.data);
+        self.heads.push(Head {
+            topic,
+            sequence: self.sequence,
+            log_ns,
+            len: u32::try_from(self.data.len() - start).expect("a message under 4 GiB"),
+        });
+        self.sequence = self.sequence.wrapping_add(1);
+    }
+
+    /// Adds a message serialised with `serde_json` (messages written once, or rarely).
+    fn put<T: Serialize>(&mut self, topic: Topic, log_ns: u64, msg: &T) {
+        self.push(topic, log_ns, |out| {
+            serde_json::to_writer(out, msg).expect("recording messages serialise")
+        });
+    }
+}
+
+/// Batches (of `FLUSH_TICKS` ticks each) the writer thread may lag behind before the
+/// recorder waits for it.
+const QUEUE_BATCHES: usize = 32;
 
 static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
 
@@ -500,7 +583,9 @@ struct TreeMsg<'a> {
     chosen_path: &'a [usize],
 }
 
-fn add_channels<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>) -> mcap::McapResult<Channels> {
+fn add_channels<W: std::io::Write + std::io::Seek>(
+    w: &mut mcap::Writer<W>,
+) -> mcap::McapResult<[u16; TOPICS]> {
     let none = BTreeMap::new();
     let scene = w.add_schema("foxglove.SceneUpdate", "jsonschema", &SCENE_UPDATE_COMPACT)?;
     let mut json_channel = |topic: &str, schema_name: &str, schema: &str| {
@@ -516,60 +601,100 @@ fn add_channels<W: std::io::Write + std::io::Seek>(w: &mut mcap::Writer<W>) -> m
     let reward = json_channel(topics::REWARD, "tamp.Reward", &s.reward)?;
     let option = json_channel(topics::OPTION, "tamp.Option", &s.option)?;
     let tree = json_channel(topics::TREE, "tamp.SearchTree", &s.tree)?;
-    Ok(Channels {
-        road: w.add_channel(scene, topics::ROAD, "json", &none)?,
-        vehicles: w.add_channel(scene, topics::VEHICLES, "json", &none)?,
-        path: w.add_channel(scene, topics::PLANNED_PATH, "json", &none)?,
-        layout,
-        info,
-        ego,
-        predicates,
-        ltl,
-        reward,
-        option,
-        tree,
-    })
+    let road = w.add_channel(scene, topics::ROAD, "json", &none)?;
+    let vehicles = w.add_channel(scene, topics::VEHICLES, "json", &none)?;
+    let path = w.add_channel(scene, topics::PLANNED_PATH, "json", &none)?;
+    // In `Topic` order.
+    Ok([
+        road, vehicles, path, layout, info, ego, predicates, ltl, reward, option, tree,
+    ])
+}
+
+/// The writer thread: opens the MCAP writer on `file`, writes every job in order, and
+/// finishes the file (summary, footer) when the recorder hangs up.
+fn write_jobs(
+    file: File,
+    jobs: mpsc::Receiver<Job>,
+    spare: mpsc::Sender<(Vec<u8>, Vec<Head>)>,
+) -> Result<(), mcap::McapError> {
+    // Chunks are compressed into memory and written whole (no seeking back to patch their
+    // headers); `NoSeek` counts the position, so asking for it costs no system call.
+    let opts = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
+        .compression_threads(0)
+        .chunk_size(Some(256 * 1024))
+        .disable_seeking(true)
+        .profile("")
+        .library(concat!("tamp ", env!("CARGO_PKG_VERSION")));
+    let mut w = opts.create(NoSeek::new(BufWriter::with_capacity(64 * 1024, file)))?;
+    let channels = add_channels(&mut w)?;
+    for job in jobs {
+        match job {
+            Job::Messages { mut data, mut heads } => {
+                let mut at = 0;
+                for h in &heads {
+                    let end = at + h.len as usize;
+                    let header = mcap::records::MessageHeader {
+                        channel_id: channels[h.topic as usize],
+                        sequence: h.sequence,
+                        log_time: h.log_ns,
+                        publish_time: h.log_ns,
+                    };
+                    w.write_to_known_channel(&header, &data[at..end])?;
+                    at = end;
+                }
+                data.clear();
+                heads.clear();
+                let _ = spare.send((data, heads));
+            }
+            Job::Metadata(m) => w.write_metadata(&m)?,
+            Job::Flush { done } => {
+                w.flush()?;
+                if let Some(done) = done {
+                    let _ = done.send(());
+                }
+            }
+        }
+    }
+    w.finish()?;
+    let mut inner = w.into_inner().into_inner();
+    std::io::Write::flush(&mut inner)?;
+    Ok(())
 }
 
 impl Recorder {
     /// Creates `path` and writes the static scene (road, stop regions, box) and the layout.
     pub fn create(path: impl AsRef<Path>, batch: &WorldBatch) -> Result<Recorder, RecordError> {
         let path = path.as_ref().to_path_buf();
-        let file = create_file(&path).map_err(|source| RecordError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        let mcap_err = |p: &Path| {
+        let io_err = |p: &Path| {
             let p = p.to_path_buf();
-            move |source| RecordError::Mcap { path: p, source }
+            move |source| RecordError::Io { path: p, source }
         };
-        // Chunks are compressed into memory and written whole (no seeking back to patch their
-        // headers); `NoSeek` counts the position, so asking for it costs no system call.
-        let opts = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(1)
-            .compression_threads(0)
-            .chunk_size(Some(256 * 1024))
-            .disable_seeking(true)
-            .profile("")
-            .library(concat!("tamp ", env!("CARGO_PKG_VERSION")));
-        let mut w = opts
-            .create(NoSeek::new(BufWriter::with_capacity(64 * 1024, file)))
-            .map_err(mcap_err(&path))?;
-        let ch = add_channels(&mut w).map_err(mcap_err(&path))?;
+        let file = create_file(&path).map_err(io_err(&path))?;
+        let (jobs, queue) = mpsc::sync_channel(QUEUE_BATCHES);
+        let (give_back, spare) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("tamp-record".into())
+            .spawn(move || write_jobs(file, queue, give_back))
+            .map_err(io_err(&path))?;
         let p = batch.params();
         let dt = p.dt;
         let mut rec = Recorder {
             path,
-            writer: Some(w),
-            ch,
+            jobs: Some(jobs),
+            spare,
+            thread: Some(thread),
+            out: Gathered {
+                data: Vec::with_capacity(16 * 1024),
+                heads: Vec::with_capacity(16),
+                sequence: 0,
+            },
             text: Text::new(batch),
             dt,
             // Whole microseconds: the f32 dt 0.1 is 100 ms exactly, not 100.000001.
             dt_ns: (f64::from(dt) * 1e6).round() as u64 * 1000,
-            buf: Vec::with_capacity(16 * 1024),
             views: Vec::with_capacity(tamp_engine::SLOTS),
-            sequence: 0,
             last: None,
             had_path: false,
             plan_steps: 0,
@@ -595,8 +720,10 @@ impl Recorder {
             predicates: Predicate::ALL.iter().map(|p| p.name()).collect(),
             reward_terms: &REWARD_TERMS,
         };
-        rec.put(rec.ch.layout, 0, &layout)?;
-        rec.put(rec.ch.road, 0, &scene::static_scene(l, scene::Time::from_ns(0)))?;
+        rec.out.put(Topic::Layout, 0, &layout);
+        rec.out
+            .put(Topic::Road, 0, &scene::static_scene(l, scene::Time::from_ns(0)));
+        rec.send()?;
         Ok(rec)
     }
 
@@ -615,30 +742,50 @@ impl Recorder {
         self.plan_steps
     }
 
-    /// Serialises `msg` with `serde_json` and writes it (messages written once, or rarely).
-    fn put<T: Serialize>(&mut self, channel: u16, log_ns: u64, msg: &T) -> Result<(), RecordError> {
-        self.buf.clear();
-        serde_json::to_writer(&mut self.buf, msg).expect("recording messages serialise");
-        self.emit(channel, log_ns)
-    }
-
-    /// Writes `self.buf` as one message.
-    fn emit(&mut self, channel: u16, log_ns: u64) -> Result<(), RecordError> {
-        let w = self.writer.as_mut().ok_or_else(|| RecordError::Finished {
+    /// Hands a job to the writer thread; if it has stopped, its error.
+    fn job(&mut self, job: Job) -> Result<(), RecordError> {
+        let jobs = self.jobs.as_ref().ok_or_else(|| RecordError::Finished {
             path: self.path.clone(),
         })?;
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: self.sequence,
-            log_time: log_ns,
-            publish_time: log_ns,
+        if jobs.send(job).is_ok() {
+            return Ok(());
+        }
+        // The writer thread stopped: it failed.
+        self.jobs = None;
+        Err(self.join().err().unwrap_or_else(|| RecordError::Finished {
+            path: self.path.clone(),
+        }))
+    }
+
+    /// Hands the gathered messages to the writer thread.
+    fn send(&mut self) -> Result<(), RecordError> {
+        if self.out.heads.is_empty() {
+            return Ok(());
+        }
+        let (data, heads) = self
+            .spare
+            .try_recv()
+            .unwrap_or_else(|_| (Vec::with_capacity(16 * 1024), Vec::with_capacity(16)));
+        let data = std::mem::replace(&mut self.out.data, data);
+        let heads = std::mem::replace(&mut self.out.heads, heads);
+        self.job(Job::Messages { data, heads })
+    }
+
+    /// Waits for the writer thread to end and returns how it ended.
+    fn join(&mut self) -> Result<(), RecordError> {
+        let Some(thread) = self.thread.take() else {
+            return Ok(());
         };
-        self.sequence = self.sequence.wrapping_add(1);
-        w.write_to_known_channel(&header, &self.buf)
-            .map_err(|source| RecordError::Mcap {
+        match thread.join() {
+            Ok(result) => result.map_err(|source| RecordError::Mcap {
                 path: self.path.clone(),
                 source,
-            })
+            }),
+            Err(_) => Err(RecordError::Io {
+                path: self.path.clone(),
+                source: std::io::Error::other("the recording's writer thread panicked"),
+            }),
+        }
     }
 
     /// Writes free-form run information (scenario, seed, planner settings...) at t = 0, on
@@ -646,18 +793,12 @@ impl Recorder {
     pub fn record_info(&mut self, info: &[(&str, &str)]) -> Result<(), RecordError> {
         let map: BTreeMap<String, String> =
             info.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
-        self.put(self.ch.info, 0, &map)?;
-        let w = self.writer.as_mut().ok_or_else(|| RecordError::Finished {
-            path: self.path.clone(),
-        })?;
-        w.write_metadata(&mcap::records::Metadata {
+        self.out.put(Topic::Info, 0, &map);
+        self.send()?;
+        self.job(Job::Metadata(mcap::records::Metadata {
             name: "tamp.run".into(),
             metadata: map,
-        })
-        .map_err(|source| RecordError::Mcap {
-            path: self.path.clone(),
-            source,
-        })
+        }))
     }
 
     /// Records world `world`'s current state: the vehicles' scene, ego state and controls,
@@ -679,57 +820,45 @@ impl Recorder {
         let t_ns = u64::from(s.tick) * self.dt_ns;
         let time_s = s.tick as f32 * self.dt;
         let t = scene::Time::from_ns(t_ns);
-        self.views.clear();
-        self.views.extend(batch.vehicles(world));
+        let mut views = std::mem::take(&mut self.views);
+        views.clear();
+        views.extend(batch.vehicles(world));
+        let text = &self.text;
 
-        self.buf.clear();
-        scene::write_vehicles_scene(&mut self.buf, &self.text.vehicles, t, self.views.iter().copied());
-        self.emit(self.ch.vehicles, t_ns)?;
+        self.out.push(Topic::Vehicles, t_ns, |out| {
+            scene::write_vehicles_scene(out, &text.vehicles, t, views.iter().copied())
+        });
         if planned_path.is_some() || self.had_path {
-            self.put(self.ch.path, t_ns, &scene::path_scene(t, planned_path))?;
+            self.out
+                .put(Topic::Path, t_ns, &scene::path_scene(t, planned_path));
             self.had_path = planned_path.is_some();
         }
-
-        let ego = self.views.iter().find(|v| v.slot == 0).copied();
+        let ego = views.iter().find(|v| v.slot == 0).copied();
         if let Some(ego) = &ego {
-            self.buf.clear();
-            write_ego(&mut self.buf, batch, world, &s, time_s, ego);
-            self.emit(self.ch.ego, t_ns)?;
+            self.out.push(Topic::Ego, t_ns, |out| {
+                write_ego(out, batch, world, &s, time_s, ego)
+            });
         }
-        self.buf.clear();
         let ego_mask = ego.map_or(0, |v| v.mask);
-        write_predicates(&mut self.buf, &self.text, s.tick, time_s, ego_mask, &self.views);
-        self.emit(self.ch.predicates, t_ns)?;
-
-        self.buf.clear();
-        write_monitors(
-            &mut self.buf,
-            &self.text,
-            batch,
-            world,
-            s.tick,
-            time_s,
-            running_option,
-        );
-        self.emit(self.ch.ltl, t_ns)?;
-
-        self.buf.clear();
-        write_reward(&mut self.buf, &self.text, batch, world, &s, time_s);
-        self.emit(self.ch.reward, t_ns)?;
-
-        self.buf.clear();
-        write_option(
-            &mut self.buf,
-            s.tick,
-            time_s,
-            running_option,
-            batch.option_ticks(world),
-        );
-        self.emit(self.ch.option, t_ns)?;
+        self.out.push(Topic::Predicates, t_ns, |out| {
+            write_predicates(out, text, s.tick, time_s, ego_mask, &views)
+        });
+        self.out.push(Topic::Ltl, t_ns, |out| {
+            write_monitors(out, text, batch, world, s.tick, time_s, running_option)
+        });
+        self.out.push(Topic::Reward, t_ns, |out| {
+            write_reward(out, text, batch, world, &s, time_s)
+        });
+        let option_ticks = batch.option_ticks(world);
+        self.out.push(Topic::Option, t_ns, |out| {
+            write_option(out, s.tick, time_s, running_option, option_ticks)
+        });
+        self.views = views;
 
         self.ticks += 1;
         if self.ticks.is_multiple_of(FLUSH_TICKS) {
-            self.flush()?;
+            self.send()?;
+            self.job(Job::Flush { done: None })?;
         }
         Ok(())
     }
@@ -754,46 +883,43 @@ impl Recorder {
                 .collect(),
             chosen_path: &tree.chosen_path,
         };
-        self.put(self.ch.tree, ns(time_s), &msg)?;
+        self.out.put(Topic::Tree, ns(time_s), &msg);
         self.plan_steps += 1;
         Ok(())
     }
 
-    /// Closes the current chunk and flushes it to the file (done every `FLUSH_TICKS` ticks).
+    /// Closes the current chunk and flushes it to the file, and waits until it is there
+    /// (`record_tick` does it every `FLUSH_TICKS` ticks without waiting).
     pub fn flush(&mut self) -> Result<(), RecordError> {
-        if let Some(w) = self.writer.as_mut() {
-            w.flush().map_err(|source| RecordError::Mcap {
-                path: self.path.clone(),
-                source,
-            })?;
+        self.send()?;
+        let (done, wait) = mpsc::channel();
+        self.job(Job::Flush { done: Some(done) })?;
+        if wait.recv().is_ok() {
+            return Ok(());
         }
-        Ok(())
+        // The writer thread stopped before the flush: it failed.
+        self.jobs = None;
+        self.join()
     }
 
-    /// Writes the summary and footer. Dropping an unfinished recorder finishes it too (best
-    /// effort, errors lost).
+    /// Writes the summary and footer (the writer thread finishes and is joined). Dropping an
+    /// unfinished recorder finishes it too (best effort, errors lost).
     pub fn finish(mut self) -> Result<(), RecordError> {
-        let mut w = self.writer.take().ok_or_else(|| RecordError::Finished {
-            path: self.path.clone(),
-        })?;
-        let err = |source| RecordError::Mcap {
-            path: self.path.clone(),
-            source,
-        };
-        w.finish().map_err(err)?;
-        let mut inner = w.into_inner().into_inner();
-        std::io::Write::flush(&mut inner).map_err(|source| RecordError::Io {
-            path: self.path.clone(),
-            source,
-        })
+        self.send()?;
+        if self.jobs.take().is_none() {
+            return Err(RecordError::Finished {
+                path: self.path.clone(),
+            });
+        }
+        self.join()
     }
 }
 
 impl Drop for Recorder {
     fn drop(&mut self) {
-        if let Some(mut w) = self.writer.take() {
-            let _ = w.finish();
-        }
+        let _ = self.send();
+        self.jobs = None;
+        let _ = self.join();
     }
 }
 

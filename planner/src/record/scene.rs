@@ -430,17 +430,22 @@ pub fn vehicles_scene<I: Iterator<Item = VehicleView>>(l: &Layout, t: Time, vehi
 }
 
 /// The constant text of `vehicles_scene`'s entities (field names, sizes, colours), built once
-/// per recording for `write_vehicles_scene`.
+/// per recording for `write_vehicles_scene`: the text between two values is one piece.
 pub struct VehiclesText {
-    /// Heights of the arrow, the cube and the label, as JSON numbers.
-    z: [String; 3],
-    /// After the arrow's pose: its dimensions and colour, then the cube up to its position.
-    arrow: String,
-    /// After the cube's pose: its size, up to its colour.
-    size: String,
-    /// The cube's colour per kind (`Kind::Ego`, `Traffic`, `Parked`).
-    colors: [String; 3],
-    /// After the label's pose, up to its text.
+    /// After the entity's timestamp, up to its slot number.
+    id: String,
+    /// Per kind (`kind_index`): after the slot number in the id, up to the slot in the metadata.
+    meta: [String; 3],
+    /// After the metadata's slot: up to the arrow's x.
+    arrows: String,
+    /// Per primitive (arrow, cube): after the position's y, up to the orientation's z.
+    z: [String; 2],
+    /// Per primitive (arrow, cube): after the orientation's w, up to the next x (for the cube,
+    /// up to its colour).
+    after_pose: [String; 2],
+    /// Per kind: the cube's colour, up to the label's x.
+    cube_end: [String; 3],
+    /// After the label's y, up to its text.
     text: String,
 }
 
@@ -468,30 +473,62 @@ fn kind_index(kind: Kind) -> usize {
     }
 }
 
+const KINDS: [Kind; 3] = [Kind::Ego, Kind::Traffic, Kind::Parked];
+
 impl VehiclesText {
     pub fn new(l: &Layout) -> VehiclesText {
         let h = VEHICLE_HEIGHT;
+        let z = |height: f32| {
+            format!(
+                ",\"z\":{}}},\"orientation\":{{\"x\":{n},\"y\":{n},\"z\":",
+                number(height),
+                n = number(0.0)
+            )
+        };
+        let mut frame = Vec::new();
+        json::string(&mut frame, FRAME);
         VehiclesText {
-            z: [number(h + 0.1), number(0.5 * h), number(h + 1.2)],
-            arrow: format!(
-                "}}}},\"shaft_length\":{},\"shaft_diameter\":{},\"head_length\":{},\"head_diameter\":{},\
-                 \"color\":{}}}],\"cubes\":[{{\"pose\":{{\"position\":{{\"x\":",
-                number(1.5),
-                number(0.25),
-                number(0.8),
-                number(0.6),
-                color_text(MARKING)
+            id: format!(
+                ",\"frame_id\":{},\"id\":\"vehicle/",
+                String::from_utf8(frame).expect("UTF-8")
             ),
-            size: format!(
-                "}}}},\"size\":{{\"x\":{},\"y\":{},\"z\":{}}},\"color\":",
-                number(2.0 * l.half_length),
-                number(2.0 * l.half_width),
-                number(h)
-            ),
-            colors: [EGO, TRAFFIC, PARKED].map(color_text),
+            meta: KINDS.map(|k| {
+                format!(
+                    "\",\"lifetime\":{{\"sec\":0,\"nsec\":0}},\"frame_locked\":false,\
+                     \"metadata\":[{{\"key\":\"kind\",\"value\":\"{}\"}},{{\"key\":\"slot\",\"value\":\"",
+                    kind_name(k)
+                )
+            }),
+            arrows: "\"}],\"arrows\":[{\"pose\":{\"position\":{\"x\":".into(),
+            z: [z(h + 0.1), z(0.5 * h)],
+            after_pose: [
+                format!(
+                    "}}}},\"shaft_length\":{},\"shaft_diameter\":{},\"head_length\":{},\"head_diameter\":{},\
+                     \"color\":{}}}],\"cubes\":[{{\"pose\":{{\"position\":{{\"x\":",
+                    number(1.5),
+                    number(0.25),
+                    number(0.8),
+                    number(0.6),
+                    color_text(MARKING)
+                ),
+                format!(
+                    "}}}},\"size\":{{\"x\":{},\"y\":{},\"z\":{}}},\"color\":",
+                    number(2.0 * l.half_length),
+                    number(2.0 * l.half_width),
+                    number(h)
+                ),
+            ],
+            cube_end: KINDS.map(|k| {
+                format!(
+                    "{}}}],\"spheres\":[],\"cylinders\":[],\"lines\":[],\"triangles\":[],\
+                     \"texts\":[{{\"pose\":{{\"position\":{{\"x\":",
+                    color_text(kind_color(k))
+                )
+            }),
             text: format!(
-                "}},\"orientation\":{{\"x\":{z},\"y\":{z},\"z\":{z},\"w\":{w}}}}},\"billboard\":true,\
+                ",\"z\":{}}},\"orientation\":{{\"x\":{z},\"y\":{z},\"z\":{z},\"w\":{w}}}}},\"billboard\":true,\
                  \"font_size\":{},\"scale_invariant\":true,\"color\":{},\"text\":",
+                number(h + 1.2),
                 number(14.0),
                 color_text(MARKING),
                 z = number(0.0),
@@ -499,14 +536,6 @@ impl VehiclesText {
             ),
         }
     }
-}
-
-fn write_time(out: &mut Vec<u8>, t: Time) {
-    json::raw(out, "{\"sec\":");
-    json::uint(out, t.sec);
-    json::raw(out, ",\"nsec\":");
-    json::uint(out, u64::from(t.nsec));
-    out.push(b'}');
 }
 
 /// Writes `vehicles_scene(l, t, vehicles)` as JSON to `out`: the same bytes `serde_json` writes,
@@ -518,59 +547,49 @@ pub fn write_vehicles_scene<I: Iterator<Item = VehicleView>>(
     vehicles: I,
 ) {
     use std::io::Write;
+    let mut time = Vec::with_capacity(32);
+    json::raw(&mut time, "{\"sec\":");
+    json::uint(&mut time, t.sec);
+    json::raw(&mut time, ",\"nsec\":");
+    json::uint(&mut time, u64::from(t.nsec));
+    time.push(b'}');
     json::raw(out, "{\"deletions\":[{\"timestamp\":");
-    write_time(out, t);
+    out.extend_from_slice(&time);
     json::raw(out, ",\"type\":1,\"id\":\"\"}],\"entities\":[");
-    let (mut x, mut y, mut qz, mut qw) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut num = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     for (i, v) in vehicles.enumerate() {
         if i > 0 {
             out.push(b',');
         }
         let q = Quat::yaw(v.theta);
-        for (buf, value) in [(&mut x, v.cx), (&mut y, v.cy), (&mut qz, q.z), (&mut qw, q.w)] {
+        for (buf, value) in num.iter_mut().zip([v.cx, v.cy, q.z, q.w]) {
             buf.clear();
             json::f32(buf, value);
         }
-        let kind = kind_name(v.kind);
+        let [x, y, qz, qw] = &num;
+        let kind = kind_index(v.kind);
         json::raw(out, "{\"timestamp\":");
-        write_time(out, t);
-        json::raw(out, ",\"frame_id\":");
-        json::string(out, FRAME);
-        json::raw(out, ",\"id\":\"vehicle/");
+        out.extend_from_slice(&time);
+        json::raw(out, &text.id);
         json::uint(out, v.slot as u64);
-        json::raw(
-            out,
-            "\",\"lifetime\":{\"sec\":0,\"nsec\":0},\"frame_locked\":false,\
-             \"metadata\":[{\"key\":\"kind\",\"value\":\"",
-        );
-        json::raw(out, kind);
-        json::raw(out, "\"},{\"key\":\"slot\",\"value\":\"");
+        json::raw(out, &text.meta[kind]);
         json::uint(out, v.slot as u64);
-        json::raw(out, "\"}],\"arrows\":[{\"pose\":{\"position\":{\"x\":");
+        json::raw(out, &text.arrows);
         // Arrow, then cube: position and heading.
-        for (k, rest) in [(0, text.arrow.as_str()), (1, text.size.as_str())] {
-            out.extend_from_slice(&x);
+        for k in 0..2 {
+            out.extend_from_slice(x);
             json::raw(out, ",\"y\":");
-            out.extend_from_slice(&y);
-            json::raw(out, ",\"z\":");
+            out.extend_from_slice(y);
             json::raw(out, &text.z[k]);
-            json::raw(out, "},\"orientation\":{\"x\":0.0,\"y\":0.0,\"z\":");
-            out.extend_from_slice(&qz);
+            out.extend_from_slice(qz);
             json::raw(out, ",\"w\":");
-            out.extend_from_slice(&qw);
-            json::raw(out, rest);
+            out.extend_from_slice(qw);
+            json::raw(out, &text.after_pose[k]);
         }
-        json::raw(out, &text.colors[kind_index(v.kind)]);
-        json::raw(
-            out,
-            "}],\"spheres\":[],\"cylinders\":[],\"lines\":[],\"triangles\":[],\
-             \"texts\":[{\"pose\":{\"position\":{\"x\":",
-        );
-        out.extend_from_slice(&x);
+        json::raw(out, &text.cube_end[kind]);
+        out.extend_from_slice(x);
         json::raw(out, ",\"y\":");
-        out.extend_from_slice(&y);
-        json::raw(out, ",\"z\":");
-        json::raw(out, &text.z[2]);
+        out.extend_from_slice(y);
         json::raw(out, &text.text);
         // The label, as `vehicles_scene` formats it (digits, letters, '.', '-': nothing to escape).
         let _ = if v.kind == Kind::Ego {

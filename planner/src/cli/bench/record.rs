@@ -3,9 +3,11 @@
 //!
 //! 1. Whole runs, as a user sees them: `tamp sim --worlds 1 --quiet` of each episode, with and
 //!    without `--record`, as child processes of this same binary, alternated (unrecorded,
-//!    recorded, unrecorded, ...) so that both see the same machine; medians of wall time.
-//! 2. In this process: an episode's time unrecorded and recorded, and the recorder's share of
-//!    it split into the per-file part (create, run info, finish) and the per-tick part.
+//!    recorded, unrecorded, ...) so that both see the same machine; medians of wall time, and
+//!    the mean CPU time of all their threads (Linux: `/proc`, 10 ms ticks summed over the runs).
+//! 2. In this process: an episode (batch creation included) unrecorded and recorded, wall
+//!    and CPU time, and the recorder's time on the calling thread: creating the file (with the
+//!    run info), each tick, and `finish` (which waits for the writer thread to write the rest).
 //!
 //! The last line is `record_overhead_ratio: R`, the largest recorded/unrecorded ratio of the
 //! median wall times of part 1 over the episodes measured.
@@ -54,6 +56,50 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
+/// CPU time so far, in seconds, of this process (all threads) or of its waited-for children,
+/// from `/proc/self/stat` (clock ticks of 1/100 s); `None` where there is no such file.
+fn cpu_s(children: bool) -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces): state is
+    // field 3, utime 14, stime 15, cutime 16, cstime 17.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<u64> = rest
+        .split_whitespace()
+        .skip(11)
+        .take(4)
+        .map(|x| x.parse().unwrap_or(0))
+        .collect();
+    let ticks = if children {
+        f.get(2)? + f.get(3)?
+    } else {
+        f.first()? + f.get(1)?
+    };
+    Some(ticks as f64 / 100.0)
+}
+
+/// Mean CPU time per call of `f` over `n` calls, in ms (`None` without `/proc`).
+fn cpu_per_call(
+    children: bool,
+    n: usize,
+    mut f: impl FnMut() -> anyhow::Result<()>,
+) -> anyhow::Result<Option<f64>> {
+    let before = cpu_s(children);
+    for _ in 0..n {
+        f()?;
+    }
+    Ok(before.zip(cpu_s(children)).map(|(a, b)| (b - a) * 1e3 / n as f64))
+}
+
+fn cpu_text(without: Option<f64>, with: Option<f64>) -> String {
+    match (without, with) {
+        (Some(a), Some(b)) if a > 0.0 => format!(
+            "; CPU (all threads, mean) {a:.2} ms vs {b:.2} ms, ratio {:.2}",
+            b / a
+        ),
+        _ => String::new(),
+    }
+}
+
 /// Wall time of one `tamp sim` run, in ms.
 fn whole_run(
     exe: &Path,
@@ -89,14 +135,16 @@ fn whole_run(
     Ok(elapsed)
 }
 
-/// Phase times of one in-process episode.
+/// Phase times of one in-process episode (the recorder's on the calling thread).
 #[derive(Default)]
 struct Phases {
     total: Duration,
-    /// Recorder::create + record_info + finish.
-    file: Duration,
+    /// Recorder::create + record_info.
+    create: Duration,
     /// Every record_tick.
     ticks: Duration,
+    /// Recorder::finish.
+    finish: Duration,
     n_ticks: u32,
 }
 
@@ -116,7 +164,7 @@ fn episode(
             let mut rec = Recorder::create(path, &batch)?;
             let s = seed.to_string();
             rec.record_info(&[("command", "bench record"), ("seed", &s)])?;
-            ph.file += t.elapsed();
+            ph.create += t.elapsed();
             let t = Instant::now();
             rec.record_tick(&batch, 0, None, None)?;
             ph.ticks += t.elapsed();
@@ -139,7 +187,7 @@ fn episode(
         ph.n_ticks = rec.ticks();
         let t = Instant::now();
         rec.finish()?;
-        ph.file += t.elapsed();
+        ph.finish += t.elapsed();
     }
     ph.total = start.elapsed();
     std::hint::black_box(&batch);
@@ -163,6 +211,32 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
 
     let cfg = EngineConfig::default();
     let set = ScenarioSet::default();
+
+    // The fixed cost of a recording: create, run info, tick 0, finish.
+    let sc = Arc::new(TrafficScenario::new(
+        set.get("stopped-car").cloned().map_err(BadInput)?,
+    ));
+    let batch = WorldBatch::new(&cfg, sc, 1, 3, AutoReset::Disabled)?;
+    let one = || -> anyhow::Result<()> {
+        let mut rec = Recorder::create(&file, &batch)?;
+        rec.record_info(&[("command", "bench record")])?;
+        rec.record_tick(&batch, 0, None, None)?;
+        Ok(rec.finish()?)
+    };
+    one()?;
+    let mut fixed = Vec::with_capacity(args.repeats);
+    for _ in 0..args.repeats {
+        let t = Instant::now();
+        one()?;
+        fixed.push(ms(t.elapsed()));
+    }
+    let cpu_fixed = cpu_per_call(false, args.repeats, one)?;
+    println!(
+        "  a one-tick recording (create, run info, tick 0, finish): median wall {:.3} ms{}",
+        median(&mut fixed),
+        cpu_fixed.map_or(String::new(), |c| format!(", CPU (all threads, mean) {c:.3} ms"))
+    );
+
     let mut worst: f64 = 0.0;
     let mut rows = Vec::new();
     for (scenario, seed) in EPISODES {
@@ -170,10 +244,8 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
             set.get(scenario).cloned().map_err(BadInput)?,
         ));
         // Part 2 first: it also tells the episode's length.
-        let mut plain = Vec::with_capacity(args.repeats);
-        let mut recorded = Vec::with_capacity(args.repeats);
-        let mut per_file = Vec::with_capacity(args.repeats);
-        let mut per_tick = Vec::with_capacity(args.repeats);
+        let (mut plain, mut recorded) = (Vec::new(), Vec::new());
+        let (mut create, mut per_tick, mut finish) = (Vec::new(), Vec::new(), Vec::new());
         let mut ticks = 0;
         episode(&cfg, &sc, seed, None)?; // warm-up
         episode(&cfg, &sc, seed, Some(&file))?;
@@ -181,38 +253,58 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
             plain.push(ms(episode(&cfg, &sc, seed, None)?.total));
             let ph = episode(&cfg, &sc, seed, Some(&file))?;
             recorded.push(ms(ph.total));
-            per_file.push(ms(ph.file));
+            create.push(ms(ph.create));
             per_tick.push(ms(ph.ticks) * 1e3 / f64::from(ph.n_ticks.max(1)));
+            finish.push(ms(ph.finish));
             ticks = ph.n_ticks;
         }
+        let cpu_plain = cpu_per_call(false, args.repeats, || episode(&cfg, &sc, seed, None).map(drop))?;
+        let cpu_recorded = cpu_per_call(false, args.repeats, || {
+            episode(&cfg, &sc, seed, Some(&file)).map(drop)
+        })?;
         let (plain, recorded) = (median(&mut plain), median(&mut recorded));
-        let (per_file, per_tick) = (median(&mut per_file), median(&mut per_tick));
+        let (create, per_tick, finish) = (median(&mut create), median(&mut per_tick), median(&mut finish));
 
         // Part 1: whole runs, alternated, after one warm-up pair.
         whole_run(&exe, scenario, seed, args.threads, None)?;
         whole_run(&exe, scenario, seed, args.threads, Some(&file))?;
-        let mut without = Vec::with_capacity(args.runs);
-        let mut with = Vec::with_capacity(args.runs);
+        let (mut without, mut with) = (Vec::new(), Vec::new());
+        let (mut cpu_without, mut cpu_with) = (Some(0.0), Some(0.0));
         for _ in 0..args.runs {
+            let c = cpu_s(true);
             without.push(whole_run(&exe, scenario, seed, args.threads, None)?);
+            let d = cpu_s(true);
             with.push(whole_run(&exe, scenario, seed, args.threads, Some(&file))?);
+            let e = cpu_s(true);
+            cpu_without = cpu_without.zip(c.zip(d)).map(|(sum, (c, d))| sum + d - c);
+            cpu_with = cpu_with.zip(d.zip(e)).map(|(sum, (d, e))| sum + e - d);
         }
+        let per_run = |sum: Option<f64>| sum.map(|s| s * 1e3 / args.runs as f64);
         let (without, with) = (median(&mut without), median(&mut with));
         let ratio = with / without;
         worst = worst.max(ratio);
         println!("  {scenario} seed {seed} ({ticks} ticks recorded):");
         println!(
-            "    tamp sim (whole run, median wall): unrecorded {without:.2} ms, recorded {with:.2} ms, ratio {ratio:.2}"
+            "    tamp sim, whole run: median wall unrecorded {without:.2} ms, recorded {with:.2} ms, ratio {ratio:.2}{}",
+            cpu_text(per_run(cpu_without), per_run(cpu_with))
         );
         println!(
-            "    in process (median): episode unrecorded {plain:.3} ms, recorded {recorded:.3} ms; \
-             recorder per file {per_file:.3} ms, per tick {per_tick:.2} us"
+            "    in process: median wall episode unrecorded {plain:.3} ms, recorded {recorded:.3} ms, ratio {:.2}{}",
+            recorded / plain,
+            cpu_text(cpu_plain, cpu_recorded)
+        );
+        println!(
+            "    recorder on the calling thread (median): create + run info {create:.3} ms, \
+             per tick {per_tick:.2} us, finish (waits for the writer thread) {finish:.3} ms"
         );
         rows.push((scenario, ratio));
     }
     let _ = std::fs::remove_file(&file);
     let names: Vec<String> = rows.iter().map(|(s, r)| format!("{s} {r:.2}")).collect();
-    println!("  ratios: {}; headline = the largest", names.join(", "));
+    println!(
+        "  ratios of whole runs: {}; headline = the largest",
+        names.join(", ")
+    );
     println!("record_overhead_ratio: {worst:.2}");
     Ok(())
 }
