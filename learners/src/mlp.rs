@@ -264,7 +264,7 @@ fn dot4(rows: &[f32], i: usize, x: &[f32]) -> [f32; 4] {
 /// elements: lane `k` sums `w[8c + k] * x[8c + k]` over chunks `c` in order.
 #[inline(always)]
 fn dot4_chunks(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
-    debug_assert!(body % 8 == 0 && x.len() >= body && r.iter().all(|r| r.len() >= body));
+    debug_assert!(body.is_multiple_of(8) && x.len() >= body && r.iter().all(|r| r.len() >= body));
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {

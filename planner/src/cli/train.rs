@@ -328,7 +328,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let default = if ship { ship_dir() } else { tc.out_dir.clone() };
             let policies = policies.unwrap_or(default);
             let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, None)?;
-            print_summary(&[s.clone()]);
+            print_summary(std::slice::from_ref(&s));
             if ship {
                 let config_text = match &common.config {
                     Some(p) => Some(
