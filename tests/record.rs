@@ -570,3 +570,45 @@ fn ctrl_c_finishes_the_recording() {
         "stopped mid-episode"
     );
 }
+
+/// The writer thread behind the recorder: `flush` returns once the closed chunk is in the file
+/// (readable while the recording goes on), and dropping an unfinished recorder (as a panic
+/// does) still writes the summary.
+#[test]
+fn flush_reaches_the_file_and_drop_finishes_it() {
+    let path = temp("flush.mcap");
+    let mut b = batch("no-stopped-car", 2, 1);
+    let mut rec = Recorder::create(&path, &b).expect("create");
+    rec.record_tick(&b, 0, None, None).expect("tick");
+    for _ in 0..7 {
+        b.step(None);
+        rec.record_tick(&b, 0, None, None).expect("tick");
+    }
+    rec.flush().expect("flush");
+    let cut = Recording::open(&path).expect("a flushed recording opens");
+    assert_eq!(cut.frames.len(), 8, "every tick before the flush is in the file");
+    assert!(
+        cut.truncated.is_some()
+            || mcap::Summary::read(&std::fs::read(&path).unwrap())
+                .ok()
+                .flatten()
+                .is_none()
+    );
+    for _ in 0..30 {
+        b.step(None);
+        rec.record_tick(&b, 0, None, None).expect("tick");
+    }
+    drop(rec);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("a dropped recorder finishes the file");
+    let n = summary.stats.as_ref().unwrap().message_count;
+    assert_eq!(n, mcap::MessageStream::new(&bytes).unwrap().count() as u64);
+    let rec = Recording::open(&path).expect("open");
+    assert!(rec.truncated.is_none());
+    assert_eq!(rec.frames.len(), 38);
+    for (t, fr) in rec.frames.iter().enumerate() {
+        assert_eq!(fr.time_ns, t as u64 * 100_000_000);
+    }
+}

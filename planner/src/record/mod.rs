@@ -419,10 +419,11 @@ enum Job {
 
 /// Writes one world's episode to an MCAP file.
 ///
-/// The calling thread only writes the messages' JSON, gathering them until the next chunk
-/// closes (every `FLUSH_TICKS` ticks); a writer thread owns the MCAP writer (zstd, indexes,
-/// the file) and gets each such batch through a bounded queue, in order, so compression
-/// overlaps the simulation and the threads meet once per chunk, not once per message.
+/// The calling thread only writes the messages' JSON, gathering `BATCH_TICKS` ticks at a time;
+/// a writer thread owns the MCAP writer (zstd, indexes, the file) and gets each batch, and
+/// every `FLUSH_TICKS` ticks the order to close the chunk, through a short queue, in order,
+/// so compression overlaps the simulation and the threads meet once per batch, not once per
+/// message.
 /// `finish` (or dropping the recorder) waits for it to write everything.
 pub struct Recorder {
     path: PathBuf,
@@ -474,8 +475,18 @@ impl Gathered {
     }
 }
 
-/// Batches (of `FLUSH_TICKS` ticks each) the writer thread may lag behind before the
-/// recorder waits for it.
+/// Ticks per batch handed to the writer thread (a divisor of `FLUSH_TICKS`). Batches are
+/// large because every hand-over that finds the other thread asleep costs a wake-up (tried:
+/// batches of 5 ticks in a queue of 2, to recycle buffers sooner, made a 255-tick run
+/// slower, not faster).
+const BATCH_TICKS: u32 = FLUSH_TICKS;
+
+/// The room a batch starts with: `BATCH_TICKS` ticks of about 6.5 KB, the first with the
+/// static scene (a buffer grows when it must; doubling would copy it).
+const BATCH_BYTES: usize = 160 * 1024;
+const BATCH_HEADS: usize = 8 * BATCH_TICKS as usize;
+
+/// Batches the writer thread may lag behind before the recorder waits for it.
 const QUEUE_BATCHES: usize = 32;
 
 static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
@@ -627,7 +638,10 @@ fn write_jobs(
         .disable_seeking(true)
         .profile("")
         .library(concat!("tamp ", env!("CARGO_PKG_VERSION")));
-    let mut w = opts.create(NoSeek::new(BufWriter::with_capacity(64 * 1024, file)))?;
+    // A chunk reaches the file in one write (mcap buffers it), so this buffer only gathers the
+    // small records around it; kept small, as every page a recording touches first costs a
+    // page fault.
+    let mut w = opts.create(NoSeek::new(BufWriter::with_capacity(16 * 1024, file)))?;
     let channels = add_channels(&mut w)?;
     for job in jobs {
         match job {
@@ -686,8 +700,8 @@ impl Recorder {
             spare,
             thread: Some(thread),
             out: Gathered {
-                data: Vec::with_capacity(16 * 1024),
-                heads: Vec::with_capacity(16),
+                data: Vec::with_capacity(BATCH_BYTES),
+                heads: Vec::with_capacity(BATCH_HEADS),
                 sequence: 0,
             },
             text: Text::new(batch),
@@ -765,7 +779,7 @@ impl Recorder {
         let (data, heads) = self
             .spare
             .try_recv()
-            .unwrap_or_else(|_| (Vec::with_capacity(16 * 1024), Vec::with_capacity(16)));
+            .unwrap_or_else(|_| (Vec::with_capacity(BATCH_BYTES), Vec::with_capacity(BATCH_HEADS)));
         let data = std::mem::replace(&mut self.out.data, data);
         let heads = std::mem::replace(&mut self.out.heads, heads);
         self.job(Job::Messages { data, heads })
@@ -856,8 +870,10 @@ impl Recorder {
         self.views = views;
 
         self.ticks += 1;
-        if self.ticks.is_multiple_of(FLUSH_TICKS) {
+        if self.ticks.is_multiple_of(BATCH_TICKS) {
             self.send()?;
+        }
+        if self.ticks.is_multiple_of(FLUSH_TICKS) {
             self.job(Job::Flush { done: None })?;
         }
         Ok(())
