@@ -621,13 +621,10 @@ fn add_channels<W: std::io::Write + std::io::Seek>(
     ])
 }
 
-/// The writer thread: opens the MCAP writer on `file`, writes every job in order, and
-/// finishes the file (summary, footer) when the recorder hangs up.
-fn write_jobs(
-    file: File,
-    jobs: mpsc::Receiver<Job>,
-    spare: mpsc::Sender<(Vec<u8>, Vec<Head>)>,
-) -> Result<(), mcap::McapError> {
+type McapWriter = mcap::Writer<NoSeek<BufWriter<File>>>;
+
+/// Opens the MCAP writer on `file` (header, schemas, channels).
+fn open_writer(file: File) -> mcap::McapResult<(McapWriter, [u16; TOPICS])> {
     // Chunks are compressed into memory and written whole (no seeking back to patch their
     // headers); `NoSeek` counts the position, so asking for it costs no system call.
     let opts = mcap::WriteOptions::new()
@@ -643,6 +640,17 @@ fn write_jobs(
     // page fault.
     let mut w = opts.create(NoSeek::new(BufWriter::with_capacity(16 * 1024, file)))?;
     let channels = add_channels(&mut w)?;
+    Ok((w, channels))
+}
+
+/// The writer thread: writes every job in order, and finishes the file (summary, footer)
+/// when the recorder hangs up.
+fn write_jobs(
+    mut w: McapWriter,
+    channels: [u16; TOPICS],
+    jobs: mpsc::Receiver<Job>,
+    spare: mpsc::Sender<(Vec<u8>, Vec<Head>)>,
+) -> Result<(), mcap::McapError> {
     for job in jobs {
         match job {
             Job::Messages { mut data, mut heads } => {
@@ -686,11 +694,18 @@ impl Recorder {
             move |source| RecordError::Io { path: p, source }
         };
         let file = create_file(&path).map_err(io_err(&path))?;
+        // Opened here, not on the writer thread: the writer is the slower of the two threads
+        // for the whole recording, so its start-up would delay everything after it, while
+        // this thread has time to spare.
+        let (writer, channels) = open_writer(file).map_err(|source| RecordError::Mcap {
+            path: path.clone(),
+            source,
+        })?;
         let (jobs, queue) = mpsc::sync_channel(QUEUE_BATCHES);
         let (give_back, spare) = mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("tamp-record".into())
-            .spawn(move || write_jobs(file, queue, give_back))
+            .spawn(move || write_jobs(writer, channels, queue, give_back))
             .map_err(io_err(&path))?;
         let p = batch.params();
         let dt = p.dt;
