@@ -486,8 +486,10 @@ const BATCH_TICKS: u32 = FLUSH_TICKS;
 const BATCH_BYTES: usize = 160 * 1024;
 const BATCH_HEADS: usize = 8 * BATCH_TICKS as usize;
 
-/// Batches the writer thread may lag behind before the recorder waits for it.
-const QUEUE_BATCHES: usize = 32;
+/// Jobs the writer thread may lag behind before the recorder waits for it: about four chunks
+/// (a batch and a flush each), which bounds the memory in flight and how far the file may
+/// trail the simulation (a one-world `tamp sim` tick is cheaper than writing it).
+const QUEUE_JOBS: usize = 8;
 
 static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
 
@@ -701,7 +703,7 @@ impl Recorder {
             path: path.clone(),
             source,
         })?;
-        let (jobs, queue) = mpsc::sync_channel(QUEUE_BATCHES);
+        let (jobs, queue) = mpsc::sync_channel(QUEUE_JOBS);
         let (give_back, spare) = mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("tamp-record".into())
