@@ -143,11 +143,7 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         setup.config.worlds,
         shard.map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count)),
         planner_cfg.search.trees,
-        if planner_cfg.search.leaf == crate::mcts::Leaf::Value {
-            " (one where the learned prior values the leaves)"
-        } else {
-            ""
-        },
+        crate::mcts::trees_note(&planner_cfg.search),
         planner_cfg.search.iterations
     );
     let (run, mut timing) = with_threads(args.threads, || evaluate(&setup, &planner_cfg, !args.quiet))??;

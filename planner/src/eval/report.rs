@@ -152,11 +152,7 @@ pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
         run.header.worlds,
         config.seed,
         run.header.search.trees,
-        if run.header.search.leaf == crate::mcts::Leaf::Value {
-            " (one where the learned prior values the leaves)"
-        } else {
-            ""
-        },
+        crate::mcts::trees_note(&run.header.search),
         run.header.search.iterations,
         run.header.search.horizon,
         run.header.search.replan_every,

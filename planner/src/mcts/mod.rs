@@ -35,6 +35,15 @@ pub fn searched_trees(cfg: &SearchConfig, prior: &dyn PriorSource) -> usize {
     }
 }
 
+/// How reports qualify `cfg.trees` (see [`searched_trees`]).
+pub fn trees_note(cfg: &SearchConfig) -> &'static str {
+    if cfg.leaf == Leaf::Value {
+        " (one where the learned prior values the leaves)"
+    } else {
+        ""
+    }
+}
+
 /// A reusable planner: its groups (one batch of `LANES` worlds each) and trees are allocated
 /// once and reused by every search.
 pub struct Planner {

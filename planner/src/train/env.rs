@@ -323,8 +323,10 @@ impl VecEnv for HighLevelEnv {
                 self.set.default
             };
             chosen[w] = o;
-            self.batch.begin_option(w, self.formulas[o]);
         }
+        let formulas = &self.formulas;
+        self.batch
+            .begin_options(chosen.iter().enumerate().map(|(w, &o)| (w, formulas[o])));
         let mut running = vec![true; n];
         let mut reward = vec![0.0f32; n];
         let mut ticks = vec![0u32; n];
