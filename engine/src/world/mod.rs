@@ -691,10 +691,24 @@ impl WorldBatch {
     /// rewrites each touched chunk's features once instead of once per world (the search
     /// restores a whole chunk of lanes at a time).
     pub fn restore_many<'a>(&mut self, items: impl IntoIterator<Item = (usize, &'a WorldSnapshot)>) {
-        for (w, s) in items {
+        self.restore_and_begin(items, []);
+    }
+
+    /// [`WorldBatch::restore_many`] of `restores`, then [`WorldBatch::begin_options`] of
+    /// `begins`, with one feature rewrite per touched chunk for both (the search restarts a
+    /// few lanes of a chunk on most ticks: some from a snapshot, some into a new option).
+    pub fn restore_and_begin<'a>(
+        &mut self,
+        restores: impl IntoIterator<Item = (usize, &'a WorldSnapshot)>,
+        begins: impl IntoIterator<Item = (usize, Option<u8>)>,
+    ) {
+        for (w, s) in restores {
             let (c, l) = (w / LANES, w % LANES);
             self.chunks[c].restore(l, s, &self.params.layout);
             self.dirty[c] = true;
+        }
+        for (w, formula) in begins {
+            self.begin_unwritten(w, formula);
         }
         self.write_dirty_features();
     }
@@ -719,26 +733,28 @@ impl WorldBatch {
     /// [`WorldBatch::begin_option`] for several worlds, rewriting each touched chunk's
     /// features once.
     pub fn begin_options(&mut self, items: impl IntoIterator<Item = (usize, Option<u8>)>) {
+        self.restore_and_begin([], items);
+    }
+
+    /// `begin_option` without the feature rewrite (its chunk is marked dirty).
+    fn begin_unwritten(&mut self, w: usize, formula: Option<u8>) {
         let slot = rules::MAX_MONITORS - 1;
-        for (w, formula) in items {
-            let (c, l) = (w / LANES, w % LANES);
-            let ch = &mut self.chunks[c];
-            ch.ref_lane[l] = ch.lane[0][l];
-            ch.option_ticks[l] = 0;
-            ch.label_ego_lanes(&self.params, l);
-            match formula.and_then(|f| self.rules.options.get(f as usize).map(|t| (f, t))) {
-                Some((f, table)) => {
-                    ch.option_formula[l] = f;
-                    ch.monitors[l][slot] = table.step(table.initial(), ch.mask[0][l]);
-                }
-                None => {
-                    ch.option_formula[l] = rules::NO_FORMULA;
-                    ch.monitors[l][slot] = 0;
-                }
+        let (c, l) = (w / LANES, w % LANES);
+        let ch = &mut self.chunks[c];
+        ch.ref_lane[l] = ch.lane[0][l];
+        ch.option_ticks[l] = 0;
+        ch.label_ego_lanes(&self.params, l);
+        match formula.and_then(|f| self.rules.options.get(f as usize).map(|t| (f, t))) {
+            Some((f, table)) => {
+                ch.option_formula[l] = f;
+                ch.monitors[l][slot] = table.step(table.initial(), ch.mask[0][l]);
             }
-            self.dirty[c] = true;
+            None => {
+                ch.option_formula[l] = rules::NO_FORMULA;
+                ch.monitors[l][slot] = 0;
+            }
         }
-        self.write_dirty_features();
+        self.dirty[c] = true;
     }
 
     /// The lane the running option of world w started in (its reference lane).

@@ -16,7 +16,7 @@ pub mod tree;
 
 use std::sync::Arc;
 
-pub use search::{BatchEnv, Expansion, Job, Leaf, RolloutPick, Score, SearchConfig, SearchResult};
+pub use search::{BatchEnv, Expansion, Finished, Leaf, RolloutPick, Score, SearchConfig, SearchResult};
 use tamp_engine::world::EngineError;
 use tamp_engine::{EngineConfig, LANES, WorldSnapshot};
 

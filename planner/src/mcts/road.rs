@@ -8,7 +8,7 @@ use tamp_engine::world::EngineError;
 use tamp_engine::{AutoReset, EngineConfig, LANES, ScenarioSet, TrafficScenario, WorldBatch, WorldSnapshot};
 
 use super::prior::PriorSource;
-use super::search::{BatchEnv, Expansion, Job, RolloutPick};
+use super::search::{BatchEnv, Expansion, Finished, RolloutPick};
 use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
 
 /// Options of a set that may start in world `w` of `batch`, as a bit mask.
@@ -53,6 +53,32 @@ pub fn pick_option(prior: &[f32; MAX_OPTIONS], allowed: u8, pick: RolloutPick, r
     }
 }
 
+/// A lane's work in the search environment.
+#[derive(Clone, Copy, Debug)]
+enum Work {
+    Idle,
+    /// Running `option`; the expansion ends at its termination or after `max_ticks`.
+    Expand {
+        option: usize,
+        max_ticks: u32,
+    },
+    /// Following the high-level policy: `option` has run `in_option` ticks, `left` remain.
+    Rollout {
+        option: usize,
+        left: u32,
+        in_option: u32,
+    },
+}
+
+impl Work {
+    fn option(self) -> Option<usize> {
+        match self {
+            Work::Idle => None,
+            Work::Expand { option, .. } | Work::Rollout { option, .. } => Some(option),
+        }
+    }
+}
+
 /// The search environment over road worlds.
 pub struct RoadEnv {
     batch: WorldBatch,
@@ -62,6 +88,14 @@ pub struct RoadEnv {
     /// Ticks an option runs in rollouts.
     option_ticks: u32,
     controls: Vec<[f32; 2]>,
+    /// Per lane: its work, the reward and ticks of that work so far.
+    work: [Work; LANES],
+    reward: [f32; LANES],
+    ticks: [u32; LANES],
+    /// Restores and option starts to apply before the next tick (one feature rewrite).
+    restore: [bool; LANES],
+    snapshots: Vec<WorldSnapshot>,
+    begin: [Option<Option<u8>>; LANES],
 }
 
 impl RoadEnv {
@@ -86,6 +120,7 @@ impl RoadEnv {
             AutoReset::Disabled,
         )?;
         let formulas = options.register(&mut batch)?;
+        let blank = batch.snapshot(0);
         Ok(RoadEnv {
             batch,
             options,
@@ -93,6 +128,12 @@ impl RoadEnv {
             prior,
             option_ticks,
             controls: vec![[0.0; 2]; lanes],
+            work: [Work::Idle; LANES],
+            reward: [0.0; LANES],
+            ticks: [0; LANES],
+            restore: [false; LANES],
+            snapshots: vec![blank; lanes],
+            begin: [None; LANES],
         })
     }
 
@@ -103,22 +144,42 @@ impl RoadEnv {
         (p, allowed)
     }
 
-    /// Starts `option[l]` in every lane where `which[l]` (one feature rewrite for all).
-    fn start_all(&mut self, option: &[Option<usize>; LANES], which: &[bool; LANES]) {
-        let formulas = &self.formulas;
-        self.batch.begin_options(
-            (0..LANES).filter_map(|l| option[l].filter(|_| which[l]).map(|o| (l, formulas[o]))),
+    /// Lane `l` picks its next rollout option at its current state (started before the next tick).
+    fn pick_next(&mut self, l: usize, pick: RolloutPick, rng: &mut Rng) -> usize {
+        let (p, allowed) = self.prior_at(l);
+        let o = pick_option(&p, allowed, pick, rng);
+        self.begin[l] = Some(self.formulas[o]);
+        o
+    }
+
+    /// The pending restores and option starts, with one feature rewrite.
+    fn apply_pending(&mut self) {
+        let n = self.controls.len();
+        if !self.restore[..n].contains(&true) && self.begin[..n].iter().all(Option::is_none) {
+            return;
+        }
+        let (restore, snapshots, begin) = (&mut self.restore, &self.snapshots, &mut self.begin);
+        self.batch.restore_and_begin(
+            (0..n)
+                .filter(|&l| std::mem::take(&mut restore[l]))
+                .map(|l| (l, &snapshots[l])),
+            (0..n).filter_map(|l| begin[l].take().map(|f| (l, f))),
         );
     }
 
-    /// Controls of every lane: its option's policy where `option[l]` is set, zero elsewhere.
-    fn act(&mut self, option: &[Option<usize>; LANES]) {
+    /// Controls of every lane: its option's policy where it has work, zero elsewhere.
+    fn act(&mut self) {
         for l in 0..self.controls.len() {
-            self.controls[l] = match option[l] {
+            self.controls[l] = match self.work[l].option() {
                 Some(o) => self.options.options[o].act(&EgoObs::of(&self.batch, l)),
                 None => [0.0, 0.0],
             };
         }
+    }
+
+    /// Whether lane `l`'s option `o` has reached its goal.
+    fn at_goal(&self, l: usize, o: usize) -> bool {
+        self.options.options[o].goal(&EgoObs::of(&self.batch, l))
     }
 }
 
@@ -138,132 +199,78 @@ impl BatchEnv for RoadEnv {
         self.prior_at(0)
     }
 
-    fn expand(
-        &mut self,
-        jobs: &[Option<Job<'_, WorldSnapshot>>],
-        max_ticks: u32,
-        out: &mut [Option<Expansion<WorldSnapshot>>],
-    ) {
-        let mut running: [Option<usize>; LANES] = [None; LANES];
-        let mut reward = [0.0f32; LANES];
-        let mut ticks = [0u32; LANES];
-        self.batch.restore_many(
-            jobs.iter()
-                .enumerate()
-                .filter_map(|(l, j)| j.as_ref().map(|j| (l, j.snapshot))),
-        );
-        let formulas = &self.formulas;
-        self.batch.begin_options(
-            jobs.iter()
-                .enumerate()
-                .filter_map(|(l, j)| j.as_ref().map(|j| (l, formulas[j.option]))),
-        );
-        for (l, job) in jobs.iter().enumerate() {
-            if let Some(job) = job {
-                running[l] = Some(job.option);
-            }
-        }
-        for _ in 0..max_ticks {
-            if running.iter().all(Option::is_none) {
-                break;
-            }
-            self.act(&running);
-            self.batch.step_serial(Some(&self.controls));
-            for l in 0..self.controls.len() {
-                let Some(o) = running[l] else { continue };
-                reward[l] += self.batch.rewards()[l];
-                ticks[l] += 1;
-                let status = self.batch.status(l);
-                let ended = status.done || self.options.options[o].goal(&EgoObs::of(&self.batch, l));
-                if ended {
-                    out[l] = Some(self.finish(l, reward[l], ticks[l]));
-                    running[l] = None;
-                }
-            }
-        }
+    fn start_expansion(&mut self, l: usize, snapshot: &WorldSnapshot, option: usize, max_ticks: u32) {
+        self.snapshots[l].clone_from(snapshot);
+        self.restore[l] = true;
+        self.begin[l] = Some(self.formulas[option]);
+        self.work[l] = Work::Expand { option, max_ticks };
+        self.reward[l] = 0.0;
+        self.ticks[l] = 0;
+    }
+
+    fn start_rollout(&mut self, l: usize, ticks: u32, pick: RolloutPick, rng: &mut Rng) {
+        let option = self.pick_next(l, pick, rng);
+        self.work[l] = Work::Rollout {
+            option,
+            left: ticks,
+            in_option: 0,
+        };
+        self.reward[l] = 0.0;
+        self.ticks[l] = 0;
+    }
+
+    fn leaf_value(&mut self, l: usize) -> Option<f32> {
+        let allowed = allowed_options(&self.options, &self.batch, l);
+        self.prior.value(&EgoObs::of(&self.batch, l), allowed)
+    }
+
+    fn tick(&mut self, pick: RolloutPick, rngs: &mut [Rng], done: &mut [Option<Finished<WorldSnapshot>>]) {
+        self.apply_pending();
+        self.act();
+        self.batch.step_serial(Some(&self.controls));
         for l in 0..self.controls.len() {
-            if running[l].is_some() {
-                out[l] = Some(self.finish(l, reward[l], ticks[l]));
-            }
-        }
-    }
-
-    fn leaf_values(&mut self, jobs: &[Option<(&WorldSnapshot, u32)>], out: &mut [f32]) -> bool {
-        self.values(jobs, out)
-    }
-
-    fn rollout(
-        &mut self,
-        jobs: &[Option<(&WorldSnapshot, u32)>],
-        pick: RolloutPick,
-        rngs: &mut [Rng],
-        out: &mut [f32],
-    ) {
-        let mut running: [Option<usize>; LANES] = [None; LANES];
-        let mut left = [0u32; LANES];
-        let mut in_option = [0u32; LANES];
-        self.batch.restore_many(
-            jobs.iter()
-                .enumerate()
-                .filter_map(|(l, j)| j.map(|(s, _)| (l, s))),
-        );
-        for (l, job) in jobs.iter().enumerate() {
-            if let Some((_, ticks_left)) = job {
-                let (p, allowed) = self.prior_at(l);
-                running[l] = Some(pick_option(&p, allowed, pick, &mut rngs[l]));
-                left[l] = *ticks_left;
-                out[l] = 0.0;
-            }
-        }
-        self.start_all(&running, &[true; LANES]);
-        while running.iter().any(Option::is_some) {
-            self.act(&running);
-            self.batch.step_serial(Some(&self.controls));
-            let mut restart = [false; LANES];
-            for l in 0..self.controls.len() {
-                let Some(o) = running[l] else { continue };
-                out[l] += self.batch.rewards()[l];
-                left[l] -= 1;
-                in_option[l] += 1;
-                if self.batch.status(l).done || left[l] == 0 {
-                    running[l] = None;
-                } else if in_option[l] >= self.option_ticks
-                    || self.options.options[o].goal(&EgoObs::of(&self.batch, l))
-                {
-                    let (p, allowed) = self.prior_at(l);
-                    running[l] = Some(pick_option(&p, allowed, pick, &mut rngs[l]));
-                    restart[l] = true;
-                    in_option[l] = 0;
+            let work = self.work[l];
+            let Some(option) = work.option() else { continue };
+            self.reward[l] += self.batch.rewards()[l];
+            self.ticks[l] += 1;
+            let ended = self.batch.status(l).done;
+            self.work[l] = match work {
+                Work::Idle => Work::Idle,
+                Work::Expand { max_ticks, .. } => {
+                    if ended || self.ticks[l] >= max_ticks || self.at_goal(l, option) {
+                        done[l] = Some(Finished::Expanded(self.finish(l)));
+                        Work::Idle
+                    } else {
+                        work
+                    }
                 }
-            }
-            if restart.contains(&true) {
-                self.start_all(&running, &restart);
-            }
+                Work::Rollout { left, in_option, .. } => {
+                    let (left, in_option) = (left - 1, in_option + 1);
+                    if ended || left == 0 {
+                        done[l] = Some(Finished::RolledOut(self.reward[l]));
+                        Work::Idle
+                    } else if in_option >= self.option_ticks || self.at_goal(l, option) {
+                        Work::Rollout {
+                            option: self.pick_next(l, pick, &mut rngs[l]),
+                            left,
+                            in_option: 0,
+                        }
+                    } else {
+                        Work::Rollout {
+                            option,
+                            left,
+                            in_option,
+                        }
+                    }
+                }
+            };
         }
     }
 }
 
 impl RoadEnv {
-    /// `BatchEnv::leaf_values` for the road: the prior's value estimate of each lane's state.
-    fn values(&mut self, jobs: &[Option<(&WorldSnapshot, u32)>], out: &mut [f32]) -> bool {
-        self.batch.restore_many(
-            jobs.iter()
-                .enumerate()
-                .filter_map(|(l, j)| j.map(|(s, _)| (l, s))),
-        );
-        for (l, job) in jobs.iter().enumerate() {
-            if job.is_some() {
-                let allowed = allowed_options(&self.options, &self.batch, l);
-                match self.prior.value(&EgoObs::of(&self.batch, l), allowed) {
-                    Some(v) => out[l] = v,
-                    None => return false,
-                }
-            }
-        }
-        true
-    }
-
-    fn finish(&self, l: usize, reward: f32, ticks: u32) -> Expansion<WorldSnapshot> {
+    /// Lane `l`'s expansion result at its current state.
+    fn finish(&self, l: usize) -> Expansion<WorldSnapshot> {
         let status = self.batch.status(l);
         let terminal = if status.done { status.reason as u8 } else { 0 };
         let (prior, allowed) = if status.done {
@@ -273,8 +280,8 @@ impl RoadEnv {
         };
         Expansion {
             snapshot: self.batch.snapshot(l),
-            reward,
-            ticks,
+            reward: self.reward[l],
+            ticks: self.ticks[l],
             terminal,
             prior,
             allowed,

@@ -1,11 +1,13 @@
 //! MCTS over options (SPEC section 10; the paper's Algorithm 1), batched across trees.
 //!
-//! A group of up to `LANES` root-parallel trees advances in lockstep: every iteration each
-//! tree selects a leaf (`select`), the environment expands all the groups' leaves at once
-//! (one batched world step per tick, one SIMD lane per tree), rolls the new nodes out with
-//! the high-level policy, and each tree backs its return up (`backup`). Groups are
-//! independent, so `search` runs them in parallel and merges the roots afterwards; the result
-//! depends on (seed, number of trees), never on the thread count.
+//! A group of up to `LANES` root-parallel trees shares one batched world, one SIMD lane per
+//! tree. Each tree runs its own iterations in its lane: it selects a leaf (`select`), the
+//! lane runs the new edge's option (an expansion) and then rolls the new node out with the
+//! high-level policy, and the tree backs the return up (`backup`) and selects again at once.
+//! Every tick steps all the group's lanes together, so a lane whose rollout ended early does
+//! not idle while another's runs to the horizon. Groups are independent, so `search` runs
+//! them in parallel and merges the roots afterwards; the result depends on (seed, number of
+//! trees), never on the thread count or on how the lanes interleave.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -83,13 +85,7 @@ impl Default for SearchConfig {
     }
 }
 
-/// One leaf to expand: run `option` from node `node`'s snapshot.
-pub struct Job<'a, S> {
-    pub snapshot: &'a S,
-    pub option: usize,
-}
-
-/// The environment's answer to a `Job`.
+/// The environment's answer to an expansion: the state after the option and what it cost.
 #[derive(Clone, Debug)]
 pub struct Expansion<S> {
     pub snapshot: S,
@@ -104,7 +100,21 @@ pub struct Expansion<S> {
     pub allowed: u8,
 }
 
-/// What the search needs from the world: batched option runs and rollouts.
+/// What a lane reports when the work it was given ends.
+#[derive(Clone, Debug)]
+pub enum Finished<S> {
+    /// The expansion from [`BatchEnv::start_expansion`] ended (termination, goal or its tick limit).
+    Expanded(Expansion<S>),
+    /// The rollout from [`BatchEnv::start_rollout`] ended; its undiscounted return.
+    RolledOut(f32),
+}
+
+/// What the search needs from the world: `lanes()` worlds stepped together, one per tree of a
+/// group, each lane given its own work (an expansion, then a rollout) and advanced one batched
+/// tick at a time, so no lane waits for another's longer rollout.
+///
+/// Work given by `start_*` takes effect at the next `tick`; a lane's results never depend on
+/// what the other lanes do.
 pub trait BatchEnv {
     type Snap: Clone + Send;
     /// Worlds stepped together (trees per group), at most `LANES`.
@@ -113,27 +123,19 @@ pub trait BatchEnv {
     fn dt(&self) -> f32;
     /// Prior and allowed options at a state.
     fn evaluate(&mut self, snapshot: &Self::Snap) -> ([f32; MAX_OPTIONS], u8);
-    /// Runs each lane's job to the option's termination (at most `max_ticks`).
-    fn expand(
-        &mut self,
-        jobs: &[Option<Job<'_, Self::Snap>>],
-        max_ticks: u32,
-        out: &mut [Option<Expansion<Self::Snap>>],
-    );
-    /// From each lane's state, follows the high-level policy for at most `ticks_left` ticks or
-    /// until the branch ends; writes each lane's undiscounted return.
-    fn rollout(
-        &mut self,
-        jobs: &[Option<(&Self::Snap, u32)>],
-        pick: RolloutPick,
-        rngs: &mut [Rng],
-        out: &mut [f32],
-    );
-    /// Value estimates of each lane's state, if the environment has them (`leaf = "value"`);
-    /// false when it has none (then the search rolls out).
-    fn leaf_values(&mut self, _jobs: &[Option<(&Self::Snap, u32)>], _out: &mut [f32]) -> bool {
-        false
+    /// Lane `l` runs `option` from `snapshot` until the option terminates, at most `max_ticks`.
+    fn start_expansion(&mut self, l: usize, snapshot: &Self::Snap, option: usize, max_ticks: u32);
+    /// Lane `l`, whose expansion has just ended in a non-terminal state, follows the high-level
+    /// policy from there for at most `ticks` ticks or until the branch ends.
+    fn start_rollout(&mut self, l: usize, ticks: u32, pick: RolloutPick, rng: &mut Rng);
+    /// The value estimate of lane `l`'s state, whose expansion has just ended, if the
+    /// environment has one (`leaf = "value"`); `None` makes the search roll out instead.
+    fn leaf_value(&mut self, _l: usize) -> Option<f32> {
+        None
     }
+    /// Advances every lane with work by one tick; `done[l]` receives lane `l`'s result where
+    /// its work ended. `rngs[l]` is lane `l`'s generator (rollout option picks).
+    fn tick(&mut self, pick: RolloutPick, rngs: &mut [Rng], done: &mut [Option<Finished<Self::Snap>>]);
 }
 
 /// The merged result at the root.
@@ -162,16 +164,29 @@ impl SearchResult {
     }
 }
 
+/// What a tree's lane is doing.
+#[derive(Clone, Copy, Debug)]
+enum Lane {
+    /// Its next iteration starts with a selection.
+    Select,
+    /// Running the expansion of `option` from `node`.
+    Expanding(NodeId, usize),
+    /// Rolling out from the new node.
+    RollingOut(NodeId),
+    /// Its iterations are done.
+    Done,
+}
+
 /// One group's trees, environment and generators, kept between searches.
 pub struct Group<E: BatchEnv> {
     pub env: E,
     pub trees: Vec<Tree<E::Snap>>,
     rngs: Vec<Rng>,
-    /// Scratch per lane: the pending expansion's (node, option) and the path.
+    /// Per tree (= lane): the path of the running iteration, its state, iterations left.
     paths: Vec<Vec<NodeId>>,
-    pending: Vec<Option<(NodeId, usize)>>,
-    out: Vec<Option<Expansion<E::Snap>>>,
-    returns: Vec<f32>,
+    lanes: Vec<Lane>,
+    left: Vec<usize>,
+    out: Vec<Option<Finished<E::Snap>>>,
 }
 
 impl<E: BatchEnv> Group<E> {
@@ -185,14 +200,17 @@ impl<E: BatchEnv> Group<E> {
                 .collect(),
             rngs: vec![Rng::new(0); LANES],
             paths: (0..trees).map(|_| Vec::with_capacity(64)).collect(),
-            pending: vec![None; trees],
+            lanes: vec![Lane::Done; trees],
+            left: vec![0; trees],
             out: (0..LANES).map(|_| None).collect(),
-            returns: vec![0.0; LANES],
         }
     }
 
     /// Runs `cfg.iterations` iterations on every tree from `root`; tree t of this group is
     /// global tree `first_tree + t` (its generator's stream).
+    ///
+    /// Each tree runs its iterations one after another in its own lane; the lanes share the
+    /// batched ticks but nothing else, so a tree grows exactly as it would alone.
     pub fn search(&mut self, cfg: &SearchConfig, root: &E::Snap, first_tree: usize) {
         let (prior, allowed) = self.env.evaluate(root);
         for (t, tree) in self.trees.iter_mut().enumerate() {
@@ -202,85 +220,107 @@ impl<E: BatchEnv> Group<E> {
         let horizon = ticks(cfg.horizon, self.env.dt());
         let option_ticks = ticks(cfg.option_duration, self.env.dt()).max(1);
         let n = self.trees.len();
-        for _ in 0..cfg.iterations {
-            // Selection in every tree.
+        self.left.fill(cfg.iterations);
+        self.lanes.fill(Lane::Select);
+        loop {
+            let mut busy = false;
             for t in 0..n {
-                self.pending[t] = None;
-                let tree = &mut self.trees[t];
-                let path = &mut self.paths[t];
-                match select(tree, cfg, horizon, path) {
-                    Selected::Expand(node, option) => self.pending[t] = Some((node, option)),
-                    Selected::Leaf(node) => backup(tree, path, f64::from(tree.reward[node as usize])),
+                if let Lane::Select = self.lanes[t] {
+                    self.lanes[t] = self.select_next(t, cfg, horizon, option_ticks);
                 }
+                busy |= !matches!(self.lanes[t], Lane::Done);
             }
-            if self.pending.iter().all(Option::is_none) {
-                continue;
+            if !busy {
+                break;
             }
-            // Batched expansion.
-            {
-                let jobs: [Option<Job<'_, E::Snap>>; LANES] = std::array::from_fn(|t| {
-                    self.pending.get(t).copied().flatten().map(|(node, option)| Job {
-                        snapshot: &self.trees[t].snapshot[node as usize],
-                        option,
-                    })
-                });
-                self.env
-                    .expand(&jobs[..self.env.lanes()], option_ticks, &mut self.out);
-            }
-            // New nodes.
-            let mut new_nodes = [NONE; LANES];
+            self.env.tick(cfg.rollout, &mut self.rngs, &mut self.out);
             for t in 0..n {
-                let Some((node, option)) = self.pending[t] else {
+                let Some(finished) = self.out[t].take() else {
                     continue;
                 };
-                let e = self.out[t].take().expect("an expansion for every job");
-                let tree = &mut self.trees[t];
-                let time = tree.ticks[node as usize] + e.ticks;
-                let id = tree.push(
-                    node,
-                    option as u8,
-                    e.reward,
-                    e.terminal,
-                    time,
-                    &e.snapshot,
-                    &e.prior,
-                    e.allowed,
-                );
-                self.paths[t].push(id);
-                new_nodes[t] = id;
-            }
-            // Batched rollouts from the new, non-terminal nodes.
-            {
-                let jobs: [Option<(&E::Snap, u32)>; LANES] = std::array::from_fn(|t| {
-                    let id = new_nodes[t];
-                    if id == NONE {
-                        return None;
+                self.lanes[t] = match (self.lanes[t], finished) {
+                    (Lane::Expanding(node, option), Finished::Expanded(e)) => {
+                        self.grow(t, node, option, &e, cfg, horizon)
                     }
-                    let tree = &self.trees[t];
-                    let left = horizon.saturating_sub(tree.ticks[id as usize]);
-                    (tree.terminal[id as usize] == 0 && left > 0).then(|| (&tree.snapshot[id as usize], left))
-                });
-                self.returns.iter_mut().for_each(|r| *r = 0.0);
-                let valued = cfg.leaf == Leaf::Value
-                    && jobs.iter().any(Option::is_some)
-                    && self.env.leaf_values(&jobs[..self.env.lanes()], &mut self.returns);
-                if !valued && jobs.iter().any(Option::is_some) {
-                    self.env.rollout(
-                        &jobs[..self.env.lanes()],
-                        cfg.rollout,
-                        &mut self.rngs,
-                        &mut self.returns,
-                    );
+                    (Lane::RollingOut(id), Finished::RolledOut(g)) => {
+                        let tree = &mut self.trees[t];
+                        backup(
+                            tree,
+                            &self.paths[t],
+                            f64::from(tree.reward[id as usize]) + f64::from(g),
+                        );
+                        self.left[t] -= 1;
+                        Lane::Select
+                    }
+                    (lane, _) => unreachable!("lane {t} reported a result its work ({lane:?}) does not give"),
+                };
+            }
+        }
+    }
+
+    /// Selections of tree `t` until one needs the environment (an expansion, started in lane
+    /// `t`); selections that end at a terminal node or the horizon back up at once.
+    fn select_next(&mut self, t: usize, cfg: &SearchConfig, horizon: u32, option_ticks: u32) -> Lane {
+        let tree = &mut self.trees[t];
+        let path = &mut self.paths[t];
+        while self.left[t] > 0 {
+            match select(tree, cfg, horizon, path) {
+                Selected::Expand(node, option) => {
+                    self.env
+                        .start_expansion(t, &tree.snapshot[node as usize], option, option_ticks);
+                    return Lane::Expanding(node, option);
+                }
+                Selected::Leaf(node) => {
+                    backup(tree, path, f64::from(tree.reward[node as usize]));
+                    self.left[t] -= 1;
                 }
             }
-            for t in 0..n {
-                let id = new_nodes[t];
-                if id == NONE {
-                    continue;
-                }
-                let tree = &mut self.trees[t];
-                let g = f64::from(tree.reward[id as usize]) + f64::from(self.returns[t]);
-                backup(tree, &self.paths[t], g);
+        }
+        Lane::Done
+    }
+
+    /// Adds tree `t`'s expanded node and evaluates it: terminal or at the horizon, its reward;
+    /// else a value estimate (`leaf = "value"`) or a rollout started in lane `t`.
+    fn grow(
+        &mut self,
+        t: usize,
+        node: NodeId,
+        option: usize,
+        e: &Expansion<E::Snap>,
+        cfg: &SearchConfig,
+        horizon: u32,
+    ) -> Lane {
+        let tree = &mut self.trees[t];
+        let time = tree.ticks[node as usize] + e.ticks;
+        let id = tree.push(
+            node,
+            option as u8,
+            e.reward,
+            e.terminal,
+            time,
+            &e.snapshot,
+            &e.prior,
+            e.allowed,
+        );
+        self.paths[t].push(id);
+        let reward = f64::from(e.reward);
+        let left = horizon.saturating_sub(time);
+        let leaf_return = if e.terminal != 0 || left == 0 {
+            Some(0.0)
+        } else if cfg.leaf == Leaf::Value {
+            self.env.leaf_value(t).map(f64::from)
+        } else {
+            None
+        };
+        match leaf_return {
+            Some(v) => {
+                backup(tree, &self.paths[t], reward + v);
+                self.left[t] -= 1;
+                Lane::Select
+            }
+            None => {
+                self.env.start_rollout(t, left, cfg.rollout, &mut self.rngs[t]);
+                Lane::RollingOut(id)
             }
         }
     }
@@ -447,7 +487,7 @@ mod tests {
 
     /// A decision chain: at depth d the "right" option is `best[d]` (+10), any other costs -1;
     /// option `trap` is a constraint violation (-200, terminal). Each option lasts 10 ticks,
-    /// the horizon is `best.len()` options. Rollouts return 0.
+    /// the horizon is `best.len()` options. Rollouts return 0 after `rollout_ticks` ticks.
     #[derive(Clone)]
     struct Chain {
         best: Vec<usize>,
@@ -455,9 +495,15 @@ mod tests {
         lanes: usize,
         prior: [f32; MAX_OPTIONS],
         allowed: u8,
+        rollout_ticks: [u32; 8],
+        /// Rollouts return a uniform draw from the lane's generator and last 1-20 ticks by it.
+        noisy: bool,
+        /// Per lane: the work (depth after it, its result) and ticks it still needs.
+        work: Vec<Option<(Finished<usize>, u32)>>,
+        depth: Vec<usize>,
     }
 
-    /// State: (depth, sum of rewards so far) is enough; the snapshot is the depth.
+    /// State: the depth is enough; the snapshot is the depth.
     impl BatchEnv for Chain {
         type Snap = usize;
         fn lanes(&self) -> usize {
@@ -469,53 +515,48 @@ mod tests {
         fn evaluate(&mut self, _s: &usize) -> ([f32; MAX_OPTIONS], u8) {
             (self.prior, self.allowed)
         }
-        fn expand(
-            &mut self,
-            jobs: &[Option<Job<'_, usize>>],
-            max_ticks: u32,
-            out: &mut [Option<Expansion<usize>>],
-        ) {
-            for (l, job) in jobs.iter().enumerate() {
-                let Some(job) = job else { continue };
-                let d = *job.snapshot;
-                let (reward, terminal) = if job.option == self.trap {
-                    (-200.0, 3)
-                } else if self.best.get(d) == Some(&job.option) {
-                    (10.0, 0)
-                } else {
-                    (-1.0, 0)
-                };
-                out[l] = Some(Expansion {
-                    snapshot: d + 1,
-                    reward,
-                    ticks: max_ticks,
-                    terminal,
-                    prior: self.prior,
-                    allowed: self.allowed,
-                });
-            }
+        fn start_expansion(&mut self, l: usize, snapshot: &usize, option: usize, max_ticks: u32) {
+            let d = *snapshot;
+            let (reward, terminal) = if option == self.trap {
+                (-200.0, 3)
+            } else if self.best.get(d) == Some(&option) {
+                (10.0, 0)
+            } else {
+                (-1.0, 0)
+            };
+            self.depth[l] = d + 1;
+            let e = Expansion {
+                snapshot: d + 1,
+                reward,
+                ticks: max_ticks,
+                terminal,
+                prior: self.prior,
+                allowed: self.allowed,
+            };
+            self.work[l] = Some((Finished::Expanded(e), max_ticks));
         }
-        fn rollout(
-            &mut self,
-            jobs: &[Option<(&usize, u32)>],
-            _p: RolloutPick,
-            _r: &mut [Rng],
-            out: &mut [f32],
-        ) {
-            for (l, j) in jobs.iter().enumerate() {
-                if j.is_some() {
-                    out[l] = 0.0;
-                }
-            }
+        fn start_rollout(&mut self, l: usize, ticks: u32, _p: RolloutPick, rng: &mut Rng) {
+            let (g, t) = if self.noisy {
+                let u = rng.unit_f32();
+                (u, 1 + (u * 20.0) as u32)
+            } else {
+                (0.0, self.rollout_ticks[self.depth[l] % 8])
+            };
+            self.work[l] = Some((Finished::RolledOut(g), t.min(ticks).max(1)));
         }
-        fn leaf_values(&mut self, jobs: &[Option<(&usize, u32)>], out: &mut [f32]) -> bool {
+        fn leaf_value(&mut self, l: usize) -> Option<f32> {
             // A value estimate of 5 per remaining level, to tell it apart from the rollout's 0.
-            for (l, j) in jobs.iter().enumerate() {
-                if let &Some((&d, _)) = j {
-                    out[l] = 5.0 * (3 - d.min(3)) as f32;
+            Some(5.0 * (3 - self.depth[l].min(3)) as f32)
+        }
+        fn tick(&mut self, _p: RolloutPick, _r: &mut [Rng], done: &mut [Option<Finished<usize>>]) {
+            for l in 0..self.lanes {
+                if let Some((_, left)) = &mut self.work[l] {
+                    *left -= 1;
+                    if *left == 0 {
+                        done[l] = self.work[l].take().map(|(f, _)| f);
+                    }
                 }
             }
-            true
         }
     }
 
@@ -535,6 +576,10 @@ mod tests {
             lanes,
             prior: [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0],
             allowed: 0b1111,
+            rollout_ticks: [1; 8],
+            noisy: false,
+            work: vec![None; lanes],
+            depth: vec![0; lanes],
         }
     }
 
@@ -661,5 +706,31 @@ mod tests {
         let b = two.install(|| search_groups(&mut mk(), &c, &0));
         assert_eq!(a, b);
         assert_eq!(a.visits.iter().sum::<u32>(), 8 * 50);
+    }
+
+    #[test]
+    fn a_tree_grows_the_same_in_a_group_as_alone() {
+        // Rollouts of random length: the lanes of a group finish their iterations out of step,
+        // yet every tree equals the tree its generator grows in a group of its own.
+        let c = cfg(80, 4);
+        let noisy = |lanes| Chain {
+            noisy: true,
+            ..chain(lanes)
+        };
+        let mut group = Group::new(noisy(4), 4, c.iterations, &0);
+        group.search(&c, &0, 0);
+        for t in 0..4 {
+            let mut alone = Group::new(noisy(1), 1, c.iterations, &0);
+            alone.search(&c, &0, t);
+            let (a, b) = (&group.trees[t], &alone.trees[0]);
+            assert_eq!(a.len(), b.len(), "tree {t}");
+            assert_eq!(a.visits, b.visits, "tree {t}");
+            assert_eq!(a.value_sum, b.value_sum, "tree {t}");
+            assert_eq!(a.option, b.option, "tree {t}");
+        }
+        assert_ne!(
+            group.trees[0].value_sum, group.trees[1].value_sum,
+            "the trees' generators differ"
+        );
     }
 }
