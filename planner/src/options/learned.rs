@@ -76,12 +76,13 @@ impl OptionSpec for Pass {
         Arc::new(LeaderWorlds { parked: true })
     }
     fn base_control(&self, obs: &EgoObs) -> [f32; 2] {
-        // Move over to the other lane, braking for whatever is ahead in the current one.
-        let p = obs.params;
-        let a = stop_law(obs)
-            .min(follow_law(obs, 0))
-            .clamp(p.accel_min, p.accel_max);
-        [a, steer_to_lane(obs, 1 - obs.start_lane)]
+        pass_law(obs)
+    }
+    /// 0.2, not the default 0.5 **[ours]**: the base law alone survives 99.3% of the held-out
+    /// worlds, and at 0.5 the 200 k-step actor steered it off the road in 12% of them (85.6%
+    /// success; 0.2 gave 97.8%, 0.1 88.8%, all at seed 1: see docs/options.md).
+    fn residual_scale(&self) -> f32 {
+        0.2
     }
     fn max_ticks(&self) -> u32 {
         100
@@ -91,22 +92,115 @@ impl OptionSpec for Pass {
     }
 }
 
+/// A neighbour of the ego read off its feature block: centre distance along the road (+ ahead),
+/// speed and acceleration.
+#[derive(Clone, Copy, Debug)]
+struct Neighbour {
+    dx: f32,
+    v: f32,
+    a: f32,
+}
+
+/// Neighbour block `k` of the features (`tamp_engine::features::NEIGHBOURS`), if present
+/// (within the feature horizon).
+fn neighbour(obs: &EgoObs, k: usize) -> Option<Neighbour> {
+    let p = obs.params;
+    let o = tamp_engine::features::neighbour_offset(k);
+    let h = obs.features[o];
+    if h == 0.0 {
+        return None;
+    }
+    let d = (1.0 - h.abs()) * p.horizon;
+    Some(Neighbour {
+        // h = response(x_ego - x_j): negative for a vehicle ahead.
+        dx: if h < 0.0 { d } else { -d },
+        v: obs.features[o + 2] * p.v_max,
+        a: obs.features[o + 3] * p.accel_max.max(-p.accel_min),
+    })
+}
+
+/// Pass's lane change: `steer_to_lane`'s law with three times the lateral gain and twice the
+/// heading gain (about 1 s instead of 2 s at the speed limit, still well damped), so the ego
+/// clears a stopped car 15 m ahead.
+fn pass_steer(obs: &EgoObs, lane: u8) -> f32 {
+    let p = obs.params;
+    let target = p.layout.lane_centre_lat(Road::Main, lane);
+    let e_lat = obs.ego.cy - target;
+    let e_th = tamp_engine::math::wrap_angle(obs.ego.theta);
+    let psi_des =
+        (-(3.0 * p.lateral_gain * e_lat + 2.0 * p.heading_gain * e_th)).clamp(-p.psi_max, p.psi_max);
+    (p.steer_gain * (psi_des - obs.ego.psi)).clamp(-p.psi_dot_max, p.psi_dot_max)
+}
+
+/// Pass's base law **[ours]** (see docs/options.md, "Pass"). Still in the lane it started in,
+/// the ego merges into the other lane when the gap there is acceptable: the car ahead in that
+/// lane can be followed (closing it needs at most the brake bound, on top of that car's own
+/// braking) and the car behind is clear (1 m plus 1.5 s of its excess speed); meanwhile it
+/// brakes with the stop profile and for the car ahead in its lane, and at the brake bound
+/// while the other lane has a car within the feature horizon and the gap is not acceptable.
+/// When the car ahead in its lane is less than 0.9 s away it merges anyway (braking hard):
+/// staying means a certain collision. In the other lane: lane keeping, the stop profile and
+/// following.
+pub fn pass_law(obs: &EgoObs) -> [f32; 2] {
+    let p = obs.params;
+    let target = 1 - obs.start_lane;
+    let in_lane = stop_law(obs).min(follow_law(obs, 0));
+    if obs.ego.lane == target {
+        // Past the lane line: the neighbour blocks are now the new lane's.
+        return [in_lane.clamp(p.accel_min, p.accel_max), pass_steer(obs, target)];
+    }
+    let v = obs.ego.v;
+    let margin = 1.0;
+    let ahead = neighbour(obs, 2);
+    let behind = neighbour(obs, 3);
+    let ahead_ok = ahead.is_none_or(|n| {
+        let gap = n.dx - p.length;
+        let closing = (v - n.v).max(0.0);
+        gap > margin && closing * closing / (2.0 * (gap - 0.5 * margin)) + (-n.a).max(0.0) <= p.max_brake
+    });
+    let behind_ok = behind.is_none_or(|n| -n.dx - p.length > margin + 1.5 * (n.v - v).max(0.0));
+    let close = neighbour(obs, 0).is_some_and(|n| n.dx - p.length < 0.9 * v);
+    let busy = ahead.is_some() || behind.is_some();
+    let a = if !busy {
+        in_lane
+    } else if ahead_ok && behind_ok {
+        in_lane.min(follow_law(obs, 2))
+    } else {
+        p.accel_min
+    };
+    let lane = if (ahead_ok && behind_ok) || close {
+        target
+    } else {
+        obs.start_lane
+    };
+    [a.clamp(p.accel_min, p.accel_max), pass_steer(obs, lane)]
+}
+
 /// A car immediately ahead of the ego in its lane: a moving rule-following leader at a
 /// feasible gap (`parked == false`), or a stopped car 15-37 m ahead (`parked == true`, the
-/// second test environment's obstacle); 0-3 random vehicles elsewhere.
+/// second test environment's obstacle); 0-3 random vehicles elsewhere. With the stopped car,
+/// the other lane of the main road is clear from the ego to 10 m past the stopped car
+/// (`PASS_CLEAR_BEYOND`): a car there at the start makes most of these worlds impossible for
+/// any controller (docs/options.md, "Pass"); traffic behind the ego and farther ahead stays.
 pub struct LeaderWorlds {
     pub parked: bool,
 }
+
+/// How far past the stopped car the other lane is clear in Pass's training worlds, m.
+pub const PASS_CLEAR_BEYOND: f32 = 10.0;
 
 impl Generator for LeaderWorlds {
     fn generate(&self, cfg: &EngineConfig, layout: &Layout, rng: &mut Rng, out: &mut WorldSpec) {
         out.clear();
         let lane = rng.below(2) as u8;
-        if self.parked {
+        // Traffic may not share the ego's lane; with the stopped car, nor the stretch of the
+        // other lane the ego passes through.
+        let clear = if self.parked {
             let x = rng.range_f32(0.0, 10.0);
             out.set_ego(ego(lane, x, cfg.road.speed_limit));
             let s = rng.range_f32(x + 15.0, 37.0);
             out.push(VehicleSpec::new(Kind::Parked, Road::Main, lane, s, 0.0));
+            x..=s + PASS_CLEAR_BEYOND
         } else {
             let s_l = rng.range_f32(30.0, 38.0);
             let v = reference_speed(cfg, layout.stop_point[0] - s_l);
@@ -114,10 +208,11 @@ impl Generator for LeaderWorlds {
             let s_e = (s_l - cfg.vehicle.length - gap).max(layout.half_length);
             out.set_ego(ego(lane, s_e, v));
             out.push(VehicleSpec::new(Kind::Traffic, Road::Main, lane, s_l, v));
-        }
+            f32::INFINITY..=f32::INFINITY
+        };
         let n = rng.below(4);
         add_traffic(cfg, layout, rng, out, n, &|v| {
-            !(v.road == Road::Main && v.lane == lane)
+            v.road != Road::Main || (v.lane != lane && !clear.contains(&v.s))
         });
     }
 }
