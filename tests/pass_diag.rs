@@ -369,3 +369,41 @@ fn feasibility(cfg: &EngineConfig, worlds_gen: &Arc<dyn Generator>) {
         );
     }
 }
+
+/// Pass's worlds: the stopped car 15-37 m ahead in the ego's lane, and no traffic in the
+/// other lane from the ego to `PASS_CLEAR_BEYOND` past the stopped car; the base law alone
+/// survives nearly all of them (99.3% of the 1,000 held-out worlds when this was written).
+#[test]
+fn pass_worlds_keep_the_passing_lane_clear_and_the_base_law_survives_them() {
+    use tamp::options::learned::PASS_CLEAR_BEYOND;
+    let cfg = EngineConfig::default();
+    let n = 1000;
+    let batch = WorldBatch::new(&cfg, Pass.generator(), n, EVAL_SEED, AutoReset::Disabled).unwrap();
+    for w in 0..n {
+        let e = batch.vehicle(w, 0).unwrap();
+        let parked: Vec<_> = batch.vehicles(w).filter(|v| v.kind == Kind::Parked).collect();
+        assert_eq!(parked.len(), 1);
+        let s = parked[0].cx;
+        assert!(
+            s - e.cx >= 15.0 - 1e-3 && s <= 37.0 + 1e-3,
+            "world {w}: stopped car at {s}"
+        );
+        for v in batch
+            .vehicles(w)
+            .skip(1)
+            .filter(|v| v.kind == Kind::Traffic && v.road == Road::Main)
+        {
+            assert_ne!(v.lane, e.lane, "world {w}: traffic in the ego's lane");
+            assert!(
+                v.cx < e.cx || v.cx > s + PASS_CLEAR_BEYOND,
+                "world {w}: traffic at {} in the passing lane",
+                v.cx
+            );
+        }
+    }
+    let rows = run(&cfg, n, &Pass.generator(), &|b, w| {
+        compose(&Pass, &EgoObs::of(b, w), [0.0, 0.0])
+    });
+    let ok = rows.iter().filter(|r| r.reason == Reason::Running).count();
+    assert!(ok >= 980, "the base law survived {ok} of {n}");
+}
