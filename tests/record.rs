@@ -96,6 +96,49 @@ fn record_library(path: &Path) -> (Vec<Snapshot>, usize) {
     (states, plans)
 }
 
+/// Checks a finished recording against its summary: chunk CRCs (every message read with them
+/// checked), zstd chunks whose index entries match the chunks, and every message index entry
+/// (`seek_message` finds a message of that channel and log time), one entry per message.
+fn check_indexes(bytes: &[u8], summary: &mcap::Summary) {
+    let stats = summary.stats.as_ref().expect("statistics");
+    let mut read = 0u64;
+    for m in mcap::MessageStream::new_with_options(bytes, mcap::read::Options::ValidateChunkCrcs.into())
+        .expect("stream")
+    {
+        m.expect("message, chunk CRC checked");
+        read += 1;
+    }
+    assert_eq!(read, stats.message_count);
+    assert_eq!(stats.chunk_count as usize, summary.chunk_indexes.len());
+    let mut indexed = 0u64;
+    let mut per_channel = BTreeMap::new();
+    for ci in &summary.chunk_indexes {
+        assert_eq!(ci.compression, "zstd");
+        assert!(ci.compressed_size < ci.uncompressed_size);
+        let in_chunk = summary
+            .stream_chunk(bytes, ci)
+            .expect("chunk")
+            .map(|m| m.expect("message").log_time)
+            .collect::<Vec<_>>();
+        assert_eq!(in_chunk.iter().min().copied().unwrap_or(0), ci.message_start_time);
+        assert_eq!(in_chunk.iter().max().copied().unwrap_or(0), ci.message_end_time);
+        let indexes = summary.read_message_indexes(bytes, ci).expect("message indexes");
+        for (channel, entries) in &indexes {
+            for e in entries {
+                let m = summary.seek_message(bytes, ci, e).expect("indexed message");
+                assert_eq!(m.channel.id, channel.id);
+                assert_eq!(m.log_time, e.log_time);
+                indexed += 1;
+                *per_channel.entry(channel.id).or_insert(0u64) += 1;
+            }
+        }
+        assert_eq!(indexes.values().map(Vec::len).sum::<usize>(), in_chunk.len());
+    }
+    assert_eq!(indexed, stats.message_count);
+    let counted: BTreeMap<u16, u64> = stats.channel_message_counts.clone().into_iter().collect();
+    assert_eq!(per_channel, counted);
+}
+
 #[test]
 fn library_recording_reads_back_with_the_mcap_crate() {
     let path = temp("library.mcap");
@@ -170,6 +213,14 @@ fn library_recording_reads_back_with_the_mcap_crate() {
     // The path channel: every even tick, plus the removal on each odd tick after one.
     assert_eq!(count(topics::PLANNED_PATH), ticks as u64);
     assert!(summary.chunk_indexes.len() >= ticks / record::FLUSH_TICKS as usize);
+
+    // The file's own indexes: every chunk's CRC holds, every message index entry leads to its
+    // message, the indexes hold every message once, and the run info is found by its index.
+    check_indexes(&bytes, &summary);
+    assert_eq!(summary.metadata_indexes.len(), 1);
+    let info = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).expect("metadata");
+    assert_eq!(info.name, "tamp.run");
+    assert_eq!(info.metadata["scenario"], "stopped-car");
 
     // Every message, in order: the scene of tick t is the world of tick t.
     let mut scenes = Vec::new();
@@ -556,6 +607,7 @@ fn ctrl_c_finishes_the_recording() {
     let summary = mcap::Summary::read(&bytes)
         .expect("summary")
         .expect("finished file has a summary");
+    check_indexes(&bytes, &summary);
     let n: u64 = summary.stats.as_ref().unwrap().message_count;
     let mut read = 0u64;
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -603,6 +655,7 @@ fn flush_reaches_the_file_and_drop_finishes_it() {
     let summary = mcap::Summary::read(&bytes)
         .expect("summary")
         .expect("a dropped recorder finishes the file");
+    check_indexes(&bytes, &summary);
     let n = summary.stats.as_ref().unwrap().message_count;
     assert_eq!(n, mcap::MessageStream::new(&bytes).unwrap().count() as u64);
     let rec = Recording::open(&path).expect("open");

@@ -4,12 +4,15 @@
 usage: record_check.py FILE.mcap OFFICIAL_SCENEUPDATE_SCHEMA.json
 
 Reads every message with Python's `mcap` package (the seeking reader, which uses the
-summary, and the non-seeking reader, which scans the file), checks that the embedded
-foxglove.SceneUpdate schema is the official one, and validates every message against its
-channel's JSON schema (`jsonschema`). Exit 0: valid; 1: invalid; 77: packages missing.
+summary, and the non-seeking reader, which scans the file; both check the chunk CRCs, the
+latter the data section's CRC as well), checks the summary section's CRC, checks that the
+embedded foxglove.SceneUpdate schema is the official one, and validates every message against
+its channel's JSON schema (`jsonschema`). Exit 0: valid; 1: invalid; 77: packages missing.
 """
 import json
+import struct
 import sys
+import zlib
 from collections import Counter
 
 try:
@@ -40,7 +43,7 @@ def main():
     validators = {}
     scene_checked = 0
     with open(path, "rb") as f:
-        reader = make_reader(f)
+        reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
         assert summary is not None, "no summary section"
         for schema, channel, message in reader.iter_messages():
@@ -68,8 +71,15 @@ def main():
         stats = summary.statistics
         assert stats.message_count == sum(counts.values()), (stats.message_count, counts)
     with open(path, "rb") as f:
-        n = sum(1 for _ in NonSeekingReader(f).iter_messages())
+        n = sum(1 for _ in NonSeekingReader(f, validate_crcs=True).iter_messages())
     assert n == sum(counts.values()), (n, counts)
+    data = open(path, "rb").read()
+    # The footer (opcode, length, summary start, summary offset start, summary CRC) and magic.
+    footer = data[-8 - 29:-8]
+    assert footer[0] == 0x02, "footer"
+    summary_start, _, summary_crc = struct.unpack_from("<QQI", footer, 9)
+    if summary_crc != 0:
+        assert zlib.crc32(data[summary_start:-8 - 4]) == summary_crc, "summary CRC"
     print(f"OK {sum(counts.values())} messages, {scene_checked} foxglove.SceneUpdate valid, "
           f"topics {dict(sorted(counts.items()))}")
 

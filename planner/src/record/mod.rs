@@ -61,21 +61,21 @@ mod json;
 pub mod read;
 pub mod scene;
 mod schemas;
+mod writer;
 
 use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock, mpsc};
 
-use mcap::write::NoSeek;
 use serde::Serialize;
 use tamp_engine::layout::Layout;
 use tamp_engine::world::rules::MAX_MONITORS;
 use tamp_engine::world::{REWARD_TERMS, VehicleView, WorldStatus};
 use tamp_engine::{Predicate, WorldBatch};
+use writer::{Mcap, MessageAt};
 
 pub use read::{Recording, TickFrame, VehicleFrame};
 
@@ -115,12 +115,6 @@ pub enum RecordError {
         path: PathBuf,
         #[source]
         source: std::io::Error,
-    },
-    #[error("{path}: writing MCAP: {source}")]
-    Mcap {
-        path: PathBuf,
-        #[source]
-        source: mcap::McapError,
     },
     #[error("{path}: the recording is already finished")]
     Finished { path: PathBuf },
@@ -404,27 +398,15 @@ fn write_option(out: &mut Vec<u8>, tick: u32, time_s: f32, running_option: Optio
     out.push(b'}');
 }
 
-/// One message's place in a `Job::Messages` batch.
-#[derive(Clone, Copy, Debug)]
-struct Head {
-    topic: Topic,
-    sequence: u32,
-    log_ns: u64,
-    len: u32,
-}
-
 /// What the recorder's writer thread is asked to do, in order.
 enum Job {
-    /// Messages (one tick's, or one call's): their bytes back to back, and their heads.
-    Messages {
-        data: Vec<u8>,
-        heads: Vec<Head>,
-    },
-    Metadata(mcap::records::Metadata),
+    /// Messages (a batch of ticks, or one call's): their records back to back, and where
+    /// each starts.
+    Messages { data: Vec<u8>, heads: Vec<MessageAt> },
+    /// A metadata record: name and map.
+    Metadata(String, BTreeMap<String, String>),
     /// Close the current chunk and flush it to the file; `done` hears when it is there.
-    Flush {
-        done: Option<mpsc::Sender<()>>,
-    },
+    Flush { done: Option<mpsc::Sender<()>> },
 }
 
 /// Writes one world's episode to an MCAP file.
@@ -440,8 +422,8 @@ pub struct Recorder {
     /// `None` once finished or failed.
     jobs: Option<mpsc::SyncSender<Job>>,
     /// Buffers the writer thread is done with, for the next batches.
-    spare: mpsc::Receiver<(Vec<u8>, Vec<Head>)>,
-    thread: Option<std::thread::JoinHandle<Result<(), mcap::McapError>>>,
+    spare: mpsc::Receiver<(Vec<u8>, Vec<MessageAt>)>,
+    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
     /// The messages gathered since the last `send`.
     out: Gathered,
     text: Text,
@@ -458,21 +440,29 @@ pub struct Recorder {
 
 /// Messages written but not yet handed to the writer thread.
 struct Gathered {
+    /// MCAP message records, back to back (the records of the chunk to be).
     data: Vec<u8>,
-    heads: Vec<Head>,
+    heads: Vec<MessageAt>,
     sequence: u32,
 }
 
 impl Gathered {
-    /// Adds a message whose JSON `write` appends.
+    /// Adds a message whose JSON `write` appends, as a whole MCAP message record.
     fn push(&mut self, topic: Topic, log_ns: u64, write: impl FnOnce(&mut Vec<u8>)) {
-        let start = self.data.len();
+        let start = writer::begin_message(&mut self.data);
         write(&mut self.data);
-        self.heads.push(Head {
-            topic,
-            sequence: self.sequence,
+        let channel = topic as usize;
+        writer::end_message(
+            &mut self.data,
+            start,
+            writer::channel_id(channel),
+            self.sequence,
             log_ns,
-            len: u32::try_from(self.data.len() - start).expect("a message under 4 GiB"),
+        );
+        self.heads.push(MessageAt {
+            channel: channel as u8,
+            log_time: log_ns,
+            at: u32::try_from(start).expect("a batch under 4 GiB"),
         });
         self.sequence = self.sequence.wrapping_add(1);
     }
@@ -606,83 +596,73 @@ struct TreeMsg<'a> {
     chosen_path: &'a [usize],
 }
 
-fn add_channels<W: std::io::Write + std::io::Seek>(
-    w: &mut mcap::Writer<W>,
-) -> mcap::McapResult<[u16; TOPICS]> {
-    let none = BTreeMap::new();
-    let scene = w.add_schema("foxglove.SceneUpdate", "jsonschema", &SCENE_UPDATE_COMPACT)?;
-    let mut json_channel = |topic: &str, schema_name: &str, schema: &str| {
-        let id = w.add_schema(schema_name, "jsonschema", schema.as_bytes())?;
-        w.add_channel(id, topic, "json", &none)
+/// Opens the MCAP file on `file`: header, and the schemas and channels (in `Topic` order).
+fn open_mcap(file: File) -> std::io::Result<Mcap> {
+    // The own schemas are the same for every recording of a process.
+    static OWN: OnceLock<schemas::Schemas> = OnceLock::new();
+    let s = OWN.get_or_init(schemas::all);
+    let json = |name, data: &'static String| writer::SchemaDef {
+        name,
+        encoding: "jsonschema",
+        data: data.as_bytes(),
     };
-    let s = schemas::all();
-    let layout = json_channel(topics::LAYOUT, "tamp.Layout", &s.layout)?;
-    let info = json_channel(topics::INFO, "tamp.RunInfo", &s.info)?;
-    let ego = json_channel(topics::EGO, "tamp.EgoState", &s.ego)?;
-    let predicates = json_channel(topics::PREDICATES, "tamp.Predicates", &s.predicates)?;
-    let ltl = json_channel(topics::LTL, "tamp.Monitors", &s.monitors)?;
-    let reward = json_channel(topics::REWARD, "tamp.Reward", &s.reward)?;
-    let option = json_channel(topics::OPTION, "tamp.Option", &s.option)?;
-    let tree = json_channel(topics::TREE, "tamp.SearchTree", &s.tree)?;
-    let road = w.add_channel(scene, topics::ROAD, "json", &none)?;
-    let vehicles = w.add_channel(scene, topics::VEHICLES, "json", &none)?;
-    let path = w.add_channel(scene, topics::PLANNED_PATH, "json", &none)?;
-    // In `Topic` order.
-    Ok([
-        road, vehicles, path, layout, info, ego, predicates, ltl, reward, option, tree,
-    ])
-}
-
-type McapWriter = mcap::Writer<NoSeek<BufWriter<File>>>;
-
-/// Opens the MCAP writer on `file` (header, schemas, channels).
-fn open_writer(file: File) -> mcap::McapResult<(McapWriter, [u16; TOPICS])> {
-    // Chunks are compressed into memory and written whole (no seeking back to patch their
-    // headers); `NoSeek` counts the position, so asking for it costs no system call.
-    let opts = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_level(1)
-        .compression_threads(0)
-        .chunk_size(Some(256 * 1024))
-        .disable_seeking(true)
-        .profile("")
-        .library(concat!("tamp ", env!("CARGO_PKG_VERSION")));
-    // A chunk reaches the file in one write (mcap buffers it), so this buffer only gathers the
-    // small records around it; kept small, as every page a recording touches first costs a
-    // page fault.
-    let mut w = opts.create(NoSeek::new(BufWriter::with_capacity(16 * 1024, file)))?;
-    let channels = add_channels(&mut w)?;
-    Ok((w, channels))
+    let defs = [
+        writer::SchemaDef {
+            name: "foxglove.SceneUpdate",
+            encoding: "jsonschema",
+            data: &SCENE_UPDATE_COMPACT,
+        },
+        json("tamp.Layout", &s.layout),
+        json("tamp.RunInfo", &s.info),
+        json("tamp.EgoState", &s.ego),
+        json("tamp.Predicates", &s.predicates),
+        json("tamp.Monitors", &s.monitors),
+        json("tamp.Reward", &s.reward),
+        json("tamp.Option", &s.option),
+        json("tamp.SearchTree", &s.tree),
+    ];
+    let channel = |topic, schema| writer::ChannelDef {
+        topic,
+        message_encoding: "json",
+        schema,
+    };
+    // In `Topic` order; the schema as an index into `defs`.
+    let channels: [_; TOPICS] = [
+        channel(topics::ROAD, 0),
+        channel(topics::VEHICLES, 0),
+        channel(topics::PLANNED_PATH, 0),
+        channel(topics::LAYOUT, 1),
+        channel(topics::INFO, 2),
+        channel(topics::EGO, 3),
+        channel(topics::PREDICATES, 4),
+        channel(topics::LTL, 5),
+        channel(topics::REWARD, 6),
+        channel(topics::OPTION, 7),
+        channel(topics::TREE, 8),
+    ];
+    Mcap::create(
+        file,
+        concat!("tamp ", env!("CARGO_PKG_VERSION")),
+        &defs,
+        &channels,
+    )
 }
 
 /// The writer thread: writes every job in order, and finishes the file (summary, footer)
 /// when the recorder hangs up.
 fn write_jobs(
-    mut w: McapWriter,
-    channels: [u16; TOPICS],
+    mut w: Mcap,
     jobs: mpsc::Receiver<Job>,
-    spare: mpsc::Sender<(Vec<u8>, Vec<Head>)>,
-) -> Result<(), mcap::McapError> {
+    spare: mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
+) -> std::io::Result<()> {
     for job in jobs {
         match job {
-            Job::Messages { mut data, mut heads } => {
-                let mut at = 0;
-                for h in &heads {
-                    let end = at + h.len as usize;
-                    let header = mcap::records::MessageHeader {
-                        channel_id: channels[h.topic as usize],
-                        sequence: h.sequence,
-                        log_time: h.log_ns,
-                        publish_time: h.log_ns,
-                    };
-                    w.write_to_known_channel(&header, &data[at..end])?;
-                    at = end;
-                }
-                data.clear();
+            Job::Messages { data, mut heads } => {
+                let data = w.messages(data, &heads)?;
                 heads.clear();
                 let _ = spare.send((data, heads));
             }
-            Job::Metadata(m) => w.write_metadata(&m)?,
+            Job::Metadata(name, map) => w.metadata(&name, &map)?,
             Job::Flush { done } => {
                 w.flush()?;
                 if let Some(done) = done {
@@ -691,10 +671,7 @@ fn write_jobs(
             }
         }
     }
-    w.finish()?;
-    let mut inner = w.into_inner().into_inner();
-    std::io::Write::flush(&mut inner)?;
-    Ok(())
+    w.finish()
 }
 
 impl Recorder {
@@ -709,15 +686,12 @@ impl Recorder {
         // Opened here, not on the writer thread: the writer is the slower of the two threads
         // for the whole recording, so its start-up would delay everything after it, while
         // this thread has time to spare.
-        let (writer, channels) = open_writer(file).map_err(|source| RecordError::Mcap {
-            path: path.clone(),
-            source,
-        })?;
+        let writer = open_mcap(file).map_err(io_err(&path))?;
         let (jobs, queue) = mpsc::sync_channel(QUEUE_JOBS);
         let (give_back, spare) = mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("tamp-record".into())
-            .spawn(move || write_jobs(writer, channels, queue, give_back))
+            .spawn(move || write_jobs(writer, queue, give_back))
             .map_err(io_err(&path))?;
         let p = batch.params();
         let dt = p.dt;
@@ -818,7 +792,7 @@ impl Recorder {
             return Ok(());
         };
         match thread.join() {
-            Ok(result) => result.map_err(|source| RecordError::Mcap {
+            Ok(result) => result.map_err(|source| RecordError::Io {
                 path: self.path.clone(),
                 source,
             }),
@@ -836,10 +810,7 @@ impl Recorder {
             info.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
         self.out.put(Topic::Info, 0, &map);
         self.send()?;
-        self.job(Job::Metadata(mcap::records::Metadata {
-            name: "tamp.run".into(),
-            metadata: map,
-        }))
+        self.job(Job::Metadata("tamp.run".into(), map))
     }
 
     /// Records world `world`'s current state: the vehicles' scene, ego state and controls,

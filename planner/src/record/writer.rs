@@ -1,0 +1,640 @@
+//! The MCAP file itself, written here rather than by the `mcap` crate's writer (issue #8).
+//!
+//! `mcap::Writer` fed every message to a streaming zstd encoder as seven small writes (opcode,
+//! length, four header fields, data) and compressed with an unknown source size; that was
+//! half of a recorded tick's cost. Here a chunk's records are assembled uncompressed in one
+//! buffer (the calling thread writes each message record whole, header included:
+//! `begin_message` / `end_message`), and closing the chunk compresses that buffer with one
+//! zstd call. The file is the same MCAP: a header, zstd chunks (the first one holds the
+//! schemas and channels), message indexes after each chunk, metadata records, and on
+//! `finish` the data end record, the summary (schemas, channels, statistics, chunk and
+//! metadata indexes, summary offsets) and the footer, with every CRC the format has (data
+//! section, each chunk's uncompressed records, summary section). Nothing is written out
+//! between chunks, so a file cut short by a kill is readable up to its last closed chunk.
+//!
+//! Format: <https://mcap.dev/spec>. `tests/record.rs` reads the files back with the `mcap`
+//! crate (CRCs checked, every message index entry followed) and `tests/record_check.py` with
+//! Python's official `mcap` package.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{self, Write};
+
+/// The first and last 8 bytes of an MCAP file.
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+/// Record opcodes.
+mod op {
+    pub const HEADER: u8 = 0x01;
+    pub const FOOTER: u8 = 0x02;
+    pub const SCHEMA: u8 = 0x03;
+    pub const CHANNEL: u8 = 0x04;
+    pub const MESSAGE: u8 = 0x05;
+    pub const CHUNK: u8 = 0x06;
+    pub const MESSAGE_INDEX: u8 = 0x07;
+    pub const CHUNK_INDEX: u8 = 0x08;
+    pub const STATISTICS: u8 = 0x0B;
+    pub const METADATA: u8 = 0x0C;
+    pub const METADATA_INDEX: u8 = 0x0D;
+    pub const SUMMARY_OFFSET: u8 = 0x0E;
+    pub const DATA_END: u8 = 0x0F;
+}
+
+/// The zstd level of the chunks. Level 1 is zstd's fastest regular level; the negative (fast)
+/// levels were hardly faster on recordings (JSON compresses about 20:1 at level 1).
+pub const ZSTD_LEVEL: i32 = 1;
+
+/// A chunk is closed before it grows past this many uncompressed bytes (chunks are normally
+/// closed every `FLUSH_TICKS` ticks, about 130 KB; this bounds one full of search trees).
+const CHUNK_LIMIT: usize = 4 << 20;
+
+/// Bytes of a message record before its data: opcode, length, channel id, sequence, log time,
+/// publish time.
+pub const MESSAGE_HEAD: usize = 1 + 8 + 2 + 4 + 8 + 8;
+
+fn put_u16(out: &mut Vec<u8>, v: u16) {
+    out.extend_from_slice(&v.to_le_bytes());
+}
+
+fn put_u32(out: &mut Vec<u8>, v: u32) {
+    out.extend_from_slice(&v.to_le_bytes());
+}
+
+fn put_u64(out: &mut Vec<u8>, v: u64) {
+    out.extend_from_slice(&v.to_le_bytes());
+}
+
+fn len_u32(n: usize) -> u32 {
+    u32::try_from(n).expect("an MCAP string, map or array under 4 GiB")
+}
+
+/// A string or byte array with its `u32` length.
+fn put_bytes(out: &mut Vec<u8>, s: &[u8]) {
+    put_u32(out, len_u32(s.len()));
+    out.extend_from_slice(s);
+}
+
+/// Starts a record; returns where its length goes (`end_record` writes it).
+fn begin_record(out: &mut Vec<u8>, opcode: u8) -> usize {
+    out.push(opcode);
+    let at = out.len();
+    out.extend_from_slice(&[0; 8]);
+    at
+}
+
+fn end_record(out: &mut [u8], at: usize) {
+    let len = (out.len() - at - 8) as u64;
+    out[at..at + 8].copy_from_slice(&len.to_le_bytes());
+}
+
+/// Starts a map or array with a `u32` byte length; returns where the length goes.
+fn begin_u32_len(out: &mut Vec<u8>) -> usize {
+    let at = out.len();
+    out.extend_from_slice(&[0; 4]);
+    at
+}
+
+fn end_u32_len(out: &mut [u8], at: usize) {
+    let len = len_u32(out.len() - at - 4);
+    out[at..at + 4].copy_from_slice(&len.to_le_bytes());
+}
+
+/// Starts a message record at the end of `out`: room for its head, which `end_message` fills
+/// once the data (the JSON) has been appended. Returns the record's start.
+#[inline]
+pub fn begin_message(out: &mut Vec<u8>) -> usize {
+    let start = out.len();
+    out.extend_from_slice(&[0; MESSAGE_HEAD]);
+    start
+}
+
+/// Fills the head of the message record at `start` (the data runs to the end of `out`);
+/// publish time = log time.
+#[inline]
+pub fn end_message(out: &mut [u8], start: usize, channel_id: u16, sequence: u32, log_time: u64) {
+    let len = (out.len() - start - 9) as u64;
+    let head = &mut out[start..start + MESSAGE_HEAD];
+    head[0] = op::MESSAGE;
+    head[1..9].copy_from_slice(&len.to_le_bytes());
+    head[9..11].copy_from_slice(&channel_id.to_le_bytes());
+    head[11..15].copy_from_slice(&sequence.to_le_bytes());
+    head[15..23].copy_from_slice(&log_time.to_le_bytes());
+    head[23..31].copy_from_slice(&log_time.to_le_bytes());
+}
+
+/// A schema: name, encoding, data.
+pub struct SchemaDef<'a> {
+    pub name: &'a str,
+    pub encoding: &'a str,
+    pub data: &'a [u8],
+}
+
+/// A channel: topic, message encoding, and its schema as an index into the schemas.
+pub struct ChannelDef<'a> {
+    pub topic: &'a str,
+    pub message_encoding: &'a str,
+    pub schema: usize,
+}
+
+/// Schema ids are 1, 2, ... in the order given (0 means "no schema" in MCAP).
+fn schema_id(index: usize) -> u16 {
+    u16::try_from(index + 1).expect("under 65535 schemas")
+}
+
+/// Channel ids are 1, 2, ... in the order given (`channel_id`).
+pub fn channel_id(index: usize) -> u16 {
+    u16::try_from(index + 1).expect("under 65535 channels")
+}
+
+/// Where the message of a batch starts and what the indexes need of it.
+#[derive(Clone, Copy, Debug)]
+pub struct MessageAt {
+    /// Index of the channel (as given to `Mcap::create`).
+    pub channel: u8,
+    pub log_time: u64,
+    /// The record's offset in its batch.
+    pub at: u32,
+}
+
+/// An MCAP file being written.
+pub struct Mcap {
+    file: File,
+    /// Bytes not yet in the file (records of closed chunks, metadata; at first the header).
+    pending: Vec<u8>,
+    /// Bytes already in the file.
+    written: u64,
+    /// CRC of the data section so far (every byte once it leaves `pending`).
+    data_crc: crc32fast::Hasher,
+    /// The schema and channel records (the first chunk holds them; the summary repeats them).
+    schema_records: Vec<u8>,
+    channel_records: Vec<u8>,
+    schemas: usize,
+    channels: usize,
+
+    /// The open chunk's records, uncompressed.
+    chunk: Vec<u8>,
+    /// Per channel: the open chunk's (log time, offset) of each message.
+    index: Vec<Vec<(u64, u64)>>,
+    /// (first, last) log time in the open chunk.
+    chunk_bounds: Option<(u64, u64)>,
+    zstd: zstd::bulk::Compressor<'static>,
+    /// (channel id, offset) of each message index after the chunk being closed.
+    index_offsets: Vec<(u16, u64)>,
+
+    /// Summary material: the chunk and metadata index records.
+    chunk_indexes: Vec<u8>,
+    chunk_count: u32,
+    metadata_indexes: Vec<u8>,
+    metadata_count: u32,
+    /// Per channel: messages written.
+    counts: Vec<u64>,
+    bounds: Option<(u64, u64)>,
+}
+
+fn widen(bounds: Option<(u64, u64)>, t: u64) -> Option<(u64, u64)> {
+    Some(bounds.map_or((t, t), |(a, b)| (a.min(t), b.max(t))))
+}
+
+impl Mcap {
+    /// Starts the file: magic and header (written out with the first chunk), and the first
+    /// chunk's schema and channel records.
+    pub fn create(
+        file: File,
+        library: &str,
+        schemas: &[SchemaDef],
+        channels: &[ChannelDef],
+    ) -> io::Result<Mcap> {
+        assert!(channels.len() <= usize::from(u8::MAX), "channel indexes are u8");
+        let mut pending = Vec::with_capacity(64 * 1024);
+        pending.extend_from_slice(MAGIC);
+        let at = begin_record(&mut pending, op::HEADER);
+        put_bytes(&mut pending, b""); // profile
+        put_bytes(&mut pending, library.as_bytes());
+        end_record(&mut pending, at);
+
+        let mut schema_records = Vec::with_capacity(schemas.iter().map(|s| s.data.len() + 64).sum());
+        for (i, s) in schemas.iter().enumerate() {
+            let at = begin_record(&mut schema_records, op::SCHEMA);
+            put_u16(&mut schema_records, schema_id(i));
+            put_bytes(&mut schema_records, s.name.as_bytes());
+            put_bytes(&mut schema_records, s.encoding.as_bytes());
+            put_bytes(&mut schema_records, s.data);
+            end_record(&mut schema_records, at);
+        }
+        let mut channel_records = Vec::with_capacity(64 * channels.len());
+        for (i, c) in channels.iter().enumerate() {
+            assert!(c.schema < schemas.len(), "channel {} has no schema", c.topic);
+            let at = begin_record(&mut channel_records, op::CHANNEL);
+            put_u16(&mut channel_records, channel_id(i));
+            put_u16(&mut channel_records, schema_id(c.schema));
+            put_bytes(&mut channel_records, c.topic.as_bytes());
+            put_bytes(&mut channel_records, c.message_encoding.as_bytes());
+            put_u32(&mut channel_records, 0); // metadata: an empty map
+            end_record(&mut channel_records, at);
+        }
+        let mut chunk = Vec::with_capacity(schema_records.len() + channel_records.len() + 16 * 1024);
+        chunk.extend_from_slice(&schema_records);
+        chunk.extend_from_slice(&channel_records);
+        Ok(Mcap {
+            file,
+            pending,
+            written: 0,
+            data_crc: crc32fast::Hasher::new(),
+            schema_records,
+            channel_records,
+            schemas: schemas.len(),
+            channels: channels.len(),
+            chunk,
+            index: vec![Vec::new(); channels.len()],
+            chunk_bounds: None,
+            zstd: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
+            index_offsets: Vec::with_capacity(channels.len()),
+            chunk_indexes: Vec::new(),
+            chunk_count: 0,
+            metadata_indexes: Vec::new(),
+            metadata_count: 0,
+            counts: vec![0; channels.len()],
+            bounds: None,
+        })
+    }
+
+    /// The file position of the next byte.
+    fn pos(&self) -> u64 {
+        self.written + self.pending.len() as u64
+    }
+
+    /// Adds a batch of message records (written with `begin_message` / `end_message`, back to
+    /// back) to the open chunk; `messages` says where each starts. Returns a buffer for the
+    /// next batch (the batch itself, or the chunk's old buffer where the batch took its place).
+    pub fn messages(&mut self, mut data: Vec<u8>, messages: &[MessageAt]) -> io::Result<Vec<u8>> {
+        if !self.chunk.is_empty() && self.chunk.len() + data.len() > CHUNK_LIMIT {
+            self.close_chunk()?;
+        }
+        let base = self.chunk.len() as u64;
+        if self.chunk.is_empty() && self.chunk.capacity() <= data.capacity() {
+            std::mem::swap(&mut self.chunk, &mut data);
+        } else {
+            self.chunk.extend_from_slice(&data);
+        }
+        for m in messages {
+            let c = usize::from(m.channel);
+            self.index[c].push((m.log_time, base + u64::from(m.at)));
+            self.counts[c] += 1;
+            self.chunk_bounds = widen(self.chunk_bounds, m.log_time);
+        }
+        data.clear();
+        Ok(data)
+    }
+
+    /// Closes the open chunk (if it holds anything): compresses its records with one zstd
+    /// call and appends the chunk record and its message indexes to `pending`.
+    fn close_chunk(&mut self) -> io::Result<()> {
+        if self.chunk.is_empty() {
+            return Ok(());
+        }
+        let (start, end) = match self.chunk_bounds.take() {
+            Some((a, b)) => {
+                self.bounds = widen(widen(self.bounds, a), b);
+                (a, b)
+            }
+            None => (0, 0),
+        };
+        let uncompressed = self.chunk.len() as u64;
+        let crc = crc32fast::hash(&self.chunk);
+        let chunk_start = self.pos();
+
+        let p = &mut self.pending;
+        let at = begin_record(p, op::CHUNK);
+        put_u64(p, start);
+        put_u64(p, end);
+        put_u64(p, uncompressed);
+        put_u32(p, crc);
+        put_bytes(p, b"zstd");
+        let records_len_at = p.len();
+        put_u64(p, 0);
+        let data_at = p.len();
+        p.reserve(zstd::zstd_safe::compress_bound(self.chunk.len()));
+        let mut cursor = io::Cursor::new(&mut *p);
+        cursor.set_position(data_at as u64);
+        let compressed = self.zstd.compress_to_buffer(&self.chunk, &mut cursor)?;
+        debug_assert_eq!(p.len(), data_at + compressed);
+        p[records_len_at..data_at].copy_from_slice(&(compressed as u64).to_le_bytes());
+        end_record(p, at);
+        let chunk_len = self.pos() - chunk_start;
+
+        let index_start = self.pos();
+        self.index_offsets.clear();
+        for (c, entries) in self.index.iter_mut().enumerate() {
+            if entries.is_empty() {
+                continue;
+            }
+            let offset = self.written + self.pending.len() as u64;
+            self.index_offsets.push((channel_id(c), offset));
+            let p = &mut self.pending;
+            let at = begin_record(p, op::MESSAGE_INDEX);
+            put_u16(p, channel_id(c));
+            put_u32(p, len_u32(16 * entries.len()));
+            for &(t, o) in entries.iter() {
+                put_u64(p, t);
+                put_u64(p, o);
+            }
+            end_record(p, at);
+            entries.clear();
+        }
+        let index_len = self.pos() - index_start;
+
+        let s = &mut self.chunk_indexes;
+        let at = begin_record(s, op::CHUNK_INDEX);
+        put_u64(s, start);
+        put_u64(s, end);
+        put_u64(s, chunk_start);
+        put_u64(s, chunk_len);
+        let map = begin_u32_len(s);
+        for &(id, offset) in &self.index_offsets {
+            put_u16(s, id);
+            put_u64(s, offset);
+        }
+        end_u32_len(s, map);
+        put_u64(s, index_len);
+        put_bytes(s, b"zstd");
+        put_u64(s, compressed as u64);
+        put_u64(s, uncompressed);
+        end_record(s, at);
+        self.chunk_count += 1;
+        self.chunk.clear();
+        Ok(())
+    }
+
+    /// A metadata record (outside chunks: closes the open one).
+    pub fn metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> io::Result<()> {
+        self.close_chunk()?;
+        let offset = self.pos();
+        let p = &mut self.pending;
+        let at = begin_record(p, op::METADATA);
+        put_bytes(p, name.as_bytes());
+        let m = begin_u32_len(p);
+        for (k, v) in map {
+            put_bytes(p, k.as_bytes());
+            put_bytes(p, v.as_bytes());
+        }
+        end_u32_len(p, m);
+        end_record(p, at);
+        let length = self.pos() - offset;
+        let s = &mut self.metadata_indexes;
+        let at = begin_record(s, op::METADATA_INDEX);
+        put_u64(s, offset);
+        put_u64(s, length);
+        put_bytes(s, name.as_bytes());
+        end_record(s, at);
+        self.metadata_count += 1;
+        Ok(())
+    }
+
+    /// Writes `pending` to the file (one write), adding it to the data section's CRC.
+    fn write_pending(&mut self) -> io::Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        self.data_crc.update(&self.pending);
+        self.file.write_all(&self.pending)?;
+        self.written += self.pending.len() as u64;
+        self.pending.clear();
+        Ok(())
+    }
+
+    /// Closes the open chunk and writes everything so far to the file.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.close_chunk()?;
+        self.write_pending()
+    }
+
+    /// Closes the open chunk and writes the data end, the summary and the footer.
+    pub fn finish(mut self) -> io::Result<()> {
+        self.close_chunk()?;
+        self.data_crc.update(&self.pending);
+        let data_crc = std::mem::take(&mut self.data_crc).finalize();
+        let p = &mut self.pending;
+        let at = begin_record(p, op::DATA_END);
+        put_u32(p, data_crc);
+        end_record(p, at);
+
+        let summary_from = self.pending.len();
+        let summary_start = self.pos();
+        let mut groups: Vec<(u8, u64, u64)> = Vec::with_capacity(5);
+        let mut group = |m: &mut Mcap, opcode: u8, bytes: &[u8]| {
+            if !bytes.is_empty() {
+                groups.push((opcode, m.pos(), bytes.len() as u64));
+                m.pending.extend_from_slice(bytes);
+            }
+        };
+        let schemas = std::mem::take(&mut self.schema_records);
+        group(&mut self, op::SCHEMA, &schemas);
+        let channels = std::mem::take(&mut self.channel_records);
+        group(&mut self, op::CHANNEL, &channels);
+
+        let mut stats = Vec::with_capacity(64 + 10 * self.channels);
+        let at = begin_record(&mut stats, op::STATISTICS);
+        put_u64(&mut stats, self.counts.iter().sum());
+        put_u16(
+            &mut stats,
+            u16::try_from(self.schemas).expect("under 65535 schemas"),
+        );
+        put_u32(&mut stats, len_u32(self.channels));
+        put_u32(&mut stats, 0); // attachments
+        put_u32(&mut stats, self.metadata_count);
+        put_u32(&mut stats, self.chunk_count);
+        let (first, last) = self.bounds.unwrap_or((0, 0));
+        put_u64(&mut stats, first);
+        put_u64(&mut stats, last);
+        let map = begin_u32_len(&mut stats);
+        for (c, &n) in self.counts.iter().enumerate() {
+            if n > 0 {
+                put_u16(&mut stats, channel_id(c));
+                put_u64(&mut stats, n);
+            }
+        }
+        end_u32_len(&mut stats, map);
+        end_record(&mut stats, at);
+        group(&mut self, op::STATISTICS, &stats);
+        let chunk_indexes = std::mem::take(&mut self.chunk_indexes);
+        group(&mut self, op::CHUNK_INDEX, &chunk_indexes);
+        let metadata_indexes = std::mem::take(&mut self.metadata_indexes);
+        group(&mut self, op::METADATA_INDEX, &metadata_indexes);
+
+        let summary_offset_start = self.pos();
+        let p = &mut self.pending;
+        for (opcode, start, len) in groups {
+            let at = begin_record(p, op::SUMMARY_OFFSET);
+            p.push(opcode);
+            put_u64(p, start);
+            put_u64(p, len);
+            end_record(p, at);
+        }
+        // The footer; its CRC covers the summary section and the footer up to the CRC.
+        p.push(op::FOOTER);
+        put_u64(p, 8 + 8 + 4);
+        put_u64(p, summary_start);
+        put_u64(p, summary_offset_start);
+        let summary_crc = crc32fast::hash(&p[summary_from..]);
+        put_u32(p, summary_crc);
+        p.extend_from_slice(MAGIC);
+        self.file.write_all(&self.pending)?;
+        self.file.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The writer on its own, read back with the `mcap` crate (the recordings' tests are in
+    //! `tests/record.rs`).
+
+    use super::*;
+
+    fn temp(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("tamp-writer-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    fn open(path: &std::path::Path) -> Mcap {
+        let schemas = [
+            SchemaDef {
+                name: "a",
+                encoding: "jsonschema",
+                data: br#"{"type":"object"}"#,
+            },
+            SchemaDef {
+                name: "b",
+                encoding: "jsonschema",
+                data: br#"{"type":"number"}"#,
+            },
+        ];
+        let channels = [
+            ChannelDef {
+                topic: "/a",
+                message_encoding: "json",
+                schema: 0,
+            },
+            ChannelDef {
+                topic: "/b",
+                message_encoding: "json",
+                schema: 1,
+            },
+            ChannelDef {
+                topic: "/a2",
+                message_encoding: "json",
+                schema: 0,
+            },
+        ];
+        Mcap::create(File::create(path).unwrap(), "test", &schemas, &channels).unwrap()
+    }
+
+    /// A batch of messages: (channel, log time, JSON).
+    fn batch(messages: &[(u8, u64, &str)], sequence: &mut u32) -> (Vec<u8>, Vec<MessageAt>) {
+        let (mut data, mut heads) = (Vec::new(), Vec::new());
+        for &(channel, log_time, json) in messages {
+            let start = begin_message(&mut data);
+            data.extend_from_slice(json.as_bytes());
+            end_message(&mut data, start, channel_id(channel.into()), *sequence, log_time);
+            *sequence += 1;
+            heads.push(MessageAt {
+                channel,
+                log_time,
+                at: start as u32,
+            });
+        }
+        (data, heads)
+    }
+
+    #[test]
+    fn chunks_indexes_and_summary_read_back() {
+        let path = temp("w.mcap");
+        let mut w = open(&path);
+        let mut seq = 0;
+        let (d, h) = batch(&[(0, 0, "{}"), (1, 0, "1.5")], &mut seq);
+        w.messages(d, &h).unwrap();
+        let mut map = BTreeMap::new();
+        map.insert("k".to_string(), "v".to_string());
+        w.metadata("info", &map).unwrap();
+        let (d, h) = batch(
+            &[(0, 100, r#"{"x":1}"#), (2, 100, "{}"), (0, 200, "{}")],
+            &mut seq,
+        );
+        w.messages(d, &h).unwrap();
+        w.flush().unwrap();
+        // Flushed: the file so far reads (no summary yet).
+        let cut = std::fs::read(&path).unwrap();
+        let n = mcap::MessageStream::new_with_options(&cut, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap()
+            .take_while(Result::is_ok)
+            .count();
+        assert_eq!(n, 5);
+        let (d, h) = batch(&[(1, 300, "2")], &mut seq);
+        w.messages(d, &h).unwrap();
+        w.finish().unwrap();
+
+        let bytes = std::fs::read(&path).unwrap();
+        let msgs: Vec<_> =
+            mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::ValidateChunkCrcs.into())
+                .unwrap()
+                .map(Result::unwrap)
+                .map(|m| {
+                    (
+                        m.channel.topic.clone(),
+                        m.sequence,
+                        m.log_time,
+                        m.publish_time,
+                        m.data.to_vec(),
+                    )
+                })
+                .collect();
+        let want: Vec<(String, u32, u64, u64, Vec<u8>)> = [
+            ("/a", 0, 0, "{}"),
+            ("/b", 1, 0, "1.5"),
+            ("/a", 2, 100, r#"{"x":1}"#),
+            ("/a2", 3, 100, "{}"),
+            ("/a", 4, 200, "{}"),
+            ("/b", 5, 300, "2"),
+        ]
+        .into_iter()
+        .map(|(t, s, l, d)| (t.to_string(), s, l, l, d.as_bytes().to_vec()))
+        .collect();
+        assert_eq!(msgs, want);
+
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
+        let stats = summary.stats.as_ref().unwrap();
+        assert_eq!(stats.message_count, 6);
+        assert_eq!((stats.schema_count, stats.channel_count), (2, 3));
+        assert_eq!((stats.chunk_count, stats.metadata_count), (3, 1));
+        assert_eq!((stats.message_start_time, stats.message_end_time), (0, 300));
+        assert_eq!(stats.channel_message_counts.get(&channel_id(0)), Some(&3));
+        assert_eq!(
+            summary.channels[&channel_id(2)].schema.as_ref().unwrap().name,
+            "a"
+        );
+        assert_eq!(summary.chunk_indexes.len(), 3);
+        let mut found = 0;
+        for ci in &summary.chunk_indexes {
+            for entries in summary.read_message_indexes(&bytes, ci).unwrap().values() {
+                for e in entries {
+                    assert_eq!(summary.seek_message(&bytes, ci, e).unwrap().log_time, e.log_time);
+                    found += 1;
+                }
+            }
+        }
+        assert_eq!(found, 6);
+        let md = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
+        assert_eq!((md.name.as_str(), md.metadata), ("info", map));
+    }
+
+    #[test]
+    fn a_file_without_messages_is_valid() {
+        let path = temp("empty.mcap");
+        open(&path).finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 0);
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
+        assert_eq!(summary.channels.len(), 3);
+        assert_eq!(summary.stats.unwrap().message_count, 0);
+    }
+}
