@@ -215,8 +215,8 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         planner.options.letters()
     );
     println!(
-        "{:>6} {:<16} {:>7} {:>9} {:>8}  path",
-        "t_s", "option", "visits", "value", "ms"
+        "{:>6} {:<16} {:>7} {:>9} {:>8} {:>5}  path",
+        "t_s", "option", "visits", "value", "ms", "kept"
     );
     let dt = engine.time.dt;
     if let Some(t) = &args.tree {
@@ -298,12 +298,13 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             .map(|&o| planner.options.options[o].letter())
             .collect();
         println!(
-            "{:>6.1} {:<16} {:>7} {:>9.1} {:>8.2}  {}",
+            "{:>6.1} {:<16} {:>7} {:>9.1} {:>8.2} {:>5}  {}",
             step.tick as f32 * dt,
             planner.options.options[r.best].name(),
             r.visits[r.best],
             r.value(r.best),
             step.search_ms,
+            r.kept_trees,
             path
         );
         if args.verbose {

@@ -52,6 +52,8 @@ pub struct Planner {
     groups: Vec<Group<RoadEnv>>,
     /// Trees actually searched: `cfg.trees`, or 1 where valued leaves make them copies.
     trees: usize,
+    /// The option the last search chose (its subtree may be kept: `cfg.reuse_tree`).
+    last: Option<usize>,
 }
 
 impl Planner {
@@ -77,12 +79,17 @@ impl Planner {
             options,
             groups,
             trees,
+            last: None,
         })
     }
 
-    /// One search from `root`.
+    /// One search from `root`. With `cfg.reuse_tree`, a tree whose child for the last chosen
+    /// option holds exactly `root` (the option was executed as simulated) continues from it.
     pub fn plan(&mut self, root: &WorldSnapshot) -> SearchResult {
-        search_groups(&mut self.groups, &self.cfg, root)
+        let keep = if self.cfg.reuse_tree { self.last } else { None };
+        let r = search_groups(&mut self.groups, &self.cfg, root, keep);
+        self.last = Some(r.best);
+        r
     }
 
     /// The tree `t` (global index) of the last search.

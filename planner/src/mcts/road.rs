@@ -224,6 +224,12 @@ impl BatchEnv for RoadEnv {
         self.prior.value(&EgoObs::of(&self.batch, l), allowed)
     }
 
+    fn stop(&mut self) {
+        self.work = [Work::Idle; LANES];
+        self.restore = [false; LANES];
+        self.begin = [None; LANES];
+    }
+
     fn tick(&mut self, pick: RolloutPick, rngs: &mut [Rng], done: &mut [Option<Finished<WorldSnapshot>>]) {
         self.apply_pending();
         self.act();

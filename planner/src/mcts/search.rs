@@ -76,6 +76,17 @@ pub struct SearchConfig {
     pub prior_temperature: f32,
     /// The "Manual" prior's weight on the default option (the rest shared uniformly).
     pub manual_default_weight: f32,
+    /// End the search as soon as the root's most visited option leads every other option
+    /// it allows by more than the iterations left (each iteration adds one visit to one root
+    /// child): the chosen option is then the one the full budget would choose, for fewer
+    /// iterations. The reported visits and values are those of the iterations run. Applies
+    /// where one group holds all the trees (`trees <= LANES`).
+    pub stop_when_decided: bool,
+    /// Replanning keeps each tree's subtree under the option just executed when the world
+    /// reached exactly that node's state (the world is deterministic, so it does whenever the
+    /// option ran as long as in the search), and searches until the root has `iterations`
+    /// visits, counting the kept ones.
+    pub reuse_tree: bool,
     pub seed: u64,
 }
 
@@ -116,7 +127,7 @@ pub enum Finished<S> {
 /// Work given by `start_*` takes effect at the next `tick`; a lane's results never depend on
 /// what the other lanes do.
 pub trait BatchEnv {
-    type Snap: Clone + Send;
+    type Snap: Clone + Send + PartialEq;
     /// Worlds stepped together (trees per group), at most `LANES`.
     fn lanes(&self) -> usize;
     /// Seconds per tick.
@@ -133,6 +144,8 @@ pub trait BatchEnv {
     fn leaf_value(&mut self, _l: usize) -> Option<f32> {
         None
     }
+    /// Drops every lane's work (the search stopped early).
+    fn stop(&mut self);
     /// Advances every lane with work by one tick; `done[l]` receives lane `l`'s result where
     /// its work ended. `rngs[l]` is lane `l`'s generator (rollout option picks).
     fn tick(&mut self, pick: RolloutPick, rngs: &mut [Rng], done: &mut [Option<Finished<Self::Snap>>]);
@@ -150,8 +163,10 @@ pub struct SearchResult {
     pub path: Vec<usize>,
     /// Which tree that was.
     pub path_tree: usize,
-    /// Nodes expanded over all trees.
+    /// Nodes over all trees (kept ones included).
     pub nodes: usize,
+    /// Trees that continued from the last search's subtree (`SearchConfig::reuse_tree`).
+    pub kept_trees: usize,
 }
 
 impl SearchResult {
@@ -211,16 +226,36 @@ impl<E: BatchEnv> Group<E> {
     ///
     /// Each tree runs its iterations one after another in its own lane; the lanes share the
     /// batched ticks but nothing else, so a tree grows exactly as it would alone.
-    pub fn search(&mut self, cfg: &SearchConfig, root: &E::Snap, first_tree: usize) {
-        let (prior, allowed) = self.env.evaluate(root);
+    ///
+    /// `alone`: this group holds every tree of the search, so it may stop once the decision
+    /// is made (`cfg.stop_when_decided`). `keep`: the option executed since the last search;
+    /// a tree whose child for it holds exactly `root` continues from that subtree. Returns
+    /// the trees that did.
+    pub fn search(
+        &mut self,
+        cfg: &SearchConfig,
+        root: &E::Snap,
+        first_tree: usize,
+        alone: bool,
+        keep: Option<usize>,
+    ) -> usize {
+        let mut kept = 0;
+        let mut evaluated = None;
         for (t, tree) in self.trees.iter_mut().enumerate() {
-            tree.reset(root, &prior, allowed);
+            let c = keep.map_or(NONE, |o| tree.child[0][o]);
+            if c != NONE && tree.len() > c as usize && tree.snapshot[c as usize] == *root {
+                tree.reroot(c);
+                kept += 1;
+            } else {
+                let (prior, allowed) = *evaluated.get_or_insert_with(|| self.env.evaluate(root));
+                tree.reset(root, &prior, allowed);
+            }
+            self.left[t] = cfg.iterations.saturating_sub(tree.visits[0] as usize);
             self.rngs[t] = Rng::for_world(cfg.seed, (first_tree + t) as u64, 0x7EE);
         }
         let horizon = ticks(cfg.horizon, self.env.dt());
         let option_ticks = ticks(cfg.option_duration, self.env.dt()).max(1);
         let n = self.trees.len();
-        self.left.fill(cfg.iterations);
         self.lanes.fill(Lane::Select);
         loop {
             let mut busy = false;
@@ -234,10 +269,12 @@ impl<E: BatchEnv> Group<E> {
                 break;
             }
             self.env.tick(cfg.rollout, &mut self.rngs, &mut self.out);
+            let mut completed = false;
             for t in 0..n {
                 let Some(finished) = self.out[t].take() else {
                     continue;
                 };
+                completed = true;
                 self.lanes[t] = match (self.lanes[t], finished) {
                     (Lane::Expanding(node, option), Finished::Expanded(e)) => {
                         self.grow(t, node, option, &e, cfg, horizon)
@@ -255,7 +292,46 @@ impl<E: BatchEnv> Group<E> {
                     (lane, _) => unreachable!("lane {t} reported a result its work ({lane:?}) does not give"),
                 };
             }
+            if completed && alone && cfg.stop_when_decided && self.decided() {
+                for (tree, lane) in self.trees.iter_mut().zip(&self.lanes) {
+                    // Iterations in flight leave no trace: a kept subtree holds backed-up nodes only.
+                    match *lane {
+                        Lane::Expanding(node, _) => tree.retract(node, false),
+                        Lane::RollingOut(id) => tree.retract(tree.parent[id as usize], true),
+                        Lane::Select | Lane::Done => {}
+                    }
+                }
+                self.lanes.fill(Lane::Done);
+                self.env.stop();
+                break;
+            }
         }
+        kept
+    }
+
+    /// Whether the root's most visited option (over this group's trees) can no longer change:
+    /// it leads every other option the root allows by more than the iterations left, in
+    /// flight included. Options the root does not allow never get a visit.
+    fn decided(&self) -> bool {
+        let mut visits = [0usize; MAX_OPTIONS];
+        for tree in &self.trees {
+            for (v, &c) in visits.iter_mut().zip(&tree.child[0]) {
+                if c != NONE {
+                    *v += tree.visits[c as usize] as usize;
+                }
+            }
+        }
+        let root = &self.trees[0];
+        let allowed = &root.order[0][..root.n_allowed[0] as usize];
+        let Some(&best) = allowed.iter().max_by_key(|&&o| visits[o as usize]) else {
+            return false;
+        };
+        let remaining: usize = self.left.iter().sum();
+        let lead = visits[best as usize];
+        lead > 0
+            && allowed
+                .iter()
+                .all(|&o| o == best || lead > visits[o as usize] + remaining)
     }
 
     /// Selections of tree `t` until one needs the environment (an expansion, started in lane
@@ -458,11 +534,18 @@ pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
         path,
         path_tree,
         nodes,
+        kept_trees: 0,
     }
 }
 
-/// Runs one search over all groups in parallel and merges them.
-pub fn search_groups<E>(groups: &mut [Group<E>], cfg: &SearchConfig, root: &E::Snap) -> SearchResult
+/// Runs one search over all groups in parallel and merges them; `keep` as in
+/// [`Group::search`].
+pub fn search_groups<E>(
+    groups: &mut [Group<E>],
+    cfg: &SearchConfig,
+    root: &E::Snap,
+    keep: Option<usize>,
+) -> SearchResult
 where
     E: BatchEnv + Send,
     E::Snap: Sync,
@@ -473,11 +556,16 @@ where
         first.push(t);
         t += g.trees.len();
     }
-    groups
+    let alone = groups.len() == 1;
+    let kept = groups
         .par_iter_mut()
         .zip(first.par_iter())
-        .for_each(|(g, &first)| g.search(cfg, root, first));
-    merge(groups)
+        .map(|(g, &first)| g.search(cfg, root, first, alone, keep))
+        .sum();
+    SearchResult {
+        kept_trees: kept,
+        ..merge(groups)
+    }
 }
 
 #[cfg(test)]
@@ -548,6 +636,9 @@ mod tests {
             // A value estimate of 5 per remaining level, to tell it apart from the rollout's 0.
             Some(5.0 * (3 - self.depth[l].min(3)) as f32)
         }
+        fn stop(&mut self) {
+            self.work.iter_mut().for_each(|w| *w = None);
+        }
         fn tick(&mut self, _p: RolloutPick, _r: &mut [Rng], done: &mut [Option<Finished<usize>>]) {
             for l in 0..self.lanes {
                 if let Some((_, left)) = &mut self.work[l] {
@@ -565,6 +656,8 @@ mod tests {
             iterations,
             trees,
             horizon: 3.0,
+            stop_when_decided: false,
+            reuse_tree: false,
             ..SearchConfig::default()
         }
     }
@@ -586,7 +679,7 @@ mod tests {
     fn run(env: Chain, c: &SearchConfig) -> (SearchResult, Vec<Group<Chain>>) {
         let lanes = env.lanes;
         let mut groups = vec![Group::new(env, lanes.min(c.trees), c.iterations, &0)];
-        let r = search_groups(&mut groups, c, &0);
+        let r = search_groups(&mut groups, c, &0, None);
         (r, groups)
     }
 
@@ -702,8 +795,8 @@ mod tests {
                 Group::new(chain(4), 4, c.iterations, &0),
             ]
         };
-        let a = one.install(|| search_groups(&mut mk(), &c, &0));
-        let b = two.install(|| search_groups(&mut mk(), &c, &0));
+        let a = one.install(|| search_groups(&mut mk(), &c, &0, None));
+        let b = two.install(|| search_groups(&mut mk(), &c, &0, None));
         assert_eq!(a, b);
         assert_eq!(a.visits.iter().sum::<u32>(), 8 * 50);
     }
@@ -718,10 +811,10 @@ mod tests {
             ..chain(lanes)
         };
         let mut group = Group::new(noisy(4), 4, c.iterations, &0);
-        group.search(&c, &0, 0);
+        group.search(&c, &0, 0, false, None);
         for t in 0..4 {
             let mut alone = Group::new(noisy(1), 1, c.iterations, &0);
-            alone.search(&c, &0, t);
+            alone.search(&c, &0, t, false, None);
             let (a, b) = (&group.trees[t], &alone.trees[0]);
             assert_eq!(a.len(), b.len(), "tree {t}");
             assert_eq!(a.visits, b.visits, "tree {t}");
@@ -732,5 +825,67 @@ mod tests {
             group.trees[0].value_sum, group.trees[1].value_sum,
             "the trees' generators differ"
         );
+    }
+
+    #[test]
+    fn stopping_when_decided_keeps_the_decision() {
+        // Random rollout returns and equal priors: for every seed the early-stopped search
+        // chooses what the full budget chooses, and on some seeds it stops early.
+        let mut saved = 0;
+        for seed in 0..40 {
+            for trees in [1, 4] {
+                let full = SearchConfig {
+                    seed,
+                    ..cfg(100, trees)
+                };
+                let early = SearchConfig {
+                    stop_when_decided: true,
+                    ..full.clone()
+                };
+                let noisy = || Chain {
+                    noisy: true,
+                    best: vec![],
+                    trap: 9,
+                    ..chain(trees)
+                };
+                let (a, _) = run(noisy(), &full);
+                let (b, _) = run(noisy(), &early);
+                assert_eq!(a.best, b.best, "seed {seed}, {trees} trees");
+                let (na, nb) = (a.visits.iter().sum::<u32>(), b.visits.iter().sum::<u32>());
+                assert!(nb <= na);
+                saved += na - nb;
+            }
+        }
+        assert!(saved > 0, "no search stopped early");
+    }
+
+    #[test]
+    fn replanning_from_the_chosen_child_keeps_its_subtree() {
+        let c = SearchConfig {
+            reuse_tree: true,
+            ..cfg(60, 4)
+        };
+        let mut groups = vec![Group::new(chain(4), 4, c.iterations, &0)];
+        let first = search_groups(&mut groups, &c, &0, None);
+        assert_eq!((first.best, first.kept_trees), (2, 0));
+        let child_visits: Vec<u32> = groups[0]
+            .trees
+            .iter()
+            .map(|t| t.visits[t.child[0][2] as usize])
+            .collect();
+        // The world after option 2 from depth 0 is the chain's state 1: the child's snapshot.
+        let second = search_groups(&mut groups, &c, &1, Some(2));
+        assert_eq!(second.kept_trees, 4);
+        for (t, tree) in groups[0].trees.iter().enumerate() {
+            assert!(child_visits[t] > 1);
+            assert_eq!(
+                tree.visits[0] as usize, c.iterations,
+                "searched up to the budget, kept visits included"
+            );
+        }
+        assert_eq!(second.best, 0, "the chain's best option at depth 1");
+        // A root that is not the child's state (the world went elsewhere): fresh trees.
+        let third = search_groups(&mut groups, &c, &5, Some(0));
+        assert_eq!(third.kept_trees, 0);
     }
 }

@@ -38,6 +38,8 @@ pub struct Tree<S> {
     pub order: Vec<[u8; MAX_OPTIONS]>,
     pub snapshot: Vec<S>,
     len: usize,
+    /// Scratch for `reroot`: old node id -> new id.
+    renumber: Vec<NodeId>,
 }
 
 impl<S: Clone> Tree<S> {
@@ -58,6 +60,7 @@ impl<S: Clone> Tree<S> {
             order: vec![[0; MAX_OPTIONS]; capacity],
             snapshot: vec![blank.clone(); capacity],
             len: 0,
+            renumber: vec![NONE; capacity],
         }
     }
 
@@ -125,6 +128,76 @@ impl<S: Clone> Tree<S> {
         i as NodeId
     }
 
+    /// Takes back the newest edge of `parent` (an expansion a stopped search never finished)
+    /// and, if `expanded`, its node, the newest of the tree (never backed up).
+    pub fn retract(&mut self, parent: NodeId, expanded: bool) {
+        let p = parent as usize;
+        debug_assert!(self.n_edges[p] > 0);
+        self.n_edges[p] -= 1;
+        if expanded {
+            let i = self.len - 1;
+            debug_assert_eq!(self.parent[i], parent);
+            debug_assert_eq!(self.visits[i], 0);
+            self.child[p][self.option[i] as usize] = NONE;
+            self.len = i;
+        }
+    }
+
+    /// Keeps only the subtree under `c`, with `c` as the new root (no allocation): its nodes
+    /// keep their statistics, priors and snapshots, in their expansion order, and their
+    /// times become times from `c`.
+    pub fn reroot(&mut self, c: NodeId) {
+        let c = c as usize;
+        assert!(c < self.len, "reroot at node {c} of {}", self.len);
+        // Descendants were expanded after their ancestors: one pass in id order finds them.
+        self.renumber[..self.len].fill(NONE);
+        self.renumber[c] = 0;
+        let mut kept = 1;
+        for n in c + 1..self.len {
+            let p = self.parent[n] as usize;
+            if p != NONE as usize && self.renumber[p] != NONE {
+                self.renumber[n] = kept;
+                kept += 1;
+            }
+        }
+        // Moving node n to renumber[n] <= n in increasing n never overwrites a node still to move.
+        let t0 = self.ticks[c];
+        for n in c..self.len {
+            let i = self.renumber[n];
+            if i == NONE {
+                continue;
+            }
+            let i = i as usize;
+            self.visits[i] = self.visits[n];
+            self.value_sum[i] = self.value_sum[n];
+            self.reward[i] = self.reward[n];
+            self.terminal[i] = self.terminal[n];
+            self.parent[i] = if i == 0 {
+                NONE
+            } else {
+                self.renumber[self.parent[n] as usize]
+            };
+            self.option[i] = self.option[n];
+            self.ticks[i] = self.ticks[n] - t0;
+            self.n_edges[i] = self.n_edges[n];
+            self.n_allowed[i] = self.n_allowed[n];
+            self.prior[i] = self.prior[n];
+            self.child[i] = self.child[n].map(|k| {
+                if k == NONE {
+                    NONE
+                } else {
+                    self.renumber[k as usize]
+                }
+            });
+            self.order[i] = self.order[n];
+            if i != n {
+                let (lo, hi) = self.snapshot.split_at_mut(n);
+                lo[i].clone_from(&hi[0]);
+            }
+        }
+        self.len = kept as usize;
+    }
+
     /// Mean return of node `n` (Q of the edge into it).
     pub fn q(&self, n: NodeId) -> f64 {
         let n = n as usize;
@@ -164,5 +237,60 @@ impl<S: Clone> Tree<S> {
             n = c;
         }
         path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// root 0 -> {1 (option 2), 2 (option 0)}; 1 -> {3 (option 1)}; 2 -> {4 (option 3)};
+    /// 3 -> {5 (option 0)}. Snapshots are the node ids; each option lasts 10 ticks.
+    fn sample() -> Tree<usize> {
+        let p = [0.25, 0.25, 0.25, 0.25, 0.0, 0.0, 0.0, 0.0];
+        let mut t = Tree::with_capacity(8, &usize::MAX);
+        t.reset(&0, &p, 0b1111);
+        for (id, parent, option) in [(1, 0, 2), (2, 0, 0), (3, 1, 1), (4, 2, 3), (5, 3, 0)] {
+            let ticks = t.ticks[parent as usize] + 10;
+            let n = t.push(parent, option, id as f32, 0, ticks, &id, &p, 0b1111);
+            assert_eq!(n as usize, id);
+            t.n_edges[parent as usize] += 1;
+            t.visits[id] = 10 - id as u32;
+            t.value_sum[id] = 100.0 * id as f64;
+        }
+        t
+    }
+
+    #[test]
+    fn reroot_keeps_exactly_the_subtree_renumbered_in_expansion_order() {
+        let mut t = sample();
+        t.reroot(1);
+        assert_eq!(t.len(), 3);
+        // Old nodes 1, 3, 5 become 0, 1, 2.
+        assert_eq!(&t.snapshot[..3], &[1, 3, 5]);
+        assert_eq!(&t.parent[..3], &[NONE, 0, 1]);
+        assert_eq!(&t.ticks[..3], &[0, 10, 20]);
+        assert_eq!(&t.visits[..3], &[9, 7, 5]);
+        assert_eq!(&t.value_sum[..3], &[100.0, 300.0, 500.0]);
+        assert_eq!(&t.option[1..3], &[1, 0]);
+        assert_eq!(t.child[0][1], 1);
+        assert_eq!(t.child[1][0], 2);
+        assert_eq!(t.child[0].iter().filter(|&&c| c != NONE).count(), 1);
+        assert_eq!(t.child[2], [NONE; MAX_OPTIONS]);
+        // A leaf as the new root.
+        t.reroot(2);
+        assert_eq!((t.len(), t.snapshot[0], t.ticks[0], t.parent[0]), (1, 5, 0, NONE));
+    }
+
+    #[test]
+    fn retract_takes_back_the_newest_edge_and_node() {
+        let mut t = sample();
+        t.visits[5] = 0;
+        t.retract(3, true);
+        assert_eq!(t.len(), 5);
+        assert_eq!(t.n_edges[3], 0);
+        assert_eq!(t.child[3][0], NONE);
+        t.retract(0, false);
+        assert_eq!((t.len(), t.n_edges[0]), (5, 1));
     }
 }
