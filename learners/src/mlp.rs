@@ -116,16 +116,35 @@ impl Mlp {
     /// One sample: `x [in] -> out [out]`. No allocation for layers up to 512 wide.
     pub fn forward(&self, x: &[f32], out: &mut [f32]) {
         let max = self.layers.iter().map(|l| l.out_dim).max().unwrap_or(0);
-        if max <= 64 {
-            self.forward_stack::<64>(x, out);
-        } else if max <= STACK_WIDTH {
-            self.forward_stack::<STACK_WIDTH>(x, out);
-        } else {
-            self.forward_batch(x, 1, out);
+        if max > STACK_WIDTH {
+            return self.forward_batch(x, 1, out);
+        }
+        // One dispatch per call: on AVX2 the whole pass, kernels inlined, is AVX2 code.
+        match Isa::detect() {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `detect` says `Avx2` only where the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.forward_avx2(x, out, max) },
+            isa => self.forward_on(isa, x, out, max),
         }
     }
 
-    fn forward_stack<const W: usize>(&self, x: &[f32], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn forward_avx2(&self, x: &[f32], out: &mut [f32], max: usize) {
+        self.forward_on(Isa::Avx2, x, out, max);
+    }
+
+    #[inline(always)]
+    fn forward_on(&self, isa: Isa, x: &[f32], out: &mut [f32], max: usize) {
+        if max <= 64 {
+            self.forward_stack::<64>(isa, x, out);
+        } else {
+            self.forward_stack::<STACK_WIDTH>(isa, x, out);
+        }
+    }
+
+    #[inline(always)]
+    fn forward_stack<const W: usize>(&self, isa: Isa, x: &[f32], out: &mut [f32]) {
         let mut bufa = [0.0f32; W];
         let mut bufb = [0.0f32; W];
         let (mut cur, mut nxt) = (&mut bufa[..], &mut bufb[..]);
@@ -136,35 +155,45 @@ impl Mlp {
             } else {
                 &cur[..layer.in_dim]
             };
-            let last = l + 1 == n;
-            affine_k(
-                &layer.weight,
-                &layer.bias,
-                layer.in_dim,
-                layer.out_dim,
-                input,
-                1,
-                &mut nxt[..layer.out_dim],
-                !last,
-            );
-            std::mem::swap(&mut cur, &mut nxt);
+            let (w, b, i, o) = (&layer.weight, &layer.bias, layer.in_dim, layer.out_dim);
+            if l + 1 == n {
+                // The last layer writes straight into `out`.
+                affine_with(isa, w, b, i, o, input, 1, &mut out[..o], false);
+            } else {
+                affine_with(isa, w, b, i, o, input, 1, &mut nxt[..o], true);
+                std::mem::swap(&mut cur, &mut nxt);
+            }
         }
         let o = self.out_dim();
-        out[..o].copy_from_slice(&cur[..o]);
         self.finish(&mut out[..o]);
     }
 
     /// `n` samples: `x [n, in] -> out [n, out]`, row-major.
     pub fn forward_batch(&self, x: &[f32], n: usize, out: &mut [f32]) {
-        let mut cur = x[..n * self.in_dim()].to_vec();
-        let mut next = Vec::new();
+        let x = &x[..n * self.in_dim()];
         let nl = self.layers.len();
+        let (mut cur, mut next) = (Vec::new(), Vec::new());
+        let mut len = x.len();
         for (l, layer) in self.layers.iter().enumerate() {
-            affine(layer, &cur, n, &mut next, l + 1 < nl);
-            std::mem::swap(&mut cur, &mut next);
+            let input = if l == 0 { x } else { &cur[..] };
+            if l + 1 == nl {
+                // The last layer writes straight into `out`.
+                let (w, b, o) = (&layer.weight, &layer.bias, layer.out_dim);
+                len = n * o;
+                if input.len() < n * layer.in_dim {
+                    // Mismatched widths: the samples the kernel skips read 0, as before.
+                    out[..len].fill(0.0);
+                }
+                affine_k(w, b, layer.in_dim, o, input, n, &mut out[..len], false);
+            } else {
+                affine(layer, input, n, &mut next, true);
+                std::mem::swap(&mut cur, &mut next);
+            }
         }
-        out[..cur.len()].copy_from_slice(&cur);
-        for row in out[..cur.len()].chunks_mut(self.out_dim().max(1)) {
+        if nl == 0 {
+            out[..len].copy_from_slice(x);
+        }
+        for row in out[..len].chunks_mut(self.out_dim().max(1)) {
             self.finish(row);
         }
     }
@@ -204,9 +233,92 @@ fn affine(layer: &Layer, x: &[f32], n: usize, out: &mut Vec<f32>, relu: bool) {
     affine_k(&layer.weight, &layer.bias, i, o, x, n, out, relu);
 }
 
+/// The instruction set the affine kernels run on. Every choice gives bitwise the same results:
+/// each output is `act(bias[j] + dot(W[j, :], x))` with `dot`'s exact operation order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Isa {
+    /// Plain Rust: the path off x86-64 (compiled, and tested, everywhere).
+    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+    Portable,
+    /// Four rows per pass in 4-wide registers (part of x86-64).
+    #[cfg(target_arch = "x86_64")]
+    Sse2,
+    /// Eight rows per pass in 8-wide registers.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl Isa {
+    /// The best one this CPU has. std caches the CPUID probe, so this is one relaxed load.
+    #[inline(always)]
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                Isa::Avx2
+            } else {
+                Isa::Sse2
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            Isa::Portable
+        }
+    }
+}
+
+/// [`affine_with`] on the best instruction set of this CPU.
+#[allow(clippy::too_many_arguments)]
+fn affine_k(w: &[f32], bias: &[f32], i: usize, o: usize, x: &[f32], n: usize, out: &mut [f32], relu: bool) {
+    affine_with(Isa::detect(), w, bias, i, o, x, n, out, relu);
+}
+
+/// `out[b, j] = act(bias[j] + dot(W[j, :], x[b, :]))` for the first `n` samples (fewer where `x`
+/// or `out` hold fewer), bitwise equal to [`dot`] whatever `isa` is.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn affine_body(
+fn affine_with(
+    isa: Isa,
+    w: &[f32],
+    bias: &[f32],
+    i: usize,
+    o: usize,
+    x: &[f32],
+    n: usize,
+    out: &mut [f32],
+    relu: bool,
+) {
+    assert!(i > 0 && o > 0, "affine layer with a zero width ({i} -> {o})");
+    // Whole samples only, at most `n`, like `chunks_exact(..).take(n)` (no division when the
+    // slices are long enough, the usual case).
+    let fits = |len: usize, width: usize| n.checked_mul(width).is_some_and(|t| t <= len);
+    let n = if fits(x.len(), i) && fits(out.len(), o) {
+        n
+    } else {
+        n.min(x.len() / i).min(out.len() / o)
+    };
+    if n == 0 {
+        return;
+    }
+    let (w, bias) = (&w[..o * i], &bias[..o]);
+    match isa {
+        Isa::Portable => affine_portable(w, bias, i, o, x, n, out, relu),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `w` holds `o` rows of `i`, `bias` `o`, `x` `n * i` and `out` `n * o` values.
+        Isa::Sse2 => unsafe { simd::affine_sse2(w, bias, i, o, x, n, out, relu) },
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => {
+            debug_assert!(std::arch::is_x86_feature_detected!("avx2"));
+            // SAFETY: as for SSE2; `isa` is `Avx2` only where the CPU has AVX2.
+            unsafe { simd::affine_avx2(w, bias, i, o, x, n, out, relu) }
+        }
+    }
+}
+
+/// [`affine_with`] in plain Rust: four rows at a time ([`dot4`]), [`dot`] for the rest.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn affine_portable(
     w: &[f32],
     bias: &[f32],
     i: usize,
@@ -218,13 +330,10 @@ fn affine_body(
 ) {
     let act = |s: f32| if relu { s.max(0.0) } else { s };
     for (xb, ob) in x.chunks_exact(i).zip(out.chunks_exact_mut(o)).take(n) {
-        // Four rows at a time share each load of the input: four independent accumulator
-        // chains instead of one keeps the adders busy. Every output keeps `dot`'s order.
         let (ob4, ob_rest) = ob.as_chunks_mut::<4>();
-        let (b4, b_rest) = bias[..o].as_chunks::<4>();
+        let (b4, b_rest) = bias.as_chunks::<4>();
         for (blk, (v4, bb)) in ob4.iter_mut().zip(b4).enumerate() {
-            let rows = &w[4 * blk * i..4 * (blk + 1) * i];
-            let d = dot4(rows, i, xb);
+            let d = dot4(&w[4 * blk * i..4 * (blk + 1) * i], i, xb);
             for r in 0..4 {
                 v4[r] = act(bb[r] + d[r]);
             }
@@ -238,9 +347,6 @@ fn affine_body(
 }
 
 /// `dot` of four consecutive rows of `rows` (`[4, i]`) with `x`, each bitwise equal to `dot`.
-///
-/// Written with explicit vectors because the auto-vectoriser transposes this loop nest
-/// across rows (shuffles and broadcasts) instead of vectorising along `k`.
 #[inline(always)]
 fn dot4(rows: &[f32], i: usize, x: &[f32]) -> [f32; 4] {
     let (r0, rest) = rows.split_at(i);
@@ -249,7 +355,14 @@ fn dot4(rows: &[f32], i: usize, x: &[f32]) -> [f32; 4] {
     let r = [r0, r1, r2, &r3[..i]];
     let x = &x[..i];
     let body = i - i % 8;
-    let acc = dot4_chunks(r, x, body);
+    let mut acc = [[0.0f32; 8]; 4];
+    for c in (0..body).step_by(8) {
+        for (a, w) in acc.iter_mut().zip(r) {
+            for k in 0..8 {
+                a[k] += w[c + k] * x[c + k];
+            }
+        }
+    }
     std::array::from_fn(|j| {
         let mut s = 0.0;
         for (w, v) in r[j][body..].iter().zip(&x[body..]) {
@@ -260,105 +373,273 @@ fn dot4(rows: &[f32], i: usize, x: &[f32]) -> [f32; 4] {
     })
 }
 
-/// The 8-lane accumulators of `dot` for four rows over the first `body` (a multiple of 8)
-/// elements: lane `k` sums `w[8c + k] * x[8c + k]` over chunks `c` in order.
-#[inline(always)]
-fn dot4_chunks(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
-    debug_assert!(body.is_multiple_of(8) && x.len() >= body && r.iter().all(|r| r.len() >= body));
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: AVX2 is present (checked above); every row and `x` hold `body` values.
-            return unsafe { simd::dot4_chunks_avx2(r, x, body) };
-        }
-        // SAFETY: SSE2 is part of x86-64; every row and `x` hold `body` values.
-        unsafe { simd::dot4_chunks_sse2(r, x, body) }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let mut acc = [[0.0f32; 8]; 4];
-        for c in (0..body).step_by(8) {
-            for (a, w) in acc.iter_mut().zip(r) {
-                for k in 0..8 {
-                    a[k] += w[c + k] * x[c + k];
-                }
-            }
-        }
-        acc
-    }
-}
-
+/// The x86-64 kernels. Each keeps, per output row, exactly [`dot`]'s operations in its order:
+/// lane `k` of the row's 8-lane accumulator sums `w[8c + k] * x[8c + k]` (separate multiply and
+/// add, never fused) over chunks `c` in order, a scalar tail `s` runs from `0.0` over the last
+/// `i % 8` elements, and the result is `s + ((a0 + a4) + (a1 + a5)) + ((a2 + a6) + (a3 + a7))`.
+/// Several rows share each load of `x`, and their final reductions run side by side in
+/// registers (row `r` in lane `r`), lane-wise the same additions.
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use std::arch::x86_64::*;
 
-    /// One 8-wide register per row: lanes `0..8` of `dot`'s accumulators.
-    #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn dot4_chunks_avx2(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
-        let (mut a0, mut a1, mut a2, mut a3) = (
-            _mm256_setzero_ps(),
-            _mm256_setzero_ps(),
-            _mm256_setzero_ps(),
-            _mm256_setzero_ps(),
-        );
-        let (p0, p1, p2, p3, px) = (
-            r[0].as_ptr(),
-            r[1].as_ptr(),
-            r[2].as_ptr(),
-            r[3].as_ptr(),
-            x.as_ptr(),
-        );
-        let mut c = 0;
-        while c < body {
-            // SAFETY: c + 8 <= body <= every slice's length.
-            unsafe {
-                let xv = _mm256_loadu_ps(px.add(c));
-                a0 = _mm256_add_ps(a0, _mm256_mul_ps(_mm256_loadu_ps(p0.add(c)), xv));
-                a1 = _mm256_add_ps(a1, _mm256_mul_ps(_mm256_loadu_ps(p1.add(c)), xv));
-                a2 = _mm256_add_ps(a2, _mm256_mul_ps(_mm256_loadu_ps(p2.add(c)), xv));
-                a3 = _mm256_add_ps(a3, _mm256_mul_ps(_mm256_loadu_ps(p3.add(c)), xv));
+    use super::dot;
+
+    /// The scalar tails `s` of rows `p[r]` (`[body, i)`), as `dot` sums them.
+    ///
+    /// # Safety
+    /// Every `p[r]` and `x` point at `i` readable values.
+    #[inline(always)]
+    unsafe fn tails<const R: usize>(p: &[*const f32; R], x: *const f32, body: usize, i: usize) -> [f32; R] {
+        let mut s = [0.0f32; R];
+        if body < i {
+            for (s, &row) in s.iter_mut().zip(p) {
+                let mut t = 0.0f32;
+                for k in body..i {
+                    // SAFETY: k < i.
+                    t += unsafe { *row.add(k) * *x.add(k) };
+                }
+                *s = t;
             }
-            c += 8;
         }
-        let mut out = [[0.0f32; 8]; 4];
-        // SAFETY: each destination holds 8 floats.
-        unsafe {
-            _mm256_storeu_ps(out[0].as_mut_ptr(), a0);
-            _mm256_storeu_ps(out[1].as_mut_ptr(), a1);
-            _mm256_storeu_ps(out[2].as_mut_ptr(), a2);
-            _mm256_storeu_ps(out[3].as_mut_ptr(), a3);
-        }
-        out
+        s
     }
 
-    /// Two 4-wide registers per row (lanes `0..4` and `4..8`): the same sums as AVX2's.
-    pub(super) unsafe fn dot4_chunks_sse2(r: [&[f32]; 4], x: &[f32], body: usize) -> [[f32; 8]; 4] {
-        // SAFETY: SSE2 is part of x86-64.
-        let zero = unsafe { _mm_setzero_ps() };
-        let (mut lo, mut hi) = ([zero; 4], [zero; 4]);
+    /// `dot(row p[r], x)` in lane `r` for eight rows of `i` values.
+    ///
+    /// # Safety
+    /// Every `p[r]` and `x` point at `i` readable values; the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) unsafe fn rows8_avx2(p: [*const f32; 8], x: *const f32, i: usize) -> __m256 {
+        let body = i - i % 8;
+        let mut a = [_mm256_setzero_ps(); 8];
         let mut c = 0;
         while c < body {
-            // SAFETY: c + 8 <= body <= every slice's length.
+            // SAFETY: c + 8 <= body <= i.
             unsafe {
-                let xl = _mm_loadu_ps(x.as_ptr().add(c));
-                let xh = _mm_loadu_ps(x.as_ptr().add(c + 4));
-                for j in 0..4 {
-                    let p = r[j].as_ptr().add(c);
-                    lo[j] = _mm_add_ps(lo[j], _mm_mul_ps(_mm_loadu_ps(p), xl));
-                    hi[j] = _mm_add_ps(hi[j], _mm_mul_ps(_mm_loadu_ps(p.add(4)), xh));
+                let xv = _mm256_loadu_ps(x.add(c));
+                for r in 0..8 {
+                    a[r] = _mm256_add_ps(a[r], _mm256_mul_ps(_mm256_loadu_ps(p[r].add(c)), xv));
                 }
             }
             c += 8;
         }
-        let mut out = [[0.0f32; 8]; 4];
-        for j in 0..4 {
-            // SAFETY: each half of a destination holds 4 floats.
+        // SAFETY: forwarded.
+        let s = unsafe { tails(&p, x, body, i) };
+        // u_r = [a_r[k] + a_r[k + 4]; k < 4]; rows r and r + 4 share a register.
+        let u = |r: usize| {
+            _mm256_add_ps(
+                _mm256_permute2f128_ps::<0x20>(a[r], a[r + 4]),
+                _mm256_permute2f128_ps::<0x31>(a[r], a[r + 4]),
+            )
+        };
+        // [P0, Q0, P1, Q1 | P4, Q4, P5, Q5] with P = u[0] + u[1], Q = u[2] + u[3] per row.
+        let h01 = _mm256_hadd_ps(u(0), u(1));
+        let h23 = _mm256_hadd_ps(u(2), u(3));
+        let pp = _mm256_shuffle_ps::<0b10_00_10_00>(h01, h23);
+        let qq = _mm256_shuffle_ps::<0b11_01_11_01>(h01, h23);
+        // SAFETY: `s` holds 8 values.
+        let s = unsafe { _mm256_loadu_ps(s.as_ptr()) };
+        _mm256_add_ps(_mm256_add_ps(s, pp), qq)
+    }
+
+    /// `dot(row p[r], x)` in lane `r` for four rows of `i` values.
+    ///
+    /// # Safety
+    /// Every `p[r]` and `x` point at `i` readable values; the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) unsafe fn rows4_avx2(p: [*const f32; 4], x: *const f32, i: usize) -> __m128 {
+        let body = i - i % 8;
+        let mut a = [_mm256_setzero_ps(); 4];
+        let mut c = 0;
+        while c < body {
+            // SAFETY: c + 8 <= body <= i.
             unsafe {
-                _mm_storeu_ps(out[j].as_mut_ptr(), lo[j]);
-                _mm_storeu_ps(out[j].as_mut_ptr().add(4), hi[j]);
+                let xv = _mm256_loadu_ps(x.add(c));
+                for r in 0..4 {
+                    a[r] = _mm256_add_ps(a[r], _mm256_mul_ps(_mm256_loadu_ps(p[r].add(c)), xv));
+                }
+            }
+            c += 8;
+        }
+        // SAFETY: forwarded.
+        let s = unsafe { tails(&p, x, body, i) };
+        let u = |r: usize| {
+            _mm256_add_ps(
+                _mm256_permute2f128_ps::<0x20>(a[r], a[r + 2]),
+                _mm256_permute2f128_ps::<0x31>(a[r], a[r + 2]),
+            )
+        };
+        // [P0, Q0, P1, Q1 | P2, Q2, P3, Q3].
+        let h = _mm256_hadd_ps(u(0), u(1));
+        let (lo, hi) = (_mm256_castps256_ps128(h), _mm256_extractf128_ps::<1>(h));
+        let pp = _mm_shuffle_ps::<0b10_00_10_00>(lo, hi);
+        let qq = _mm_shuffle_ps::<0b11_01_11_01>(lo, hi);
+        // SAFETY: `s` holds 4 values.
+        let s = unsafe { _mm_loadu_ps(s.as_ptr()) };
+        _mm_add_ps(_mm_add_ps(s, pp), qq)
+    }
+
+    /// `dot(row p[r], x)` in lane `r` for four rows of `i` values, in 4-wide registers (lanes
+    /// `0..4` and `4..8` of each row's accumulator in two registers).
+    ///
+    /// # Safety
+    /// Every `p[r]` and `x` point at `i` readable values.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub(super) unsafe fn rows4_sse2(p: [*const f32; 4], x: *const f32, i: usize) -> __m128 {
+        let body = i - i % 8;
+        let zero = _mm_setzero_ps();
+        let (mut lo, mut hi) = ([zero; 4], [zero; 4]);
+        let mut c = 0;
+        while c < body {
+            // SAFETY: c + 8 <= body <= i.
+            unsafe {
+                let xl = _mm_loadu_ps(x.add(c));
+                let xh = _mm_loadu_ps(x.add(c + 4));
+                for r in 0..4 {
+                    lo[r] = _mm_add_ps(lo[r], _mm_mul_ps(_mm_loadu_ps(p[r].add(c)), xl));
+                    hi[r] = _mm_add_ps(hi[r], _mm_mul_ps(_mm_loadu_ps(p[r].add(c + 4)), xh));
+                }
+            }
+            c += 8;
+        }
+        // SAFETY: forwarded.
+        let s = unsafe { tails(&p, x, body, i) };
+        let u: [__m128; 4] = std::array::from_fn(|r| _mm_add_ps(lo[r], hi[r]));
+        // Transpose: t_k = [u_0[k], u_1[k], u_2[k], u_3[k]].
+        let (e01, e23) = (_mm_unpacklo_ps(u[0], u[1]), _mm_unpacklo_ps(u[2], u[3]));
+        let (f01, f23) = (_mm_unpackhi_ps(u[0], u[1]), _mm_unpackhi_ps(u[2], u[3]));
+        let (t0, t1) = (_mm_movelh_ps(e01, e23), _mm_movehl_ps(e23, e01));
+        let (t2, t3) = (_mm_movelh_ps(f01, f23), _mm_movehl_ps(f23, f01));
+        // SAFETY: `s` holds 4 values.
+        let s = unsafe { _mm_loadu_ps(s.as_ptr()) };
+        _mm_add_ps(_mm_add_ps(s, _mm_add_ps(t0, t1)), _mm_add_ps(t2, t3))
+    }
+
+    /// `rows` (at most `R`) consecutive rows from `j`: the last one repeated to fill `R` lanes.
+    ///
+    /// # Safety
+    /// `1 <= rows`, rows `j..j + rows` of `w` (`i` values each) exist.
+    #[inline(always)]
+    unsafe fn row_ptrs<const R: usize>(w: *const f32, i: usize, j: usize, rows: usize) -> [*const f32; R] {
+        // SAFETY: every index is below `j + rows`.
+        std::array::from_fn(|r| unsafe { w.add((j + r.min(rows - 1)) * i) })
+    }
+
+    /// `act(bias[j + r] + d[r])` into `out[j + r]` for `r < rows` (a partial block).
+    ///
+    /// # Safety
+    /// `out` and `bias` hold `j + rows` values.
+    #[inline(always)]
+    unsafe fn store_partial(d: &[f32], bias: &[f32], out: *mut f32, j: usize, rows: usize, relu: bool) {
+        for r in 0..rows {
+            let v = bias[j + r] + d[r];
+            // SAFETY: j + r < j + rows.
+            unsafe { *out.add(j + r) = if relu { v.max(0.0) } else { v } };
+        }
+    }
+
+    /// [`super::affine_with`] with AVX2: eight rows per pass, then four, then one.
+    ///
+    /// # Safety
+    /// `w` holds `o` rows of `i`, `bias` `o`, `x` `n * i` and `out` `n * o` values; `i, o >= 1`;
+    /// the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn affine_avx2(
+        w: &[f32],
+        bias: &[f32],
+        i: usize,
+        o: usize,
+        x: &[f32],
+        n: usize,
+        out: &mut [f32],
+        relu: bool,
+    ) {
+        debug_assert!(w.len() >= o * i && bias.len() >= o && x.len() >= n * i && out.len() >= n * o);
+        let act8 = |v: __m256| {
+            if relu {
+                _mm256_max_ps(v, _mm256_setzero_ps())
+            } else {
+                v
+            }
+        };
+        let act4 = |v: __m128| if relu { _mm_max_ps(v, _mm_setzero_ps()) } else { v };
+        let (pw, pb) = (w.as_ptr(), bias.as_ptr());
+        for b in 0..n {
+            // SAFETY (whole loop): sample `b < n` has `i` inputs and `o` outputs; every row
+            // index below stays below `o`.
+            unsafe {
+                let xb = x.as_ptr().add(b * i);
+                let ob = out.as_mut_ptr().add(b * o);
+                let mut j = 0;
+                while j + 8 <= o {
+                    let d = rows8_avx2(row_ptrs(pw, i, j, 8), xb, i);
+                    _mm256_storeu_ps(ob.add(j), act8(_mm256_add_ps(_mm256_loadu_ps(pb.add(j)), d)));
+                    j += 8;
+                }
+                let rest = o - j;
+                if rest > 4 {
+                    let mut d = [0.0f32; 8];
+                    _mm256_storeu_ps(d.as_mut_ptr(), rows8_avx2(row_ptrs(pw, i, j, rest), xb, i));
+                    store_partial(&d, bias, ob, j, rest, relu);
+                } else if rest == 4 {
+                    let d = rows4_avx2(row_ptrs(pw, i, j, 4), xb, i);
+                    _mm_storeu_ps(ob.add(j), act4(_mm_add_ps(_mm_loadu_ps(pb.add(j)), d)));
+                } else if rest > 1 {
+                    let mut d = [0.0f32; 4];
+                    _mm_storeu_ps(d.as_mut_ptr(), rows4_avx2(row_ptrs(pw, i, j, rest), xb, i));
+                    store_partial(&d, bias, ob, j, rest, relu);
+                } else if rest == 1 {
+                    let row = std::slice::from_raw_parts(pw.add(j * i), i);
+                    let d = [dot(row, std::slice::from_raw_parts(xb, i))];
+                    store_partial(&d, bias, ob, j, 1, relu);
+                }
             }
         }
-        out
+    }
+
+    /// [`super::affine_with`] with SSE2: four rows per pass, then one.
+    ///
+    /// # Safety
+    /// `w` holds `o` rows of `i`, `bias` `o`, `x` `n * i` and `out` `n * o` values; `i, o >= 1`.
+    #[target_feature(enable = "sse2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn affine_sse2(
+        w: &[f32],
+        bias: &[f32],
+        i: usize,
+        o: usize,
+        x: &[f32],
+        n: usize,
+        out: &mut [f32],
+        relu: bool,
+    ) {
+        debug_assert!(w.len() >= o * i && bias.len() >= o && x.len() >= n * i && out.len() >= n * o);
+        let act4 = |v: __m128| if relu { _mm_max_ps(v, _mm_setzero_ps()) } else { v };
+        let (pw, pb) = (w.as_ptr(), bias.as_ptr());
+        for b in 0..n {
+            // SAFETY (whole loop): as in `affine_avx2`.
+            unsafe {
+                let xb = x.as_ptr().add(b * i);
+                let ob = out.as_mut_ptr().add(b * o);
+                let mut j = 0;
+                while j + 4 <= o {
+                    let d = rows4_sse2(row_ptrs(pw, i, j, 4), xb, i);
+                    _mm_storeu_ps(ob.add(j), act4(_mm_add_ps(_mm_loadu_ps(pb.add(j)), d)));
+                    j += 4;
+                }
+                let xs = std::slice::from_raw_parts(xb, i);
+                let mut d = [0.0f32; 3];
+                for (k, d) in d.iter_mut().enumerate().take(o - j) {
+                    *d = dot(std::slice::from_raw_parts(pw.add((j + k) * i), i), xs);
+                }
+                store_partial(&d, bias, ob, j, o - j, relu);
+            }
+        }
     }
 }
 
@@ -383,10 +664,11 @@ fn grad_x_body(w: &[f32], delta: &[f32], i: usize, o: usize, prev: &mut [f32]) {
     }
 }
 
-/// Runtime CPU dispatch: the kernels are `#[inline(always)]` bodies; on x86-64 CPUs with AVX2
-/// they are compiled a second time inside an AVX2-enabled function (8-wide vectors instead of
-/// SSE2's 4). The arithmetic has an explicit accumulation order and no fused multiply-adds, so
-/// results are bitwise identical with and without AVX2.
+/// Runtime CPU dispatch of the backward kernels (the affine kernel has explicit ones, [`Isa`]):
+/// the kernels are `#[inline(always)]` bodies; on x86-64 CPUs with AVX2 they are compiled a
+/// second time inside an AVX2-enabled function (8-wide vectors instead of SSE2's 4). The
+/// arithmetic has an explicit accumulation order and no fused multiply-adds, so results are
+/// bitwise identical with and without AVX2.
 macro_rules! dispatch {
     ($name:ident, $avx:ident, $body:ident, ($($a:ident: $t:ty),*)) => {
         #[cfg(target_arch = "x86_64")]
@@ -410,7 +692,6 @@ macro_rules! dispatch {
     };
 }
 
-dispatch!(affine_k, affine_avx2, affine_body, (w: &[f32], bias: &[f32], i: usize, o: usize, x: &[f32], n: usize, out: &mut [f32], relu: bool));
 dispatch!(grad_w_k, grad_w_avx2, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]));
 /// `p = 0` where the ReLU output `a` is not positive (branch-free select).
 #[inline(always)]
@@ -662,6 +943,72 @@ mod tests {
         }
     }
 
+    /// A pool of awkward values: normals, zeros of both signs, subnormals, tiny and large
+    /// magnitudes and small integers (exact cancellations, exact zeros at the ReLU).
+    fn awkward_pool(rng: &mut Rng, len: usize) -> Vec<f32> {
+        (0..len)
+            .map(|_| {
+                let u = rng.uniform();
+                let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+                if u < 0.45 {
+                    rng.normal() as f32
+                } else if u < 0.55 {
+                    0.0
+                } else if u < 0.6 {
+                    -0.0
+                } else if u < 0.7 {
+                    // Subnormal: a random mantissa under the smallest normal exponent.
+                    sign * f32::from_bits(1 + (rng.next_u64() % 0x7F_FFFF) as u32)
+                } else if u < 0.75 {
+                    sign * f32::MIN_POSITIVE * (1.0 + 8.0 * rng.uniform() as f32)
+                } else if u < 0.85 {
+                    (rng.normal() * 1e3) as f32
+                } else {
+                    (rng.next_u64() % 5) as f32 - 2.0
+                }
+            })
+            .collect()
+    }
+
+    /// The instruction sets this CPU can run, portable first.
+    fn isas() -> Vec<Isa> {
+        #[allow(unused_mut)]
+        let mut v = vec![Isa::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            v.push(Isa::Sse2);
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(Isa::Avx2);
+            }
+        }
+        v
+    }
+
+    /// `act(bias[j] + dot(W[j, :], x[b, :]))`, one row at a time.
+    #[allow(clippy::too_many_arguments)]
+    fn affine_reference(
+        w: &[f32],
+        bias: &[f32],
+        i: usize,
+        o: usize,
+        x: &[f32],
+        n: usize,
+        relu: bool,
+    ) -> Vec<f32> {
+        let mut out = Vec::with_capacity(n * o);
+        for b in 0..n {
+            for j in 0..o {
+                let v = bias[j] + dot(&w[j * i..(j + 1) * i], &x[b * i..(b + 1) * i]);
+                out.push(if relu { v.max(0.0) } else { v });
+            }
+        }
+        out
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|v| v.to_bits()).collect()
+    }
+
     #[test]
     fn single_and_batch_forward_agree_with_a_naive_evaluation() {
         let mut rng = Rng::new(1);
@@ -691,30 +1038,102 @@ mod tests {
                 assert!((y - batch[3 * s + j] as f64).abs() < 1e-5);
             }
         }
+
+        // Bitwise: single, batch and a layer-by-layer evaluation with `dot`, for the shipped
+        // shapes (actors 96-32-2 tanh, the Q-net 96-32-8), odd widths, and layers wider than
+        // the 64 and 512 stack buffers.
+        let shapes: [(&[usize], OutputActivation); 7] = [
+            (&[96, 32, 2], OutputActivation::Tanh),
+            (&[96, 32, 8], OutputActivation::Identity),
+            (&[96, 32, 32, 2], OutputActivation::Tanh),
+            (&[13, 70, 17, 1], OutputActivation::Tanh),
+            (&[130, 40, 33, 9], OutputActivation::Identity),
+            (&[7, 600, 5], OutputActivation::Tanh),
+            (&[1, 3, 1], OutputActivation::Identity),
+        ];
+        for (widths, output) in shapes {
+            let mut mlp = Mlp::new_random(widths, output, &mut rng);
+            let o = mlp.out_dim();
+            let lo: Vec<f32> = (0..o).map(|k| -1.0 - k as f32).collect();
+            let hi: Vec<f32> = (0..o).map(|k| 0.5 + k as f32).collect();
+            mlp.set_bounds(&lo, &hi);
+            let (i, n) = (mlp.in_dim(), 5);
+            let x: Vec<f32> = (0..n * i).map(|_| rng.normal() as f32).collect();
+            let mut batch = vec![0.0; n * o];
+            mlp.forward_batch(&x, n, &mut batch);
+            for s in 0..n {
+                let mut cur = x[s * i..(s + 1) * i].to_vec();
+                for (l, layer) in mlp.layers.iter().enumerate() {
+                    let relu = l + 1 < mlp.layers.len();
+                    cur = affine_reference(
+                        &layer.weight,
+                        &layer.bias,
+                        cur.len(),
+                        layer.out_dim,
+                        &cur,
+                        1,
+                        relu,
+                    );
+                }
+                mlp.finish(&mut cur);
+                let mut one = vec![0.0; o];
+                mlp.forward(&x[s * i..(s + 1) * i], &mut one);
+                assert_eq!(bits(&one), bits(&cur), "{widths:?} sample {s}: forward");
+                assert_eq!(
+                    bits(&batch[s * o..(s + 1) * o]),
+                    bits(&cur),
+                    "{widths:?} sample {s}: batch"
+                );
+            }
+        }
     }
 
     #[test]
     fn four_row_kernels_are_bitwise_equal_to_dot() {
+        // Each row block kernel, lane by lane, against `dot` on the same row, for every width
+        // 1..=130 (every tail length, with and without whole chunks), including blocks that
+        // repeat their last row (how partial blocks are filled).
         let mut rng = Rng::new(3);
-        for i in [1, 7, 8, 13, 96, 100, 133] {
-            let rows: Vec<f32> = (0..4 * i).map(|_| rng.normal() as f32).collect();
-            let x: Vec<f32> = (0..i).map(|_| rng.normal() as f32).collect();
-            let want: [f32; 4] = std::array::from_fn(|r| dot(&rows[r * i..(r + 1) * i], &x));
+        let pool = awkward_pool(&mut rng, 1 << 14);
+        for i in 1..=130 {
+            let off = (rng.next_u64() % (pool.len() - 9 * i) as u64) as usize;
+            let rows = &pool[off..off + 8 * i];
+            let x = &pool[off + 8 * i..off + 9 * i];
+            let row = |r: usize| &rows[r * i..(r + 1) * i];
+            let want: Vec<u32> = (0..8).map(|r| dot(row(r), x).to_bits()).collect();
             assert_eq!(
-                dot4(&rows, i, &x).map(f32::to_bits),
-                want.map(f32::to_bits),
-                "i = {i}"
+                dot4(&rows[..4 * i], i, x).map(f32::to_bits)[..],
+                want[..4],
+                "portable, i = {i}"
             );
             #[cfg(target_arch = "x86_64")]
             {
-                let body = i - i % 8;
-                let r = [&rows[..i], &rows[i..2 * i], &rows[2 * i..3 * i], &rows[3 * i..]];
-                // SAFETY: SSE2 is part of x86-64; the slices hold `body` values.
-                let sse = unsafe { simd::dot4_chunks_sse2(r, &x, body) };
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: AVX2 checked just above.
-                    let avx = unsafe { simd::dot4_chunks_avx2(r, &x, body) };
-                    assert_eq!(sse, avx, "i = {i}");
+                use std::arch::x86_64::*;
+                for rows_used in 1..=8 {
+                    let p8: [*const f32; 8] = std::array::from_fn(|r| row(r.min(rows_used - 1)).as_ptr());
+                    let p4: [*const f32; 4] = std::array::from_fn(|r| p8[r]);
+                    let check = |got: &[f32], what: &str| {
+                        for (r, g) in got.iter().enumerate() {
+                            let want = want[r.min(rows_used - 1)];
+                            assert_eq!(g.to_bits(), want, "{what}, i = {i}, {rows_used} rows, lane {r}");
+                        }
+                    };
+                    let mut got = [0.0f32; 8];
+                    // SAFETY: every pointer and `x` hold `i` values; SSE2 is part of x86-64.
+                    unsafe { _mm_storeu_ps(got.as_mut_ptr(), simd::rows4_sse2(p4, x.as_ptr(), i)) };
+                    check(&got[..4], "sse2 rows4");
+                    if std::arch::is_x86_feature_detected!("avx2") {
+                        // SAFETY: as above; AVX2 checked just above.
+                        unsafe {
+                            _mm_storeu_ps(got.as_mut_ptr(), simd::rows4_avx2(p4, x.as_ptr(), i));
+                        }
+                        check(&got[..4], "avx2 rows4");
+                        // SAFETY: as above.
+                        unsafe {
+                            _mm256_storeu_ps(got.as_mut_ptr(), simd::rows8_avx2(p8, x.as_ptr(), i));
+                        }
+                        check(&got, "avx2 rows8");
+                    }
                 }
             }
         }
@@ -722,19 +1141,50 @@ mod tests {
 
     #[test]
     fn simd_dispatch_is_bitwise_identical_to_the_baseline_kernels() {
+        // Whole layers on every instruction set against the row-by-row `dot` reference: every
+        // in_dim 1..=130 and out_dim 1..=40 (every 8-, 4- and 1-row remainder), 1-3 samples,
+        // with and without ReLU, awkward values (signed zeros, subnormals, cancellations).
         let mut rng = Rng::new(12);
+        let pool = awkward_pool(&mut rng, 1 << 15);
+        let isas = isas();
+        for i in 1..=130 {
+            for o in 1..=40 {
+                let n = 1 + (i + o) % 3;
+                let relu = (i + o) % 2 == 0;
+                let mut take = |k: usize| {
+                    let off = (rng.next_u64() % (pool.len() - k) as u64) as usize;
+                    &pool[off..off + k]
+                };
+                let (w, b, x) = (take(o * i), take(o), take(n * i));
+                let want = bits(&affine_reference(w, b, i, o, x, n, relu));
+                for &isa in &isas {
+                    let mut got = vec![f32::NAN; n * o];
+                    affine_with(isa, w, b, i, o, x, n, &mut got, relu);
+                    assert_eq!(
+                        bits(&got),
+                        want,
+                        "{isa:?}: i = {i}, o = {o}, n = {n}, relu = {relu}"
+                    );
+                }
+                let mut got = vec![f32::NAN; n * o];
+                affine_k(w, b, i, o, x, n, &mut got, relu);
+                assert_eq!(bits(&got), want, "dispatch: i = {i}, o = {o}, n = {n}");
+            }
+        }
+        // Short inputs or outputs: whole samples only, the rest of `out` untouched.
+        let (i, o) = (9, 5);
+        let (w, b, x) = (&pool[..o * i], &pool[100..100 + o], &pool[200..200 + 2 * i + 3]);
+        let want = bits(&affine_reference(w, b, i, o, x, 2, true));
+        for &isa in &isas {
+            let mut got = vec![7.0; 4 * o];
+            affine_with(isa, w, b, i, o, x, 4, &mut got, true);
+            assert_eq!(bits(&got[..2 * o]), want, "{isa:?}");
+            assert!(got[2 * o..].iter().all(|v| *v == 7.0), "{isa:?}");
+        }
+
         let (i, o, n) = (37, 19, 9);
         let v = |k: usize, rng: &mut Rng| (0..k).map(|_| rng.normal() as f32).collect::<Vec<_>>();
-        let (w, b, x, d) = (
-            v(o * i, &mut rng),
-            v(o, &mut rng),
-            v(n * i, &mut rng),
-            v(n * o, &mut rng),
-        );
-        let (mut o1, mut o2) = (vec![0.0; n * o], vec![0.0; n * o]);
-        affine_k(&w, &b, i, o, &x, n, &mut o1, true);
-        affine_body(&w, &b, i, o, &x, n, &mut o2, true);
-        assert_eq!(o1, o2);
+        let (w, x, d) = (v(o * i, &mut rng), v(n * i, &mut rng), v(n * o, &mut rng));
         let (mut g1, mut g2, mut b1, mut b2) =
             (vec![0.0; o * i], vec![0.0; o * i], vec![0.0; o], vec![0.0; o]);
         grad_w_k(&x, &d, i, o, n, &mut g1, &mut b1);
