@@ -656,6 +656,7 @@ mod tests {
             iterations,
             trees,
             horizon: 3.0,
+            leaf: Leaf::Rollout,
             stop_when_decided: false,
             reuse_tree: false,
             ..SearchConfig::default()
