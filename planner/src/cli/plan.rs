@@ -204,11 +204,11 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     let formulas = options.register(&mut world)?;
     let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
     println!(
-        "plan: scenario {} seed {} world {}; {} trees x {} iterations, prior {:?}, options {} ({})",
+        "plan: scenario {} seed {} world {}; {} x {} iterations, prior {:?}, options {} ({})",
         args.scenario,
         args.seed,
         args.world,
-        planner.trees(),
+        crate::mcts::trees_label(planner.trees()),
         cfg.search.iterations,
         args.search.prior,
         planner.options.name,

@@ -35,6 +35,15 @@ pub fn searched_trees(cfg: &SearchConfig, prior: &dyn PriorSource) -> usize {
     }
 }
 
+/// "1 tree", "8 trees".
+pub fn trees_label(trees: usize) -> String {
+    if trees == 1 {
+        "1 tree".into()
+    } else {
+        format!("{trees} trees")
+    }
+}
+
 /// How reports qualify `cfg.trees` (see [`searched_trees`]).
 pub fn trees_note(cfg: &SearchConfig) -> &'static str {
     if cfg.leaf == Leaf::Value {

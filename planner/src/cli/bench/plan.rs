@@ -35,9 +35,9 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
     println!(
-        "bench plan: {} searches of {} trees x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
+        "bench plan: {} searches of {} x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
-        crate::mcts::searched_trees(&cfg.search, prior.as_ref()),
+        crate::mcts::trees_label(crate::mcts::searched_trees(&cfg.search, prior.as_ref())),
         cfg.search.iterations,
         cfg.search.horizon,
         options.name,
