@@ -58,7 +58,9 @@ fn batch(name: &str, widths: &[usize], output: OutputActivation, n: usize, round
     let mut rng = Rng::new(98);
     let x: Vec<f32> = (0..n * mlp.in_dim()).map(|_| rng.normal() as f32).collect();
     let mut out = vec![0.0f32; n * mlp.out_dim()];
-    let (median, min) = time(rounds, 500, || mlp.forward_batch(black_box(&x), n, black_box(&mut out)));
+    let (median, min) = time(rounds, 500, || {
+        mlp.forward_batch(black_box(&x), n, black_box(&mut out))
+    });
     println!("{name}: median {median:.0} ns, min {min:.0} ns per batch of {n}");
 }
 
@@ -71,5 +73,11 @@ fn main() {
         .max(1);
     single("forward 96-32-2 tanh", &[96, 32, 2], Tanh, rounds);
     single("forward 96-32-8 identity", &[96, 32, 8], Identity, rounds);
-    batch("forward_batch 96-32-32-2 tanh", &[96, 32, 32, 2], Tanh, 64, rounds);
+    batch(
+        "forward_batch 96-32-32-2 tanh",
+        &[96, 32, 32, 2],
+        Tanh,
+        64,
+        rounds,
+    );
 }
