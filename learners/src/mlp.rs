@@ -405,6 +405,30 @@ mod simd {
         s
     }
 
+    /// `dot`'s eight lane accumulators for each row `p[r]` over the first `body` values (a
+    /// multiple of 8): lane k of register r sums `p[r][8c + k] * x[8c + k]` over chunks c in
+    /// order, a separate multiply and add as in `dot`.
+    ///
+    /// # Safety
+    /// Every `p[r]` and `x` point at `body` readable values; the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn lanes_avx2<const R: usize>(p: &[*const f32; R], x: *const f32, body: usize) -> [__m256; R] {
+        let mut a = [_mm256_setzero_ps(); R];
+        let mut c = 0;
+        while c < body {
+            // SAFETY: c + 8 <= body.
+            unsafe {
+                let xv = _mm256_loadu_ps(x.add(c));
+                for r in 0..R {
+                    a[r] = _mm256_add_ps(a[r], _mm256_mul_ps(_mm256_loadu_ps(p[r].add(c)), xv));
+                }
+            }
+            c += 8;
+        }
+        a
+    }
+
     /// `dot(row p[r], x)` in lane `r` for eight rows of `i` values.
     ///
     /// # Safety
@@ -413,18 +437,8 @@ mod simd {
     #[inline]
     pub(super) unsafe fn rows8_avx2(p: [*const f32; 8], x: *const f32, i: usize) -> __m256 {
         let body = i - i % 8;
-        let mut a = [_mm256_setzero_ps(); 8];
-        let mut c = 0;
-        while c < body {
-            // SAFETY: c + 8 <= body <= i.
-            unsafe {
-                let xv = _mm256_loadu_ps(x.add(c));
-                for r in 0..8 {
-                    a[r] = _mm256_add_ps(a[r], _mm256_mul_ps(_mm256_loadu_ps(p[r].add(c)), xv));
-                }
-            }
-            c += 8;
-        }
+        // SAFETY: forwarded.
+        let a = unsafe { lanes_avx2(&p, x, body) };
         // SAFETY: forwarded.
         let s = unsafe { tails(&p, x, body, i) };
         // u_r = [a_r[k] + a_r[k + 4]; k < 4]; rows r and r + 4 share a register.
@@ -452,18 +466,8 @@ mod simd {
     #[inline]
     pub(super) unsafe fn rows4_avx2(p: [*const f32; 4], x: *const f32, i: usize) -> __m128 {
         let body = i - i % 8;
-        let mut a = [_mm256_setzero_ps(); 4];
-        let mut c = 0;
-        while c < body {
-            // SAFETY: c + 8 <= body <= i.
-            unsafe {
-                let xv = _mm256_loadu_ps(x.add(c));
-                for r in 0..4 {
-                    a[r] = _mm256_add_ps(a[r], _mm256_mul_ps(_mm256_loadu_ps(p[r].add(c)), xv));
-                }
-            }
-            c += 8;
-        }
+        // SAFETY: forwarded.
+        let a = unsafe { lanes_avx2(&p, x, body) };
         // SAFETY: forwarded.
         let s = unsafe { tails(&p, x, body, i) };
         let u = |r: usize| {
