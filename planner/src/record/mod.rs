@@ -206,7 +206,8 @@ impl Text {
     }
 }
 
-/// The fields every per-tick message starts with: `{"tick":T,"time_s":S`.
+/// The fields every per-tick message starts with: `{"tick":T,"time_s":S` (written once per
+/// tick and copied into each message).
 fn write_tick(out: &mut Vec<u8>, tick: u32, time_s: f32) {
     json::raw(out, "{\"tick\":");
     json::uint(out, u64::from(tick));
@@ -244,12 +245,12 @@ fn write_ego(
     batch: &WorldBatch,
     world: usize,
     s: &WorldStatus,
-    time_s: f32,
+    head: &[u8],
     v: &VehicleView,
 ) {
     let p = batch.params();
     let stopped = v.holds(Predicate::HasStoppedInStopRegion);
-    write_tick(out, s.tick, time_s);
+    out.extend_from_slice(head);
     json::raw(out, ",\"world\":");
     json::uint(out, world as u64);
     json::raw(out, ",\"world_index\":");
@@ -286,15 +287,8 @@ fn write_ego(
 }
 
 /// `/predicates` (`tamp.Predicates`): the ego's and every vehicle's predicates.
-fn write_predicates(
-    out: &mut Vec<u8>,
-    text: &Text,
-    tick: u32,
-    time_s: f32,
-    ego_mask: u32,
-    vehicles: &[VehicleView],
-) {
-    write_tick(out, tick, time_s);
+fn write_predicates(out: &mut Vec<u8>, text: &Text, head: &[u8], ego_mask: u32, vehicles: &[VehicleView]) {
+    out.extend_from_slice(head);
     json::raw(out, ",\"ego\":");
     write_preds(out, text, ego_mask);
     json::raw(out, ",\"vehicles\":[");
@@ -319,12 +313,11 @@ fn write_monitors(
     text: &Text,
     batch: &WorldBatch,
     world: usize,
-    tick: u32,
-    time_s: f32,
+    head: &[u8],
     running_option: Option<&str>,
 ) {
     let states = batch.monitor_states(world);
-    write_tick(out, tick, time_s);
+    out.extend_from_slice(head);
     json::raw(out, ",\"rules\":[");
     for (i, table) in batch.rules().global.iter().enumerate() {
         if i > 0 {
@@ -362,11 +355,11 @@ fn write_reward(
     batch: &WorldBatch,
     world: usize,
     s: &WorldStatus,
-    time_s: f32,
+    head: &[u8],
 ) {
     let terms = batch.reward_terms(world);
     let w = &batch.params().weights;
-    write_tick(out, s.tick, time_s);
+    out.extend_from_slice(head);
     for (field, weighted) in [(",\"terms\":{", false), ("},\"weighted\":{", true)] {
         json::raw(out, field);
         for (i, key) in text.terms.iter().enumerate() {
@@ -386,8 +379,8 @@ fn write_reward(
 }
 
 /// `/option` (`tamp.Option`): the running option and its ticks.
-fn write_option(out: &mut Vec<u8>, tick: u32, time_s: f32, running_option: Option<&str>, option_ticks: u32) {
-    write_tick(out, tick, time_s);
+fn write_option(out: &mut Vec<u8>, head: &[u8], running_option: Option<&str>, option_ticks: u32) {
+    out.extend_from_slice(head);
     json::raw(out, ",\"option\":");
     match running_option {
         Some(name) => json::string(out, name),
@@ -401,8 +394,13 @@ fn write_option(out: &mut Vec<u8>, tick: u32, time_s: f32, running_option: Optio
 /// What the recorder's writer thread is asked to do, in order.
 enum Job {
     /// Messages (a batch of ticks, or one call's): their records back to back, and where
-    /// each starts.
-    Messages { data: Vec<u8>, heads: Vec<MessageAt> },
+    /// each starts; `flush`: then close the chunk and write it to the file (one hand-over
+    /// for both).
+    Messages {
+        data: Vec<u8>,
+        heads: Vec<MessageAt>,
+        flush: bool,
+    },
     /// A metadata record: name and map.
     Metadata(String, BTreeMap<String, String>),
     /// Close the current chunk and flush it to the file; `done` hears when it is there.
@@ -423,7 +421,12 @@ pub struct Recorder {
     jobs: Option<mpsc::SyncSender<Job>>,
     /// Buffers the writer thread is done with, for the next batches.
     spare: mpsc::Receiver<(Vec<u8>, Vec<MessageAt>)>,
-    thread: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+    /// Batch buffers made so far (at most `BUFFERS`).
+    buffers: usize,
+    /// The writer thread, until its outcome is known.
+    thread: Option<std::thread::JoinHandle<()>>,
+    /// How the file ended: written and closed, or the error that stopped the writer thread.
+    outcome: mpsc::Receiver<std::io::Result<()>>,
     /// The messages gathered since the last `send`.
     out: Gathered,
     text: Text,
@@ -431,6 +434,8 @@ pub struct Recorder {
     dt_ns: u64,
     /// The recorded world's vehicles of the current tick.
     views: Vec<VehicleView>,
+    /// The current tick's `{"tick":T,"time_s":S` (`write_tick`).
+    head: Vec<u8>,
     /// (episode, tick) of the last recorded tick: the same state is not recorded twice.
     last: Option<(u32, u32)>,
     had_path: bool,
@@ -475,20 +480,23 @@ impl Gathered {
     }
 }
 
-/// Ticks per batch handed to the writer thread (a divisor of `FLUSH_TICKS`). Batches are
-/// large because every hand-over that finds the other thread asleep costs a wake-up (tried:
-/// batches of 5 ticks in a queue of 2, to recycle buffers sooner, made a 255-tick run
-/// slower, not faster).
+/// Ticks per batch handed to the writer thread (a divisor of `FLUSH_TICKS`): a whole chunk, so
+/// that the batch becomes the chunk without a copy and the threads meet once per chunk.
 const BATCH_TICKS: u32 = FLUSH_TICKS;
 
-/// The room a batch starts with: `BATCH_TICKS` ticks of about 6.5 KB, the first with the
-/// static scene (a buffer grows when it must; doubling would copy it).
-const BATCH_BYTES: usize = 160 * 1024;
+/// The room a batch starts with: `BATCH_TICKS` ticks of 5 to 8.5 KB, the first batch also the
+/// schemas (35 KB) (a buffer grows when it must; doubling would copy it).
+const BATCH_BYTES: usize = 224 * 1024;
 const BATCH_HEADS: usize = 8 * BATCH_TICKS as usize;
 
-/// Jobs the writer thread may lag behind before the recorder waits for it: about four chunks
-/// (a batch and a flush each), which bounds the memory in flight and how far the file may
-/// trail the simulation (a one-world `tamp sim` tick is cheaper than writing it).
+/// Batch buffers a recorder uses at most: one being filled, one queued, one the writer thread
+/// is compressing. Where the writer lags, the recorder waits for a buffer back rather than
+/// touch fresh memory (page faults cost both threads, and on two cores the writer needs the
+/// time anyway).
+const BUFFERS: usize = 3;
+
+/// Jobs the writer thread may lag behind before the recorder waits for it (the batch buffers,
+/// `BUFFERS`, bound the batches in flight; this the metadata and flush orders besides).
 const QUEUE_JOBS: usize = 8;
 
 static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
@@ -648,21 +656,91 @@ fn open_mcap(file: File) -> std::io::Result<Mcap> {
     )
 }
 
-/// The writer thread: writes every job in order, and finishes the file (summary, footer)
-/// when the recorder hangs up.
+/// The writer thread: writes every job in order, finishes the file (summary, footer) when the
+/// recorder hangs up, and tells `outcome` how it went before it frees its buffers and zstd
+/// context (the recorder does not wait for that, nor for the thread to end).
 fn write_jobs(
-    mut w: Mcap,
+    file: File,
+    opening: Opening,
     jobs: mpsc::Receiver<Job>,
     spare: mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
+    outcome: mpsc::Sender<std::io::Result<()>>,
+) {
+    let result = open_mcap(file).and_then(|mut w| {
+        write_opening(&mut w, &opening)?;
+        run_jobs(&mut w, jobs, &spare)
+    });
+    let _ = outcome.send(result);
+}
+
+/// What the writer thread writes before the first tick arrives, in a chunk of its own (the
+/// schemas, channels, `/world/layout` and `/scene/road`): the calling thread only hands over
+/// the numbers, and the writer, idle until the first batch of ticks, writes and compresses
+/// them (which also brings zstd's code and memory in before the first batch).
+struct Opening {
+    layout: Layout,
+    rules: Vec<String>,
+    dt: f32,
+    speed_limit: f32,
+    seed: u64,
+    worlds: usize,
+}
+
+/// Messages of the opening chunk (their sequence numbers come first).
+const OPENING_MESSAGES: u32 = 2;
+
+fn write_opening(w: &mut Mcap, o: &Opening) -> std::io::Result<()> {
+    let l = &o.layout;
+    let layout = LayoutMsg {
+        dt: o.dt,
+        lane_width: l.lane_width,
+        box_x: l.box_x,
+        box_y: l.box_y,
+        section: l.section,
+        surface_lat: l.surface_lat,
+        stop_region: l.stop_region,
+        stop_point: l.stop_point,
+        vehicle_length: 2.0 * l.half_length,
+        vehicle_width: 2.0 * l.half_width,
+        speed_limit: o.speed_limit,
+        seed: o.seed,
+        worlds: o.worlds,
+        rules: o.rules.iter().map(String::as_str).collect(),
+        predicates: Predicate::ALL.iter().map(|p| p.name()).collect(),
+        reward_terms: &REWARD_TERMS,
+    };
+    let mut g = Gathered {
+        data: w.first_records(),
+        heads: Vec::with_capacity(OPENING_MESSAGES as usize),
+        sequence: 0,
+    };
+    g.put(Topic::Layout, 0, &layout);
+    g.put(Topic::Road, 0, &scene::static_scene(l, scene::Time::from_ns(0)));
+    debug_assert_eq!(g.sequence, OPENING_MESSAGES);
+    w.messages(g.data, &g.heads)?;
+    w.flush()
+}
+
+fn run_jobs(
+    w: &mut Mcap,
+    jobs: mpsc::Receiver<Job>,
+    spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
 ) -> std::io::Result<()> {
     for job in jobs {
         match job {
-            Job::Messages { data, mut heads } => {
+            Job::Messages {
+                data,
+                mut heads,
+                flush,
+            } => {
                 let data = w.messages(data, &heads)?;
                 heads.clear();
                 let _ = spare.send((data, heads));
+                if flush {
+                    w.flush()?;
+                }
             }
-            Job::Metadata(name, map) => w.metadata(&name, &map)?,
+            Job::Metadata(name, map) => w.metadata(&name, &map),
             Job::Flush { done } => {
                 w.flush()?;
                 if let Some(done) = done {
@@ -683,63 +761,51 @@ impl Recorder {
             move |source| RecordError::Io { path: p, source }
         };
         let file = create_file(&path).map_err(io_err(&path))?;
-        // Opened here, not on the writer thread: the writer is the slower of the two threads
-        // for the whole recording, so its start-up would delay everything after it, while
-        // this thread has time to spare.
-        let writer = open_mcap(file).map_err(io_err(&path))?;
-        let (jobs, queue) = mpsc::sync_channel(QUEUE_JOBS);
-        let (give_back, spare) = mpsc::channel();
-        let thread = std::thread::Builder::new()
-            .name("tamp-record".into())
-            .spawn(move || write_jobs(writer, queue, give_back))
-            .map_err(io_err(&path))?;
         let p = batch.params();
         let dt = p.dt;
-        let mut rec = Recorder {
+        let opening = Opening {
+            layout: p.layout.clone(),
+            rules: batch
+                .rules()
+                .global
+                .iter()
+                .map(|t| t.source().to_string())
+                .collect(),
+            dt,
+            speed_limit: p.speed_limit,
+            seed: batch.seed(),
+            worlds: batch.len(),
+        };
+        let (jobs, queue) = mpsc::sync_channel(QUEUE_JOBS);
+        let (give_back, spare) = mpsc::channel();
+        let (told, outcome) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("tamp-record".into())
+            .spawn(move || write_jobs(file, opening, queue, give_back, told))
+            .map_err(io_err(&path))?;
+        Ok(Recorder {
             path,
             jobs: Some(jobs),
             spare,
+            buffers: 1,
             thread: Some(thread),
+            outcome,
             out: Gathered {
                 data: Vec::with_capacity(BATCH_BYTES),
                 heads: Vec::with_capacity(BATCH_HEADS),
-                sequence: 0,
+                sequence: OPENING_MESSAGES,
             },
             text: Text::new(batch),
             dt,
             // Whole microseconds: the f32 dt 0.1 is 100 ms exactly, not 100.000001.
             dt_ns: (f64::from(dt) * 1e6).round() as u64 * 1000,
             views: Vec::with_capacity(tamp_engine::SLOTS),
+            head: Vec::with_capacity(64),
             last: None,
             had_path: false,
             plan_steps: 0,
             ticks: 0,
-        };
-        let l: &Layout = &p.layout;
-        let rules: Vec<&str> = batch.rules().global.iter().map(|t| t.source()).collect();
-        let layout = LayoutMsg {
-            dt,
-            lane_width: l.lane_width,
-            box_x: l.box_x,
-            box_y: l.box_y,
-            section: l.section,
-            surface_lat: l.surface_lat,
-            stop_region: l.stop_region,
-            stop_point: l.stop_point,
-            vehicle_length: 2.0 * l.half_length,
-            vehicle_width: 2.0 * l.half_width,
-            speed_limit: p.speed_limit,
-            seed: batch.seed(),
-            worlds: batch.len(),
-            rules,
-            predicates: Predicate::ALL.iter().map(|p| p.name()).collect(),
-            reward_terms: &REWARD_TERMS,
-        };
-        rec.out.put(Topic::Layout, 0, &layout);
-        rec.out
-            .put(Topic::Road, 0, &scene::static_scene(l, scene::Time::from_ns(0)));
-        rec.send()?;
-        Ok(rec)
+        })
     }
 
     /// The file being written.
@@ -772,34 +838,52 @@ impl Recorder {
         }))
     }
 
-    /// Hands the gathered messages to the writer thread.
-    fn send(&mut self) -> Result<(), RecordError> {
+    /// Hands the gathered messages to the writer thread, and with `flush` the order to close
+    /// the chunk and write it out.
+    fn send(&mut self, flush: bool) -> Result<(), RecordError> {
         if self.out.heads.is_empty() {
+            if flush {
+                return self.job(Job::Flush { done: None });
+            }
             return Ok(());
         }
-        let (data, heads) = self
-            .spare
-            .try_recv()
-            .unwrap_or_else(|_| (Vec::with_capacity(BATCH_BYTES), Vec::with_capacity(BATCH_HEADS)));
+        let fresh = || (Vec::with_capacity(BATCH_BYTES), Vec::with_capacity(BATCH_HEADS));
+        let (data, heads) = match self.spare.try_recv() {
+            Ok(buffers) => buffers,
+            Err(_) if self.buffers < BUFFERS => {
+                self.buffers += 1;
+                fresh()
+            }
+            // The writer thread gives a buffer back for every batch it takes (the chunk's old
+            // one); it only hangs up when it stopped (the next job says why).
+            Err(_) => self.spare.recv().unwrap_or_else(|_| fresh()),
+        };
+        let mut data = data;
+        // The writer's first chunk buffer comes back without room.
+        data.reserve(BATCH_BYTES);
         let data = std::mem::replace(&mut self.out.data, data);
         let heads = std::mem::replace(&mut self.out.heads, heads);
-        self.job(Job::Messages { data, heads })
+        self.job(Job::Messages { data, heads, flush })
     }
 
-    /// Waits for the writer thread to end and returns how it ended.
+    /// Waits until the writer thread has stopped writing (it finished the file, or failed) and
+    /// returns how. The thread itself is left to free its buffers and end on its own.
     fn join(&mut self) -> Result<(), RecordError> {
         let Some(thread) = self.thread.take() else {
             return Ok(());
         };
-        match thread.join() {
+        match self.outcome.recv() {
             Ok(result) => result.map_err(|source| RecordError::Io {
                 path: self.path.clone(),
                 source,
             }),
-            Err(_) => Err(RecordError::Io {
-                path: self.path.clone(),
-                source: std::io::Error::other("the recording's writer thread panicked"),
-            }),
+            Err(_) => {
+                let _ = thread.join();
+                Err(RecordError::Io {
+                    path: self.path.clone(),
+                    source: std::io::Error::other("the recording's writer thread panicked"),
+                })
+            }
         }
     }
 
@@ -808,8 +892,9 @@ impl Recorder {
     pub fn record_info(&mut self, info: &[(&str, &str)]) -> Result<(), RecordError> {
         let map: BTreeMap<String, String> =
             info.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        // The message goes with the first batch of ticks; the metadata record follows the
+        // first chunk (see `writer::Mcap::metadata`).
         self.out.put(Topic::Info, 0, &map);
-        self.send()?;
         self.job(Job::Metadata("tamp.run".into(), map))
     }
 
@@ -835,6 +920,9 @@ impl Recorder {
         let mut views = std::mem::take(&mut self.views);
         views.clear();
         views.extend(batch.vehicles(world));
+        self.head.clear();
+        write_tick(&mut self.head, s.tick, time_s);
+        let head = &self.head[..];
         let text = &self.text;
 
         self.out.push(Topic::Vehicles, t_ns, |out| {
@@ -848,31 +936,28 @@ impl Recorder {
         let ego = views.iter().find(|v| v.slot == 0).copied();
         if let Some(ego) = &ego {
             self.out.push(Topic::Ego, t_ns, |out| {
-                write_ego(out, batch, world, &s, time_s, ego)
+                write_ego(out, batch, world, &s, head, ego)
             });
         }
         let ego_mask = ego.map_or(0, |v| v.mask);
         self.out.push(Topic::Predicates, t_ns, |out| {
-            write_predicates(out, text, s.tick, time_s, ego_mask, &views)
+            write_predicates(out, text, head, ego_mask, &views)
         });
         self.out.push(Topic::Ltl, t_ns, |out| {
-            write_monitors(out, text, batch, world, s.tick, time_s, running_option)
+            write_monitors(out, text, batch, world, head, running_option)
         });
         self.out.push(Topic::Reward, t_ns, |out| {
-            write_reward(out, text, batch, world, &s, time_s)
+            write_reward(out, text, batch, world, &s, head)
         });
         let option_ticks = batch.option_ticks(world);
         self.out.push(Topic::Option, t_ns, |out| {
-            write_option(out, s.tick, time_s, running_option, option_ticks)
+            write_option(out, head, running_option, option_ticks)
         });
         self.views = views;
 
         self.ticks += 1;
         if self.ticks.is_multiple_of(BATCH_TICKS) {
-            self.send()?;
-        }
-        if self.ticks.is_multiple_of(FLUSH_TICKS) {
-            self.job(Job::Flush { done: None })?;
+            self.send(self.ticks.is_multiple_of(FLUSH_TICKS))?;
         }
         Ok(())
     }
@@ -905,7 +990,7 @@ impl Recorder {
     /// Closes the current chunk and flushes it to the file, and waits until it is there
     /// (`record_tick` does it every `FLUSH_TICKS` ticks without waiting).
     pub fn flush(&mut self) -> Result<(), RecordError> {
-        self.send()?;
+        self.send(false)?;
         let (done, wait) = mpsc::channel();
         self.job(Job::Flush { done: Some(done) })?;
         if wait.recv().is_ok() {
@@ -919,7 +1004,7 @@ impl Recorder {
     /// Writes the summary and footer (the writer thread finishes and is joined). Dropping an
     /// unfinished recorder finishes it too (best effort, errors lost).
     pub fn finish(mut self) -> Result<(), RecordError> {
-        self.send()?;
+        self.send(false)?;
         if self.jobs.take().is_none() {
             return Err(RecordError::Finished {
                 path: self.path.clone(),
@@ -931,7 +1016,7 @@ impl Recorder {
 
 impl Drop for Recorder {
     fn drop(&mut self) {
-        let _ = self.send();
+        let _ = self.send(false);
         self.jobs = None;
         let _ = self.join();
     }
@@ -1166,25 +1251,27 @@ mod tests {
         let time_s = s.tick as f32 * batch.params().dt;
         let t = scene::Time::from_ns(u64::from(s.tick) * 100_000_000);
         let views: Vec<VehicleView> = batch.vehicles(world).collect();
+        let mut head = Vec::new();
+        write_tick(&mut head, s.tick, time_s);
         let mut out = vec![Vec::new()];
         scene::write_vehicles_scene(&mut out[0], &text.vehicles, t, views.iter().copied());
         let ego = views.iter().find(|v| v.slot == 0);
         if let Some(ego) = ego {
             let mut m = Vec::new();
-            write_ego(&mut m, batch, world, &s, time_s, ego);
+            write_ego(&mut m, batch, world, &s, &head, ego);
             out.push(m);
         }
         let mut m = Vec::new();
-        write_predicates(&mut m, text, s.tick, time_s, ego.map_or(0, |v| v.mask), &views);
+        write_predicates(&mut m, text, &head, ego.map_or(0, |v| v.mask), &views);
         out.push(m);
         let mut m = Vec::new();
-        write_monitors(&mut m, text, batch, world, s.tick, time_s, running_option);
+        write_monitors(&mut m, text, batch, world, &head, running_option);
         out.push(m);
         let mut m = Vec::new();
-        write_reward(&mut m, text, batch, world, &s, time_s);
+        write_reward(&mut m, text, batch, world, &s, &head);
         out.push(m);
         let mut m = Vec::new();
-        write_option(&mut m, s.tick, time_s, running_option, batch.option_ticks(world));
+        write_option(&mut m, &head, running_option, batch.option_ticks(world));
         out.push(m);
         out
     }

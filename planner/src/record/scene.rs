@@ -447,6 +447,8 @@ pub struct VehiclesText {
     cube_end: [String; 3],
     /// After the label's y, up to its text.
     text: String,
+    /// Room for the numbers of one tick's entity (no allocation per tick).
+    scratch: std::cell::RefCell<Vec<u8>>,
 }
 
 fn number(v: f32) -> String {
@@ -534,8 +536,29 @@ impl VehiclesText {
                 z = number(0.0),
                 w = number(1.0),
             ),
+            scratch: std::cell::RefCell::new(Vec::with_capacity(128)),
         }
     }
+}
+
+/// Appends `format!("{v:.1}")` without `core::fmt` (its exact-precision path cost a recorded
+/// tick about a microsecond): an `f32` times 10 is exact in `f64`, and `core::fmt` rounds the
+/// exact value half to even, as `round_ties_even` does; a negative value keeps its sign
+/// ("-0.0"). Huge or non-finite values go through `core::fmt`.
+pub fn one_decimal(out: &mut Vec<u8>, v: f32) {
+    let x = f64::from(v) * 10.0;
+    if !x.is_finite() || x.abs() >= 1e18 {
+        use std::io::Write;
+        let _ = write!(out, "{v:.1}");
+        return;
+    }
+    let r = x.abs().round_ties_even() as u64;
+    if v.is_sign_negative() {
+        out.push(b'-');
+    }
+    json::uint(out, r / 10);
+    out.push(b'.');
+    out.push(b'0' + (r % 10) as u8);
 }
 
 /// Writes `vehicles_scene(l, t, vehicles)` as JSON to `out`: the same bytes `serde_json` writes,
@@ -546,30 +569,36 @@ pub fn write_vehicles_scene<I: Iterator<Item = VehicleView>>(
     t: Time,
     vehicles: I,
 ) {
-    use std::io::Write;
-    let mut time = Vec::with_capacity(32);
-    json::raw(&mut time, "{\"sec\":");
-    json::uint(&mut time, t.sec);
-    json::raw(&mut time, ",\"nsec\":");
-    json::uint(&mut time, u64::from(t.nsec));
-    time.push(b'}');
+    // The timestamp, then per entity its four numbers, in one scratch buffer.
+    let mut scratch = text.scratch.borrow_mut();
+    let buf = &mut *scratch;
+    buf.clear();
+    json::raw(buf, "{\"sec\":");
+    json::uint(buf, t.sec);
+    json::raw(buf, ",\"nsec\":");
+    json::uint(buf, u64::from(t.nsec));
+    buf.push(b'}');
+    let time_end = buf.len();
     json::raw(out, "{\"deletions\":[{\"timestamp\":");
-    out.extend_from_slice(&time);
+    out.extend_from_slice(&buf[..time_end]);
     json::raw(out, ",\"type\":1,\"id\":\"\"}],\"entities\":[");
-    let mut num = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     for (i, v) in vehicles.enumerate() {
         if i > 0 {
             out.push(b',');
         }
         let q = Quat::yaw(v.theta);
-        for (buf, value) in num.iter_mut().zip([v.cx, v.cy, q.z, q.w]) {
-            buf.clear();
+        buf.truncate(time_end);
+        let mut ends = [0; 4];
+        for (end, value) in ends.iter_mut().zip([v.cx, v.cy, q.z, q.w]) {
             json::f32(buf, value);
+            *end = buf.len();
         }
-        let [x, y, qz, qw] = &num;
+        let time = &buf[..time_end];
+        let (x, y) = (&buf[time_end..ends[0]], &buf[ends[0]..ends[1]]);
+        let (qz, qw) = (&buf[ends[1]..ends[2]], &buf[ends[2]..ends[3]]);
         let kind = kind_index(v.kind);
         json::raw(out, "{\"timestamp\":");
-        out.extend_from_slice(&time);
+        out.extend_from_slice(time);
         json::raw(out, &text.id);
         json::uint(out, v.slot as u64);
         json::raw(out, &text.meta[kind]);
@@ -592,11 +621,15 @@ pub fn write_vehicles_scene<I: Iterator<Item = VehicleView>>(
         out.extend_from_slice(y);
         json::raw(out, &text.text);
         // The label, as `vehicles_scene` formats it (digits, letters, '.', '-': nothing to escape).
-        let _ = if v.kind == Kind::Ego {
-            write!(out, "\"ego {:.1} m/s\"", v.v)
+        if v.kind == Kind::Ego {
+            json::raw(out, "\"ego ");
         } else {
-            write!(out, "\"{} {:.1} m/s\"", v.slot, v.v)
-        };
+            out.push(b'"');
+            json::uint(out, v.slot as u64);
+            out.push(b' ');
+        }
+        one_decimal(out, v.v);
+        json::raw(out, " m/s\"");
         json::raw(out, "}],\"models\":[]}");
     }
     json::raw(out, "]}");
@@ -618,4 +651,41 @@ pub fn path_scene(t: Time, path: Option<&[(f32, f32)]>) -> SceneUpdate {
         None => Vec::new(),
     };
     SceneUpdate::replacing(t, entities)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_decimal_is_core_fmt() {
+        let check = |v: f32| {
+            let mut out = Vec::new();
+            one_decimal(&mut out, v);
+            assert_eq!(String::from_utf8(out).unwrap(), format!("{v:.1}"), "{v:e}");
+        };
+        // Every 9973rd bit pattern (both signs, all magnitudes), ties (k / 20, k / 4), signed zeros,
+        // the huge and the non-finite.
+        let mut b: u32 = 0;
+        while let Some(next) = b.checked_add(9973) {
+            check(f32::from_bits(b));
+            b = next;
+        }
+        for k in -20_000..20_000 {
+            check(k as f32 * 0.05);
+            check(k as f32 * 0.25);
+        }
+        for v in [
+            0.0,
+            -0.0,
+            -0.04,
+            1e-30,
+            f32::MAX,
+            f32::MIN,
+            f32::NAN,
+            f32::INFINITY,
+        ] {
+            check(v);
+        }
+    }
 }

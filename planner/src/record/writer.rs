@@ -158,7 +158,8 @@ pub struct MessageAt {
 
 /// An MCAP file being written.
 pub struct Mcap {
-    file: File,
+    /// `None` once finished (closed).
+    file: Option<File>,
     /// Bytes not yet in the file (records of closed chunks, metadata; at first the header).
     pending: Vec<u8>,
     /// Bytes already in the file.
@@ -186,9 +187,16 @@ pub struct Mcap {
     chunk_count: u32,
     metadata_indexes: Vec<u8>,
     metadata_count: u32,
+    /// Metadata records waiting for the open chunk to close, and their names.
+    deferred: Vec<u8>,
+    deferred_names: Vec<String>,
     /// Per channel: messages written.
     counts: Vec<u64>,
     bounds: Option<(u64, u64)>,
+}
+
+fn finished() -> io::Error {
+    io::Error::other("the MCAP file is finished")
 }
 
 fn widen(bounds: Option<(u64, u64)>, t: u64) -> Option<(u64, u64)> {
@@ -196,8 +204,9 @@ fn widen(bounds: Option<(u64, u64)>, t: u64) -> Option<(u64, u64)> {
 }
 
 impl Mcap {
-    /// Starts the file: magic and header (written out with the first chunk), and the first
-    /// chunk's schema and channel records.
+    /// Starts the file: magic and header (written out with the first chunk). The first batch
+    /// of messages must begin with `first_records()` (the schemas and channels: they open the
+    /// first chunk).
     pub fn create(
         file: File,
         library: &str,
@@ -232,11 +241,8 @@ impl Mcap {
             put_u32(&mut channel_records, 0); // metadata: an empty map
             end_record(&mut channel_records, at);
         }
-        let mut chunk = Vec::with_capacity(schema_records.len() + channel_records.len() + 16 * 1024);
-        chunk.extend_from_slice(&schema_records);
-        chunk.extend_from_slice(&channel_records);
         Ok(Mcap {
-            file,
+            file: Some(file),
             pending,
             written: 0,
             data_crc: crc32fast::Hasher::new(),
@@ -244,7 +250,7 @@ impl Mcap {
             channel_records,
             schemas: schemas.len(),
             channels: channels.len(),
-            chunk,
+            chunk: Vec::new(),
             index: vec![Vec::new(); channels.len()],
             chunk_bounds: None,
             zstd: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
@@ -253,6 +259,8 @@ impl Mcap {
             chunk_count: 0,
             metadata_indexes: Vec::new(),
             metadata_count: 0,
+            deferred: Vec::new(),
+            deferred_names: Vec::new(),
             counts: vec![0; channels.len()],
             bounds: None,
         })
@@ -263,15 +271,25 @@ impl Mcap {
         self.written + self.pending.len() as u64
     }
 
-    /// Adds a batch of message records (written with `begin_message` / `end_message`, back to
-    /// back) to the open chunk; `messages` says where each starts. Returns a buffer for the
-    /// next batch (the batch itself, or the chunk's old buffer where the batch took its place).
+    /// The schema and channel records, which the first batch must begin with.
+    pub fn first_records(&self) -> Vec<u8> {
+        [&self.schema_records[..], &self.channel_records[..]].concat()
+    }
+
+    /// Adds a batch of records (`first_records()` in the first one; then message records
+    /// written with `begin_message` / `end_message`, back to back) to the open chunk;
+    /// `messages` says where each message starts. A batch that opens a chunk becomes the chunk
+    /// (no copy). Returns an empty buffer for the next batch (the chunk's old one, or the batch).
     pub fn messages(&mut self, mut data: Vec<u8>, messages: &[MessageAt]) -> io::Result<Vec<u8>> {
         if !self.chunk.is_empty() && self.chunk.len() + data.len() > CHUNK_LIMIT {
             self.close_chunk()?;
         }
+        debug_assert!(
+            self.chunk_count > 0 || !self.chunk.is_empty() || data.starts_with(&self.schema_records),
+            "the first batch begins with first_records()"
+        );
         let base = self.chunk.len() as u64;
-        if self.chunk.is_empty() && self.chunk.capacity() <= data.capacity() {
+        if self.chunk.is_empty() {
             std::mem::swap(&mut self.chunk, &mut data);
         } else {
             self.chunk.extend_from_slice(&data);
@@ -362,14 +380,15 @@ impl Mcap {
         end_record(s, at);
         self.chunk_count += 1;
         self.chunk.clear();
+        self.write_deferred();
         Ok(())
     }
 
-    /// A metadata record (outside chunks: closes the open one).
-    pub fn metadata(&mut self, name: &str, map: &BTreeMap<String, String>) -> io::Result<()> {
-        self.close_chunk()?;
-        let offset = self.pos();
-        let p = &mut self.pending;
+    /// A metadata record. Metadata lives outside chunks; rather than close the open chunk
+    /// (the run info comes right after the schemas: that made a small first chunk, one more
+    /// zstd call), the record follows the open chunk when it closes.
+    pub fn metadata(&mut self, name: &str, map: &BTreeMap<String, String>) {
+        let p = &mut self.deferred;
         let at = begin_record(p, op::METADATA);
         put_bytes(p, name.as_bytes());
         let m = begin_u32_len(p);
@@ -379,15 +398,27 @@ impl Mcap {
         }
         end_u32_len(p, m);
         end_record(p, at);
-        let length = self.pos() - offset;
-        let s = &mut self.metadata_indexes;
-        let at = begin_record(s, op::METADATA_INDEX);
-        put_u64(s, offset);
-        put_u64(s, length);
-        put_bytes(s, name.as_bytes());
-        end_record(s, at);
-        self.metadata_count += 1;
-        Ok(())
+        self.deferred_names.push(name.to_string());
+    }
+
+    /// Appends the metadata records held back by `metadata`, and their indexes.
+    fn write_deferred(&mut self) {
+        let mut at = 0;
+        for name in std::mem::take(&mut self.deferred_names) {
+            let len = 9 + u64::from_le_bytes(self.deferred[at + 1..at + 9].try_into().expect("8 bytes"));
+            let offset = self.pos();
+            let record = &self.deferred[at..at + len as usize];
+            self.pending.extend_from_slice(record);
+            at += len as usize;
+            let s = &mut self.metadata_indexes;
+            let i = begin_record(s, op::METADATA_INDEX);
+            put_u64(s, offset);
+            put_u64(s, len);
+            put_bytes(s, name.as_bytes());
+            end_record(s, i);
+            self.metadata_count += 1;
+        }
+        self.deferred.clear();
     }
 
     /// Writes `pending` to the file (one write), adding it to the data section's CRC.
@@ -396,7 +427,10 @@ impl Mcap {
             return Ok(());
         }
         self.data_crc.update(&self.pending);
-        self.file.write_all(&self.pending)?;
+        self.file
+            .as_mut()
+            .ok_or_else(finished)?
+            .write_all(&self.pending)?;
         self.written += self.pending.len() as u64;
         self.pending.clear();
         Ok(())
@@ -405,12 +439,15 @@ impl Mcap {
     /// Closes the open chunk and writes everything so far to the file.
     pub fn flush(&mut self) -> io::Result<()> {
         self.close_chunk()?;
+        self.write_deferred();
         self.write_pending()
     }
 
-    /// Closes the open chunk and writes the data end, the summary and the footer.
-    pub fn finish(mut self) -> io::Result<()> {
+    /// Closes the open chunk, writes the data end, the summary and the footer, and closes the
+    /// file. The buffers and the zstd context go when the `Mcap` is dropped.
+    pub fn finish(&mut self) -> io::Result<()> {
         self.close_chunk()?;
+        self.write_deferred();
         self.data_crc.update(&self.pending);
         let data_crc = std::mem::take(&mut self.data_crc).finalize();
         let p = &mut self.pending;
@@ -428,9 +465,9 @@ impl Mcap {
             }
         };
         let schemas = std::mem::take(&mut self.schema_records);
-        group(&mut self, op::SCHEMA, &schemas);
+        group(self, op::SCHEMA, &schemas);
         let channels = std::mem::take(&mut self.channel_records);
-        group(&mut self, op::CHANNEL, &channels);
+        group(self, op::CHANNEL, &channels);
 
         let mut stats = Vec::with_capacity(64 + 10 * self.channels);
         let at = begin_record(&mut stats, op::STATISTICS);
@@ -455,11 +492,11 @@ impl Mcap {
         }
         end_u32_len(&mut stats, map);
         end_record(&mut stats, at);
-        group(&mut self, op::STATISTICS, &stats);
+        group(self, op::STATISTICS, &stats);
         let chunk_indexes = std::mem::take(&mut self.chunk_indexes);
-        group(&mut self, op::CHUNK_INDEX, &chunk_indexes);
+        group(self, op::CHUNK_INDEX, &chunk_indexes);
         let metadata_indexes = std::mem::take(&mut self.metadata_indexes);
-        group(&mut self, op::METADATA_INDEX, &metadata_indexes);
+        group(self, op::METADATA_INDEX, &metadata_indexes);
 
         let summary_offset_start = self.pos();
         let p = &mut self.pending;
@@ -478,8 +515,10 @@ impl Mcap {
         let summary_crc = crc32fast::hash(&p[summary_from..]);
         put_u32(p, summary_crc);
         p.extend_from_slice(MAGIC);
-        self.file.write_all(&self.pending)?;
-        self.file.flush()
+        let mut file = self.file.take().ok_or_else(finished)?;
+        file.write_all(&self.pending)?;
+        self.pending.clear();
+        file.flush()
     }
 }
 
@@ -529,9 +568,9 @@ mod tests {
         Mcap::create(File::create(path).unwrap(), "test", &schemas, &channels).unwrap()
     }
 
-    /// A batch of messages: (channel, log time, JSON).
-    fn batch(messages: &[(u8, u64, &str)], sequence: &mut u32) -> (Vec<u8>, Vec<MessageAt>) {
-        let (mut data, mut heads) = (Vec::new(), Vec::new());
+    /// A batch of messages: (channel, log time, JSON), after `prefix`.
+    fn batch(prefix: &[u8], messages: &[(u8, u64, &str)], sequence: &mut u32) -> (Vec<u8>, Vec<MessageAt>) {
+        let (mut data, mut heads) = (prefix.to_vec(), Vec::new());
         for &(channel, log_time, json) in messages {
             let start = begin_message(&mut data);
             data.extend_from_slice(json.as_bytes());
@@ -551,12 +590,14 @@ mod tests {
         let path = temp("w.mcap");
         let mut w = open(&path);
         let mut seq = 0;
-        let (d, h) = batch(&[(0, 0, "{}"), (1, 0, "1.5")], &mut seq);
+        let (d, h) = batch(&w.first_records(), &[(0, 0, "{}"), (1, 0, "1.5")], &mut seq);
         w.messages(d, &h).unwrap();
         let mut map = BTreeMap::new();
         map.insert("k".to_string(), "v".to_string());
-        w.metadata("info", &map).unwrap();
+        w.metadata("info", &map);
+        // A second batch in the same chunk (appended), then a third that opens a new one.
         let (d, h) = batch(
+            &[],
             &[(0, 100, r#"{"x":1}"#), (2, 100, "{}"), (0, 200, "{}")],
             &mut seq,
         );
@@ -569,7 +610,7 @@ mod tests {
             .take_while(Result::is_ok)
             .count();
         assert_eq!(n, 5);
-        let (d, h) = batch(&[(1, 300, "2")], &mut seq);
+        let (d, h) = batch(&[], &[(1, 300, "2")], &mut seq);
         w.messages(d, &h).unwrap();
         w.finish().unwrap();
 
@@ -605,14 +646,15 @@ mod tests {
         let stats = summary.stats.as_ref().unwrap();
         assert_eq!(stats.message_count, 6);
         assert_eq!((stats.schema_count, stats.channel_count), (2, 3));
-        assert_eq!((stats.chunk_count, stats.metadata_count), (3, 1));
+        // The metadata did not close the first chunk.
+        assert_eq!((stats.chunk_count, stats.metadata_count), (2, 1));
         assert_eq!((stats.message_start_time, stats.message_end_time), (0, 300));
         assert_eq!(stats.channel_message_counts.get(&channel_id(0)), Some(&3));
         assert_eq!(
             summary.channels[&channel_id(2)].schema.as_ref().unwrap().name,
             "a"
         );
-        assert_eq!(summary.chunk_indexes.len(), 3);
+        assert_eq!(summary.chunk_indexes.len(), 2);
         let mut found = 0;
         for ci in &summary.chunk_indexes {
             for entries in summary.read_message_indexes(&bytes, ci).unwrap().values() {
@@ -630,7 +672,10 @@ mod tests {
     #[test]
     fn a_file_without_messages_is_valid() {
         let path = temp("empty.mcap");
-        open(&path).finish().unwrap();
+        let mut w = open(&path);
+        let (d, h) = batch(&w.first_records(), &[], &mut 0);
+        w.messages(d, &h).unwrap();
+        w.finish().unwrap();
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 0);
         let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
