@@ -648,11 +648,13 @@ fn open_mcap(file: File) -> std::io::Result<Mcap> {
         channel(topics::OPTION, 7),
         channel(topics::TREE, 8),
     ];
+    let leftovers = lock_pool().writer.take();
     Mcap::create(
         file,
         concat!("tamp ", env!("CARGO_PKG_VERSION")),
         &defs,
         &channels,
+        leftovers,
     )
 }
 
@@ -666,11 +668,34 @@ fn write_jobs(
     spare: mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
     outcome: mpsc::Sender<std::io::Result<()>>,
 ) {
-    let result = open_mcap(file).and_then(|mut w| {
-        write_opening(&mut w, &opening)?;
-        run_jobs(&mut w, jobs, &spare)
+    let mut writer = None;
+    let result = open_mcap(file).and_then(|w| {
+        let w = writer.insert(w);
+        write_opening(w, &opening)?;
+        run_jobs(w, jobs, &spare)
     });
     let _ = outcome.send(result);
+    if let Some(w) = writer {
+        lock_pool().writer.get_or_insert(w.into_leftovers());
+    }
+}
+
+/// Memory a finished recording leaves for the next one in this process, rather than give it
+/// back: the batch buffers and the writer's zstd context. Each would otherwise be unmapped at
+/// the end of a recording (a system call that stops the other threads' TLBs) and touched page
+/// by page again in the next one.
+struct Pool {
+    buffers: Vec<(Vec<u8>, Vec<MessageAt>)>,
+    writer: Option<writer::Leftovers>,
+}
+
+static POOL: std::sync::Mutex<Pool> = std::sync::Mutex::new(Pool {
+    buffers: Vec::new(),
+    writer: None,
+});
+
+fn lock_pool() -> std::sync::MutexGuard<'static, Pool> {
+    POOL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// What the writer thread writes before the first tick arrives, in a chunk of its own (the
@@ -779,6 +804,15 @@ impl Recorder {
         let (jobs, queue) = mpsc::sync_channel(QUEUE_JOBS);
         let (give_back, spare) = mpsc::channel();
         let (told, outcome) = mpsc::channel();
+        // Buffers a finished recording left: one to fill now, the others as spares.
+        let mut kept = std::mem::take(&mut lock_pool().buffers);
+        let (data, heads) = kept
+            .pop()
+            .unwrap_or_else(|| (Vec::with_capacity(BATCH_BYTES), Vec::with_capacity(BATCH_HEADS)));
+        let buffers = 1 + kept.len();
+        for b in kept {
+            let _ = give_back.send(b);
+        }
         let thread = std::thread::Builder::new()
             .name("tamp-record".into())
             .spawn(move || write_jobs(file, opening, queue, give_back, told))
@@ -787,12 +821,12 @@ impl Recorder {
             path,
             jobs: Some(jobs),
             spare,
-            buffers: 1,
+            buffers,
             thread: Some(thread),
             outcome,
             out: Gathered {
-                data: Vec::with_capacity(BATCH_BYTES),
-                heads: Vec::with_capacity(BATCH_HEADS),
+                data,
+                heads,
                 sequence: OPENING_MESSAGES,
             },
             text: Text::new(batch),
@@ -1019,6 +1053,22 @@ impl Drop for Recorder {
         let _ = self.send(false);
         self.jobs = None;
         let _ = self.join();
+        // The writer has given every buffer back: keep them for the next recording.
+        let mut pool = lock_pool();
+        let mut keep = |(mut data, mut heads): (Vec<u8>, Vec<MessageAt>)| {
+            if pool.buffers.len() < BUFFERS && data.capacity() >= BATCH_BYTES {
+                data.clear();
+                heads.clear();
+                pool.buffers.push((data, heads));
+            }
+        };
+        keep((
+            std::mem::take(&mut self.out.data),
+            std::mem::take(&mut self.out.heads),
+        ));
+        while let Ok(b) = self.spare.try_recv() {
+            keep(b);
+        }
     }
 }
 

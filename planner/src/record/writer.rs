@@ -156,6 +156,12 @@ pub struct MessageAt {
     pub at: u32,
 }
 
+/// What a finished file leaves for the next one: its zstd context (with its memory, which a
+/// fresh context first touches page by page).
+pub struct Leftovers {
+    zstd: zstd::bulk::Compressor<'static>,
+}
+
 /// An MCAP file being written.
 pub struct Mcap {
     /// `None` once finished (closed).
@@ -212,6 +218,7 @@ impl Mcap {
         library: &str,
         schemas: &[SchemaDef],
         channels: &[ChannelDef],
+        leftovers: Option<Leftovers>,
     ) -> io::Result<Mcap> {
         assert!(channels.len() <= usize::from(u8::MAX), "channel indexes are u8");
         let mut pending = Vec::with_capacity(64 * 1024);
@@ -253,7 +260,10 @@ impl Mcap {
             chunk: Vec::new(),
             index: vec![Vec::new(); channels.len()],
             chunk_bounds: None,
-            zstd: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
+            zstd: match leftovers {
+                Some(l) => l.zstd,
+                None => zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
+            },
             index_offsets: Vec::with_capacity(channels.len()),
             chunk_indexes: Vec::new(),
             chunk_count: 0,
@@ -269,6 +279,11 @@ impl Mcap {
     /// The file position of the next byte.
     fn pos(&self) -> u64 {
         self.written + self.pending.len() as u64
+    }
+
+    /// Ends the writer (after `finish`, or after a failure), keeping what the next file can use.
+    pub fn into_leftovers(self) -> Leftovers {
+        Leftovers { zstd: self.zstd }
     }
 
     /// The schema and channel records, which the first batch must begin with.
@@ -565,7 +580,7 @@ mod tests {
                 schema: 0,
             },
         ];
-        Mcap::create(File::create(path).unwrap(), "test", &schemas, &channels).unwrap()
+        Mcap::create(File::create(path).unwrap(), "test", &schemas, &channels, None).unwrap()
     }
 
     /// A batch of messages: (channel, log time, JSON), after `prefix`.
