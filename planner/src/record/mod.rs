@@ -399,6 +399,9 @@ enum Job {
     Messages {
         data: Vec<u8>,
         heads: Vec<MessageAt>,
+        /// CRC-32 of `data`, computed by the calling thread, which has just written it (the
+        /// writer thread would read it from the other core's cache first).
+        crc: u32,
         flush: bool,
     },
     /// A metadata record: name and map.
@@ -742,7 +745,7 @@ fn write_opening(w: &mut Mcap, o: &Opening) -> std::io::Result<()> {
     g.put(Topic::Layout, 0, &layout);
     g.put(Topic::Road, 0, &scene::static_scene(l, scene::Time::from_ns(0)));
     debug_assert_eq!(g.sequence, OPENING_MESSAGES);
-    w.messages(g.data, &g.heads)?;
+    w.messages(g.data, &g.heads, None)?;
     w.flush()
 }
 
@@ -756,9 +759,10 @@ fn run_jobs(
             Job::Messages {
                 data,
                 mut heads,
+                crc,
                 flush,
             } => {
-                let data = w.messages(data, &heads)?;
+                let data = w.messages(data, &heads, Some(crc))?;
                 heads.clear();
                 let _ = spare.send((data, heads));
                 if flush {
@@ -897,7 +901,13 @@ impl Recorder {
         data.reserve(BATCH_BYTES);
         let data = std::mem::replace(&mut self.out.data, data);
         let heads = std::mem::replace(&mut self.out.heads, heads);
-        self.job(Job::Messages { data, heads, flush })
+        let crc = crc32fast::hash(&data);
+        self.job(Job::Messages {
+            data,
+            heads,
+            crc,
+            flush,
+        })
     }
 
     /// Waits until the writer thread has stopped writing (it finished the file, or failed) and

@@ -178,8 +178,9 @@ pub struct Mcap {
     schemas: usize,
     channels: usize,
 
-    /// The open chunk's records, uncompressed.
+    /// The open chunk's records, uncompressed, and their CRC so far.
     chunk: Vec<u8>,
+    chunk_crc: crc32fast::Hasher,
     /// Per channel: the open chunk's (log time, offset) of each message.
     index: Vec<Vec<(u64, u64)>>,
     /// (first, last) log time in the open chunk.
@@ -258,6 +259,7 @@ impl Mcap {
             schemas: schemas.len(),
             channels: channels.len(),
             chunk: Vec::new(),
+            chunk_crc: crc32fast::Hasher::new(),
             index: vec![Vec::new(); channels.len()],
             chunk_bounds: None,
             zstd: match leftovers {
@@ -293,9 +295,16 @@ impl Mcap {
 
     /// Adds a batch of records (`first_records()` in the first one; then message records
     /// written with `begin_message` / `end_message`, back to back) to the open chunk;
-    /// `messages` says where each message starts. A batch that opens a chunk becomes the chunk
-    /// (no copy). Returns an empty buffer for the next batch (the chunk's old one, or the batch).
-    pub fn messages(&mut self, mut data: Vec<u8>, messages: &[MessageAt]) -> io::Result<Vec<u8>> {
+    /// `messages` says where each message starts; `crc`, the batch's CRC-32 where the caller
+    /// computed it (it still has the bytes in its cache). A batch that opens a chunk becomes
+    /// the chunk (no copy). Returns an empty buffer for the next batch (the chunk's old one, or
+    /// the batch).
+    pub fn messages(
+        &mut self,
+        mut data: Vec<u8>,
+        messages: &[MessageAt],
+        crc: Option<u32>,
+    ) -> io::Result<Vec<u8>> {
         if !self.chunk.is_empty() && self.chunk.len() + data.len() > CHUNK_LIMIT {
             self.close_chunk()?;
         }
@@ -304,6 +313,12 @@ impl Mcap {
             "the first batch begins with first_records()"
         );
         let base = self.chunk.len() as u64;
+        match crc {
+            Some(crc) => self
+                .chunk_crc
+                .combine(&crc32fast::Hasher::new_with_initial_len(crc, data.len() as u64)),
+            None => self.chunk_crc.update(&data),
+        }
         if self.chunk.is_empty() {
             std::mem::swap(&mut self.chunk, &mut data);
         } else {
@@ -333,7 +348,7 @@ impl Mcap {
             None => (0, 0),
         };
         let uncompressed = self.chunk.len() as u64;
-        let crc = crc32fast::hash(&self.chunk);
+        let crc = std::mem::take(&mut self.chunk_crc).finalize();
         let chunk_start = self.pos();
 
         let p = &mut self.pending;
@@ -606,7 +621,7 @@ mod tests {
         let mut w = open(&path);
         let mut seq = 0;
         let (d, h) = batch(&w.first_records(), &[(0, 0, "{}"), (1, 0, "1.5")], &mut seq);
-        w.messages(d, &h).unwrap();
+        w.messages(d, &h, None).unwrap();
         let mut map = BTreeMap::new();
         map.insert("k".to_string(), "v".to_string());
         w.metadata("info", &map);
@@ -616,7 +631,7 @@ mod tests {
             &[(0, 100, r#"{"x":1}"#), (2, 100, "{}"), (0, 200, "{}")],
             &mut seq,
         );
-        w.messages(d, &h).unwrap();
+        w.messages(d, &h, None).unwrap();
         w.flush().unwrap();
         // Flushed: the file so far reads (no summary yet).
         let cut = std::fs::read(&path).unwrap();
@@ -626,7 +641,7 @@ mod tests {
             .count();
         assert_eq!(n, 5);
         let (d, h) = batch(&[], &[(1, 300, "2")], &mut seq);
-        w.messages(d, &h).unwrap();
+        w.messages(d, &h, None).unwrap();
         w.finish().unwrap();
 
         let bytes = std::fs::read(&path).unwrap();
@@ -689,7 +704,7 @@ mod tests {
         let path = temp("empty.mcap");
         let mut w = open(&path);
         let (d, h) = batch(&w.first_records(), &[], &mut 0);
-        w.messages(d, &h).unwrap();
+        w.messages(d, &h, None).unwrap();
         w.finish().unwrap();
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 0);
