@@ -651,35 +651,36 @@ fn open_mcap(file: File) -> std::io::Result<Mcap> {
         channel(topics::OPTION, 7),
         channel(topics::TREE, 8),
     ];
-    let leftovers = lock_pool().writer.take();
     Mcap::create(
         file,
         concat!("tamp ", env!("CARGO_PKG_VERSION")),
         &defs,
         &channels,
-        leftovers,
+        None,
     )
 }
 
-/// The writer thread: writes every job in order, finishes the file (summary, footer) when the
-/// recorder hangs up, and tells `outcome` how it went before it frees its buffers and zstd
-/// context (the recorder does not wait for that, nor for the thread to end).
+/// The writer thread: makes its zstd context while the calling thread opens the file, then
+/// writes every job in order, finishes the file (summary, footer) when the recorder hangs up,
+/// and tells `outcome` how it went before it frees its buffers (the recorder does not wait
+/// for that, nor for the thread to end).
 fn write_jobs(
-    file: File,
-    opening: Opening,
+    handed: mpsc::Receiver<Mcap>,
     jobs: mpsc::Receiver<Job>,
     spare: mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
     outcome: mpsc::Sender<std::io::Result<()>>,
 ) {
-    let mut writer = None;
-    let result = open_mcap(file).and_then(|w| {
-        let w = writer.insert(w);
-        write_opening(w, &opening)?;
-        run_jobs(w, jobs, &spare)
+    let zstd = Mcap::compressor(lock_pool().writer.take());
+    let Ok(mut w) = handed.recv() else {
+        return; // the file could not be opened: `Recorder::create` says why
+    };
+    let result = zstd.and_then(|z| {
+        w.set_compressor(z);
+        run_jobs(&mut w, jobs, &spare)
     });
     let _ = outcome.send(result);
-    if let Some(w) = writer {
-        lock_pool().writer.get_or_insert(w.into_leftovers());
+    if let Some(left) = w.into_leftovers() {
+        lock_pool().writer.get_or_insert(left);
     }
 }
 
@@ -701,10 +702,10 @@ fn lock_pool() -> std::sync::MutexGuard<'static, Pool> {
     POOL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// What the writer thread writes before the first tick arrives, in a chunk of its own (the
-/// schemas, channels, `/world/layout` and `/scene/road`): the calling thread only hands over
-/// the numbers, and the writer, idle until the first batch of ticks, writes and compresses
-/// them (which also brings zstd's code and memory in before the first batch).
+/// The first chunk, of its own: the schemas, channels, `/world/layout` and `/scene/road`. The
+/// calling thread writes it while the writer thread starts and makes its zstd context, and
+/// hands it over at once: the writer compresses it while the first ticks are simulated (a
+/// first compression is slow: code and memory that nothing else touched).
 struct Opening {
     layout: Layout,
     rules: Vec<String>,
@@ -717,7 +718,7 @@ struct Opening {
 /// Messages of the opening chunk (their sequence numbers come first).
 const OPENING_MESSAGES: u32 = 2;
 
-fn write_opening(w: &mut Mcap, o: &Opening) -> std::io::Result<()> {
+fn write_opening(w: &Mcap, o: &Opening) -> Gathered {
     let l = &o.layout;
     let layout = LayoutMsg {
         dt: o.dt,
@@ -745,8 +746,7 @@ fn write_opening(w: &mut Mcap, o: &Opening) -> std::io::Result<()> {
     g.put(Topic::Layout, 0, &layout);
     g.put(Topic::Road, 0, &scene::static_scene(l, scene::Time::from_ns(0)));
     debug_assert_eq!(g.sequence, OPENING_MESSAGES);
-    w.messages(g.data, &g.heads, None)?;
-    w.flush()
+    g
 }
 
 fn run_jobs(
@@ -808,6 +808,7 @@ impl Recorder {
         let (jobs, queue) = mpsc::sync_channel(QUEUE_JOBS);
         let (give_back, spare) = mpsc::channel();
         let (told, outcome) = mpsc::channel();
+        let (hand, handed) = mpsc::sync_channel(1);
         // Buffers a finished recording left: one to fill now, the others as spares.
         let mut kept = std::mem::take(&mut lock_pool().buffers);
         let (data, heads) = kept
@@ -819,13 +820,17 @@ impl Recorder {
         }
         let thread = std::thread::Builder::new()
             .name("tamp-record".into())
-            .spawn(move || write_jobs(file, opening, queue, give_back, told))
+            .spawn(move || write_jobs(handed, queue, give_back, told))
             .map_err(io_err(&path))?;
-        Ok(Recorder {
+        let mcap = open_mcap(file).map_err(io_err(&path))?;
+        let first = write_opening(&mcap, &opening);
+        let _ = hand.send(mcap);
+        let mut rec = Recorder {
             path,
             jobs: Some(jobs),
             spare,
-            buffers,
+            // The opening's buffer joins the batch buffers.
+            buffers: buffers + 1,
             thread: Some(thread),
             outcome,
             out: Gathered {
@@ -843,7 +848,15 @@ impl Recorder {
             had_path: false,
             plan_steps: 0,
             ticks: 0,
-        })
+        };
+        let crc = crc32fast::hash(&first.data);
+        rec.job(Job::Messages {
+            data: first.data,
+            heads: first.heads,
+            crc,
+            flush: true,
+        })?;
+        Ok(rec)
     }
 
     /// The file being written.

@@ -185,7 +185,8 @@ pub struct Mcap {
     index: Vec<Vec<(u64, u64)>>,
     /// (first, last) log time in the open chunk.
     chunk_bounds: Option<(u64, u64)>,
-    zstd: zstd::bulk::Compressor<'static>,
+    /// Made when the first chunk closes, unless given (`set_compressor`).
+    zstd: Option<zstd::bulk::Compressor<'static>>,
     /// (channel id, offset) of each message index after the chunk being closed.
     index_offsets: Vec<(u16, u64)>,
 
@@ -221,6 +222,7 @@ impl Mcap {
         channels: &[ChannelDef],
         leftovers: Option<Leftovers>,
     ) -> io::Result<Mcap> {
+        let zstd = leftovers.map(|l| l.zstd);
         assert!(channels.len() <= usize::from(u8::MAX), "channel indexes are u8");
         let mut pending = Vec::with_capacity(64 * 1024);
         pending.extend_from_slice(MAGIC);
@@ -262,10 +264,7 @@ impl Mcap {
             chunk_crc: crc32fast::Hasher::new(),
             index: vec![Vec::new(); channels.len()],
             chunk_bounds: None,
-            zstd: match leftovers {
-                Some(l) => l.zstd,
-                None => zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
-            },
+            zstd,
             index_offsets: Vec::with_capacity(channels.len()),
             chunk_indexes: Vec::new(),
             chunk_count: 0,
@@ -284,8 +283,24 @@ impl Mcap {
     }
 
     /// Ends the writer (after `finish`, or after a failure), keeping what the next file can use.
-    pub fn into_leftovers(self) -> Leftovers {
-        Leftovers { zstd: self.zstd }
+    pub fn into_leftovers(self) -> Option<Leftovers> {
+        self.zstd.map(|zstd| Leftovers { zstd })
+    }
+
+    /// A zstd context at level `ZSTD_LEVEL`, to make ahead of the first chunk (its making and
+    /// first use touch code and memory that nothing else does).
+    pub fn compressor(leftovers: Option<Leftovers>) -> io::Result<Leftovers> {
+        match leftovers {
+            Some(l) => Ok(l),
+            None => Ok(Leftovers {
+                zstd: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
+            }),
+        }
+    }
+
+    /// Uses `l`'s zstd context for the chunks.
+    pub fn set_compressor(&mut self, l: Leftovers) {
+        self.zstd = Some(l.zstd);
     }
 
     /// The schema and channel records, which the first batch must begin with.
@@ -364,7 +379,11 @@ impl Mcap {
         p.reserve(zstd::zstd_safe::compress_bound(self.chunk.len()));
         let mut cursor = io::Cursor::new(&mut *p);
         cursor.set_position(data_at as u64);
-        let compressed = self.zstd.compress_to_buffer(&self.chunk, &mut cursor)?;
+        let zstd = match &mut self.zstd {
+            Some(z) => z,
+            None => self.zstd.insert(zstd::bulk::Compressor::new(ZSTD_LEVEL)?),
+        };
+        let compressed = zstd.compress_to_buffer(&self.chunk, &mut cursor)?;
         debug_assert_eq!(p.len(), data_at + compressed);
         p[records_len_at..data_at].copy_from_slice(&(compressed as u64).to_le_bytes());
         end_record(p, at);
