@@ -29,31 +29,37 @@
 //! | `/option` | `tamp.Option` | every tick |
 //! | `/plan/tree` | `tamp.SearchTree` | `record_plan` |
 //!
-//! Durability: a zstd chunk is closed every `FLUSH_TICKS` ticks and flushed to the file, so a
-//! killed process leaves a file readable up to the last closed chunk; `finish` (or dropping
-//! the recorder, as a panic does) writes the index and footer. Long loops that record should
-//! call `install_interrupt_handler` once and stop when `interrupted()` says so, then `finish`.
-//! The period stays 20 ticks (2 s simulated): 50 made the writer only ~5% cheaper (its cost
-//! is per message and per byte, not per chunk), not worth a longer window lost to a kill in
-//! a `tamp plan`, where 2 s simulated is two searches of wall time.
+//! Durability: a zstd chunk is closed every `FLUSH_TICKS` ticks and written to the file, so a
+//! killed process leaves a file readable up to the last closed chunk (the first chunk, with the
+//! schemas, layout and road, is written as soon as the writer thread has it); `finish` (or
+//! dropping the recorder, as a panic does) writes the index and footer. Long loops that record
+//! should call `install_interrupt_handler` once and stop when `interrupted()` says so, then
+//! `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a kill
+//! in a `tamp plan`, where 2 s simulated is two searches of wall time.
 //!
-//! Threads: the calling thread writes the messages' JSON into a batch per `BATCH_TICKS`; a
-//! writer thread owns the `mcap` writer (zstd, indexes, the file) and takes the batches, and
-//! the orders to close chunks, from a short queue, in order. It may trail the simulation by
-//! about four chunks where ticks are cheaper than writing them (a one-world `tamp sim`);
-//! `flush` waits until the chunk is in the file.
+//! The file is written by `writer.rs` (not the `mcap` crate's writer, which the reader and the
+//! tests still use): each message is a whole MCAP record as soon as it is written, a batch of
+//! `BATCH_TICKS` ticks becomes a chunk without a copy, and a chunk is compressed with one zstd
+//! call (level 1).
+//!
+//! Threads: the calling thread writes the messages (JSON and record heads) into a batch buffer
+//! and its CRC; a writer thread compresses each batch as a chunk, writes the message indexes and
+//! the file, and finishes it. They meet once per chunk: a bounded queue of jobs, and three batch
+//! buffers that go round (where the writer lags, the recorder waits for one rather than touch
+//! fresh memory), so the file trails the simulation by at most about two chunks; `flush` waits
+//! until the chunk is in the file. The writer starts before the calling thread opens the file
+//! (it makes its zstd context meanwhile), and answers `finish` before it frees anything; what a
+//! finished recording used (buffers, zstd context) stays for the next one in the process.
 //!
 //! Cost (issue #8: an unrecorded run pays nothing, a recorded one-world `tamp sim` less than
-//! 2x; `tamp bench record` measures it, `docs/recordings.md` has the figures). A recorded
-//! tick is about 6.4 KB of JSON, so the per-tick messages are written by hand (`json.rs`:
-//! field names escaped once, predicate objects cached per mask; the same bytes `serde_json`
-//! writes, checked by the unit tests), and the per-file work is kept small: the official
-//! schema is minified at compile time, the own schemas are written as text, a chunk is
-//! compressed into memory and reaches the file in one write (`disable_seeking`: no
-//! seek-and-patch of chunk headers, and no `BufWriter` flush per position query), and an
-//! existing file is replaced rather than truncated (see `create_file`). What remains is the
-//! writer thread's: `mcap` feeds each message to zstd as seven small writes, and zstd
-//! compresses ~6.4 KB per tick (about 20 us per tick together, twice the calling thread's).
+//! 2x; `tamp bench record` measures it, `docs/recordings.md` has the figures). A recorded tick
+//! is about 5 KB of JSON, so the per-tick messages are written by hand (`json.rs`: field names
+//! escaped once, predicate objects cached per mask, no `core::fmt`; the same bytes `serde_json`
+//! writes, checked by the unit tests), and the per-file work is kept small (the official schema
+//! is minified at compile time, the own schemas are written as text, an existing file is
+//! replaced rather than truncated: see `create_file`). What remains is zstd on the writer
+//! thread (about 1.2 ns per byte, 130 KB per chunk), the JSON on the calling thread (6-8 us per
+//! tick) and the first chunks of a process, which compress several times slower than the rest.
 
 pub mod draw;
 pub mod font;
