@@ -7,12 +7,12 @@ fn main() {
         for batch in [32, 256] {
             println!(
                 "ddpg {engine:?} batch {batch} hidden 32: {:.0} updates/s",
-                ddpg_updates_per_s(engine, batch, &[32], 2.0).wall
+                ddpg_updates_per_s(engine, batch, OBS_DIM, &[32], 2.0).wall
             );
         }
         println!(
             "dqn {engine:?} batch 32 hidden 32: {:.0} updates/s",
-            dqn_updates_per_s(engine, 32, &[32], 2.0).wall
+            dqn_updates_per_s(engine, 32, OBS_DIM, &[32], 2.0).wall
         );
     }
     let (s, b) = mlp_inference_per_s(&[10, 32, 2], 1.0);

@@ -1,5 +1,6 @@
 //! Update-throughput measurements behind `tamp bench learn` (single thread, replay pre-filled
-//! with random transitions; obs 10, action 2 for DDPG; obs 10, 5 actions for DQN).
+//! with random transitions; action 2 for DDPG, 5 actions for DQN; observation width given:
+//! [`OBS_DIM`] for the textbook-sized figures, 96 for the driving task's features).
 
 use std::time::Instant;
 
@@ -7,7 +8,7 @@ use crate::ddpg::{Ddpg, DdpgConfig, Engine};
 use crate::dqn::{Dqn, DqnConfig};
 use crate::rng::Rng;
 
-/// Observation width used by the benchmarks.
+/// Observation width of the textbook-sized benchmark figures.
 pub const OBS_DIM: usize = 10;
 /// DDPG action width used by the benchmarks.
 pub const ACT_DIM: usize = 2;
@@ -59,21 +60,27 @@ fn time_updates(mut f: impl FnMut(), min_seconds: f64) -> Rate {
 
 /// DDPG gradient updates per second (critic + actor + both soft target updates, replay sampling
 /// included).
-pub fn ddpg_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_seconds: f64) -> Rate {
+pub fn ddpg_updates_per_s(
+    engine: Engine,
+    batch: usize,
+    obs_dim: usize,
+    hidden: &[usize],
+    min_seconds: f64,
+) -> Rate {
     let cfg = DdpgConfig {
         engine,
         batch_size: batch,
         hidden: hidden.to_vec(),
         ..Default::default()
     };
-    let mut agent = match Ddpg::new(cfg, OBS_DIM, ACT_DIM, &[-1.0; ACT_DIM], &[1.0; ACT_DIM], 0) {
+    let mut agent = match Ddpg::new(cfg, obs_dim, ACT_DIM, &[-1.0; ACT_DIM], &[1.0; ACT_DIM], 0) {
         Ok(a) => a,
         Err(_) => return Rate { wall: 0.0, cpu: None },
     };
     let mut rng = Rng::new(1);
     for _ in 0..10_000 {
-        let o: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
-        let o2: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
+        let o: Vec<f32> = (0..obs_dim).map(|_| rng.normal() as f32).collect();
+        let o2: Vec<f32> = (0..obs_dim).map(|_| rng.normal() as f32).collect();
         let a: Vec<f32> = (0..ACT_DIM)
             .map(|_| rng.uniform_range(-1.0, 1.0) as f32)
             .collect();
@@ -88,21 +95,27 @@ pub fn ddpg_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_se
 }
 
 /// Double-DQN gradient updates per second (replay sampling included).
-pub fn dqn_updates_per_s(engine: Engine, batch: usize, hidden: &[usize], min_seconds: f64) -> Rate {
+pub fn dqn_updates_per_s(
+    engine: Engine,
+    batch: usize,
+    obs_dim: usize,
+    hidden: &[usize],
+    min_seconds: f64,
+) -> Rate {
     let cfg = DqnConfig {
         engine,
         batch_size: batch,
         hidden: hidden.to_vec(),
         ..Default::default()
     };
-    let mut agent = match Dqn::new(cfg, OBS_DIM, NUM_ACTIONS, 0) {
+    let mut agent = match Dqn::new(cfg, obs_dim, NUM_ACTIONS, 0) {
         Ok(a) => a,
         Err(_) => return Rate { wall: 0.0, cpu: None },
     };
     let mut rng = Rng::new(1);
     for _ in 0..10_000 {
-        let o: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
-        let o2: Vec<f32> = (0..OBS_DIM).map(|_| rng.normal() as f32).collect();
+        let o: Vec<f32> = (0..obs_dim).map(|_| rng.normal() as f32).collect();
+        let o2: Vec<f32> = (0..obs_dim).map(|_| rng.normal() as f32).collect();
         agent.observe(
             &o,
             rng.below(NUM_ACTIONS) as u32,

@@ -183,7 +183,7 @@ fn concat_rows(a: &[f32], ad: usize, b: &[f32], bd: usize, n: usize, out: &mut V
 impl FastNets {
     fn update(&mut self, b: &Batch, od: usize, ad: usize, tau: f32) -> (f32, f32) {
         let n = b.reward.len();
-        let [a2, x, q, dq, dx, a_pi, y, da] = &mut self.buf[..] else {
+        let [a2, x, q, dq, a_pi, y, da] = &mut self.buf[..] else {
             unreachable!()
         };
         // TD target (the target nets reuse a cache so nothing is allocated per update).
@@ -212,12 +212,8 @@ impl FastNets {
         let aloss = -q.iter().sum::<f32>() / n as f32;
         dq.clear();
         dq.resize(n, -1.0 / n as f32);
-        dx.resize(n * (od + ad), 0.0);
-        self.critic.backward(&mut self.cc, dq, &mut self.gc, Some(dx));
-        da.clear();
-        for r in dx.chunks_exact(od + ad) {
-            da.extend_from_slice(&r[od..]);
-        }
+        da.resize(n * ad, 0.0);
+        self.critic.backward_input(&mut self.cc, dq, od..od + ad, da);
         self.actor.backward(&mut self.ca, da, &mut self.ga, None);
         self.actor_opt.step(&mut self.actor, &self.ga);
         self.actor_t.soft_update_from(&self.actor, tau);
@@ -373,7 +369,7 @@ impl Ddpg {
                     ca: Cache::default(),
                     cc: Cache::default(),
                     ct: Cache::default(),
-                    buf: vec![Vec::new(); 8],
+                    buf: vec![Vec::new(); 7],
                 }))
             }
             Engine::Burn => Nets::Burn(Box::new(BurnDdpg::new(

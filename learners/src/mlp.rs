@@ -1,5 +1,6 @@
 //! The plain `f32` MLP: fast inference for the simulator and planner, and the exact-gradient
-//! training path (hand-written backprop + Adam) for small networks.
+//! training path (hand-written backprop + Adam) for small networks. The inference kernels are
+//! here; the training kernels (fused multiply-adds, register tiles over the batch) in `mlp/train.rs`.
 //!
 //! Layout follows PyTorch: layer `l` has `weight [out, in]` row-major and `bias [out]`; hidden
 //! layers use ReLU; the output is either linear (Q-networks) or `offset + scale * tanh(z)`
@@ -9,6 +10,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::rng::Rng;
+
+mod train;
 
 /// How the last layer's pre-activation becomes the output.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -216,13 +219,6 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
         s += x * y;
     }
     s + ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
-}
-
-#[inline(always)]
-fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
-    for (y, x) in y.iter_mut().zip(x) {
-        *y += a * x;
-    }
 }
 
 /// `out[b, j] = bias[j] + sum_k W[j, k] x[b, k]`, ReLU if `relu`.
@@ -573,19 +569,32 @@ mod simd {
         };
         let act4 = |v: __m128| if relu { _mm_max_ps(v, _mm_setzero_ps()) } else { v };
         let (pw, pb) = (w.as_ptr(), bias.as_ptr());
+        // Row blocks outside, samples inside: a block of W (8 rows, a few KB) stays in L1 while
+        // every sample passes through it, instead of all of W streaming from L2 per sample
+        // (a 98 x 256 layer is 100 KB). Each output's arithmetic is the same either way.
+        let mut j = 0;
+        while j + 8 <= o {
+            // SAFETY (whole loop): rows j..j + 8 exist; sample `b < n` has `i` inputs and `o`
+            // outputs.
+            unsafe {
+                let p = row_ptrs(pw, i, j, 8);
+                let bj = _mm256_loadu_ps(pb.add(j));
+                for b in 0..n {
+                    let d = rows8_avx2(p, x.as_ptr().add(b * i), i);
+                    _mm256_storeu_ps(out.as_mut_ptr().add(b * o + j), act8(_mm256_add_ps(bj, d)));
+                }
+            }
+            j += 8;
+        }
+        let rest = o - j;
+        if rest == 0 {
+            return;
+        }
         for b in 0..n {
-            // SAFETY (whole loop): sample `b < n` has `i` inputs and `o` outputs; every row
-            // index below stays below `o`.
+            // SAFETY (whole loop): as above; every row index stays below `o`.
             unsafe {
                 let xb = x.as_ptr().add(b * i);
                 let ob = out.as_mut_ptr().add(b * o);
-                let mut j = 0;
-                while j + 8 <= o {
-                    let d = rows8_avx2(row_ptrs(pw, i, j, 8), xb, i);
-                    _mm256_storeu_ps(ob.add(j), act8(_mm256_add_ps(_mm256_loadu_ps(pb.add(j)), d)));
-                    j += 8;
-                }
-                let rest = o - j;
                 if rest > 4 {
                     let mut d = [0.0f32; 8];
                     _mm256_storeu_ps(d.as_mut_ptr(), rows8_avx2(row_ptrs(pw, i, j, rest), xb, i));
@@ -597,7 +606,7 @@ mod simd {
                     let mut d = [0.0f32; 4];
                     _mm_storeu_ps(d.as_mut_ptr(), rows4_avx2(row_ptrs(pw, i, j, rest), xb, i));
                     store_partial(&d, bias, ob, j, rest, relu);
-                } else if rest == 1 {
+                } else {
                     let row = std::slice::from_raw_parts(pw.add(j * i), i);
                     let d = [dot(row, std::slice::from_raw_parts(xb, i))];
                     store_partial(&d, bias, ob, j, 1, relu);
@@ -647,67 +656,6 @@ mod simd {
     }
 }
 
-/// `gw[j, :] += sum_b delta[b, j] x[b, :]`, `gb[j] += sum_b delta[b, j]`.
-#[inline(always)]
-fn grad_w_body(x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]) {
-    for (xb, db) in x.chunks_exact(i).zip(delta.chunks_exact(o)).take(n) {
-        for ((gw_j, gb_j), d) in gw.chunks_exact_mut(i).zip(gb.iter_mut()).zip(db) {
-            *gb_j += d;
-            axpy(gw_j, *d, xb);
-        }
-    }
-}
-
-/// `prev[b, :] += sum_j delta[b, j] W[j, :]`.
-#[inline(always)]
-fn grad_x_body(w: &[f32], delta: &[f32], i: usize, o: usize, prev: &mut [f32]) {
-    for (pb, db) in prev.chunks_exact_mut(i).zip(delta.chunks_exact(o)) {
-        for (w_j, d) in w.chunks_exact(i).zip(db) {
-            axpy(pb, *d, w_j);
-        }
-    }
-}
-
-/// Runtime CPU dispatch of the backward kernels (the affine kernel has explicit ones, [`Isa`]):
-/// the kernels are `#[inline(always)]` bodies; on x86-64 CPUs with AVX2 they are compiled a
-/// second time inside an AVX2-enabled function (8-wide vectors instead of SSE2's 4). The
-/// arithmetic has an explicit accumulation order and no fused multiply-adds, so results are
-/// bitwise identical with and without AVX2.
-macro_rules! dispatch {
-    ($name:ident, $avx:ident, $body:ident, ($($a:ident: $t:ty),*)) => {
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        #[allow(clippy::too_many_arguments)]
-        fn $avx($($a: $t),*) {
-            $body($($a),*)
-        }
-
-        #[allow(clippy::too_many_arguments)]
-        fn $name($($a: $t),*) {
-            #[cfg(target_arch = "x86_64")]
-            {
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2 (checked just above).
-                    return unsafe { $avx($($a),*) };
-                }
-            }
-            $body($($a),*)
-        }
-    };
-}
-
-dispatch!(grad_w_k, grad_w_avx2, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]));
-/// `p = 0` where the ReLU output `a` is not positive (branch-free select).
-#[inline(always)]
-fn relu_mask_body(p: &mut [f32], a: &[f32]) {
-    for (p, a) in p.iter_mut().zip(a) {
-        *p = if *a > 0.0 { *p } else { 0.0 };
-    }
-}
-
-dispatch!(relu_mask_k, relu_mask_avx2, relu_mask_body, (p: &mut [f32], a: &[f32]));
-dispatch!(grad_x_k, grad_x_avx2, grad_x_body, (w: &[f32], delta: &[f32], i: usize, o: usize, prev: &mut [f32]));
-
 /// Gradients (or Adam moments) shaped like an [`Mlp`]'s parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grads {
@@ -734,6 +682,10 @@ pub struct Cache {
     /// `acts[0]` is the input, `acts[l + 1]` layer `l`'s output (post-activation; for the tanh
     /// output layer, `tanh(z)` before scaling).
     acts: Vec<Vec<f32>>,
+    /// The current layer's input transposed, `[in, n rounded up]` (the affine kernel's operand),
+    /// and the next one's.
+    input_t: Vec<f32>,
+    next_t: Vec<f32>,
     delta: Vec<f32>,
     delta_prev: Vec<f32>,
 }
@@ -746,9 +698,22 @@ impl Mlp {
         cache.acts.resize_with(nl + 1, Vec::new);
         cache.acts[0].clear();
         cache.acts[0].extend_from_slice(&x[..n * self.in_dim()]);
+        // The kernel reads its input transposed and writes the next layer's input transposed
+        // as well, so only the network input is transposed here.
+        let np = train::transpose_padded(x, n, self.in_dim(), &mut cache.input_t);
         for (l, layer) in self.layers.iter().enumerate() {
-            let (head, tail) = cache.acts.split_at_mut(l + 1);
-            affine(layer, &head[l], n, &mut tail[0], l + 1 < nl);
+            let (i, o) = (layer.in_dim, layer.out_dim);
+            let out = &mut cache.acts[l + 1];
+            out.clear();
+            out.resize(n * o, 0.0);
+            let hidden = l + 1 < nl;
+            cache.next_t.clear();
+            if hidden {
+                cache.next_t.resize(o * np, 0.0);
+            }
+            let (w, b) = (&layer.weight, &layer.bias);
+            train::affine_k(w, b, i, o, &cache.input_t, np, n, out, &mut cache.next_t, hidden);
+            std::mem::swap(&mut cache.input_t, &mut cache.next_t);
         }
         let last = &mut cache.acts[nl];
         out.clear();
@@ -767,6 +732,36 @@ impl Mlp {
     /// Backpropagate `dout = dL/dy [n, out]` through the last [`Mlp::forward_train`]: overwrites
     /// `grads` with `dL/dparams` and, if given, writes `dL/dx [n, in]` into `dx`.
     pub fn backward(&self, cache: &mut Cache, dout: &[f32], grads: &mut Grads, dx: Option<&mut [f32]>) {
+        let cols = 0..self.in_dim();
+        self.backprop(cache, dout, Some(grads), dx.map(|dx| (dx, cols)));
+    }
+
+    /// `dL/dx[:, cols]` only (`dx [n, cols.len()]`), for `dout = dL/dy [n, out]` through the last
+    /// [`Mlp::forward_train`]; no parameter gradients. DDPG's actor step needs the critic's
+    /// gradient with respect to its action inputs alone: the critic's weight gradients of that
+    /// pass would be thrown away.
+    pub fn backward_input(
+        &self,
+        cache: &mut Cache,
+        dout: &[f32],
+        cols: std::ops::Range<usize>,
+        dx: &mut [f32],
+    ) {
+        assert!(
+            cols.start <= cols.end && cols.end <= self.in_dim(),
+            "input columns {cols:?} outside 0..{}",
+            self.in_dim()
+        );
+        self.backprop(cache, dout, None, Some((dx, cols)));
+    }
+
+    fn backprop(
+        &self,
+        cache: &mut Cache,
+        dout: &[f32],
+        mut grads: Option<&mut Grads>,
+        dx: Option<(&mut [f32], std::ops::Range<usize>)>,
+    ) {
         let n = cache.n;
         let nl = self.layers.len();
         let o = self.out_dim();
@@ -780,30 +775,25 @@ impl Mlp {
                 *d *= self.out_scale[k % o] * (1.0 - t[k] * t[k]);
             }
         }
-        let want_dx = dx.is_some();
         for l in (0..nl).rev() {
             let layer = &self.layers[l];
             let (i, o) = (layer.in_dim, layer.out_dim);
             let input = &cache.acts[l];
-            let gw = &mut grads.weight[l];
-            let gb = &mut grads.bias[l];
-            gw.fill(0.0);
-            gb.fill(0.0);
-            grad_w_k(input, &delta, i, o, n, gw, gb);
-            if l == 0 && !want_dx {
+            if let Some(g) = grads.as_deref_mut() {
+                train::grad_w_k(input, &delta, i, o, n, &mut g.weight[l], &mut g.bias[l]);
+            }
+            if l == 0 {
+                if let Some((dx, cols)) = dx {
+                    train::grad_x_k(&layer.weight, &delta, i, o, n, cols.start, cols.end, dx);
+                }
                 break;
             }
             prev.clear();
             prev.resize(n * i, 0.0);
-            grad_x_k(&layer.weight, &delta, i, o, &mut prev);
-            if l > 0 {
-                // ReLU: the derivative is 1 where the post-activation is positive.
-                relu_mask_k(&mut prev, input);
-            }
+            train::grad_x_k(&layer.weight, &delta, i, o, n, 0, i, &mut prev);
+            // ReLU: the derivative is 1 where the post-activation is positive.
+            train::relu_mask_k(&mut prev, input);
             std::mem::swap(&mut delta, &mut prev);
-        }
-        if let Some(dx) = dx {
-            dx[..delta.len()].copy_from_slice(&delta);
         }
         cache.delta = delta;
         cache.delta_prev = prev;
@@ -822,8 +812,9 @@ impl Mlp {
     }
 }
 
-/// Adam with exactly burn 0.22's update rule:
-/// `p -= lr * m * (sqrt(1 - b2^t) / (1 - b1^t)) / (sqrt(v) + eps * sqrt(1 - b2^t))`.
+/// Adam with burn 0.22's update rule:
+/// `p -= lr * m * (sqrt(1 - b2^t) / (1 - b1^t)) / (sqrt(v) + eps * sqrt(1 - b2^t))`, except that
+/// a moment below `f32::MIN_POSITIVE` in magnitude is stored as zero (why: `train::adam_body`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam {
     /// Learning rate.
@@ -864,25 +855,29 @@ impl Adam {
         let factor = bc2 / (1.0 - self.beta_1.powi(t));
         let eps = self.epsilon * bc2;
         let (b1, b2, lr) = (self.beta_1, self.beta_2, self.lr);
-        let upd = |p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]| {
-            for k in 0..p.len() {
-                m[k] = m[k] * b1 + g[k] * (1.0 - b1);
-                v[k] = v[k] * b2 + g[k] * g[k] * (1.0 - b2);
-                p[k] -= lr * (m[k] * factor / (v[k].sqrt() + eps));
-            }
-        };
         for (l, layer) in mlp.layers.iter_mut().enumerate() {
-            upd(
+            let (m, v) = (&mut self.m, &mut self.v);
+            train::adam_k(
                 &mut layer.weight,
                 &g.weight[l],
-                &mut self.m.weight[l],
-                &mut self.v.weight[l],
+                &mut m.weight[l],
+                &mut v.weight[l],
+                b1,
+                b2,
+                lr,
+                factor,
+                eps,
             );
-            upd(
+            train::adam_k(
                 &mut layer.bias,
                 &g.bias[l],
-                &mut self.m.bias[l],
-                &mut self.v.bias[l],
+                &mut m.bias[l],
+                &mut v.bias[l],
+                b1,
+                b2,
+                lr,
+                factor,
+                eps,
             );
         }
     }
@@ -1185,18 +1180,5 @@ mod tests {
             assert_eq!(bits(&got[..2 * o]), want, "{isa:?}");
             assert!(got[2 * o..].iter().all(|v| *v == 7.0), "{isa:?}");
         }
-
-        let (i, o, n) = (37, 19, 9);
-        let v = |k: usize, rng: &mut Rng| (0..k).map(|_| rng.normal() as f32).collect::<Vec<_>>();
-        let (w, x, d) = (v(o * i, &mut rng), v(n * i, &mut rng), v(n * o, &mut rng));
-        let (mut g1, mut g2, mut b1, mut b2) =
-            (vec![0.0; o * i], vec![0.0; o * i], vec![0.0; o], vec![0.0; o]);
-        grad_w_k(&x, &d, i, o, n, &mut g1, &mut b1);
-        grad_w_body(&x, &d, i, o, n, &mut g2, &mut b2);
-        assert_eq!((g1, b1), (g2, b2));
-        let (mut p1, mut p2) = (vec![0.0; n * i], vec![0.0; n * i]);
-        grad_x_k(&w, &d, i, o, &mut p1);
-        grad_x_body(&w, &d, i, o, &mut p2);
-        assert_eq!(p1, p2);
     }
 }

@@ -20,15 +20,15 @@ fn ddpg_learns_pendulum_in_8k_steps() {
 }
 
 #[test]
-fn double_dqn_learns_cartpole_with_a_small_network() {
-    // The zoo settings of configs/learners/dqn_cartpole.toml with a 64x64 network (faster).
-    let cfg = DqnConfig {
-        hidden: vec![64, 64],
-        ..DqnConfig::from_toml_file(configs().join("dqn_cartpole.toml")).unwrap()
-    };
-    let r = dqn_cartpole(&cfg, 50_000, 50, 0, 300.0, &mut ()).unwrap();
+fn double_dqn_learns_cartpole() {
+    // The zoo settings of configs/learners/dqn_cartpole.toml (256 x 256). A 64 x 64 network was
+    // faster but a seed lottery at this budget: 2 to 3 of seeds 0..6 reached 300, the others
+    // collapsed to 16-137 (measured on two builds); with the zoo network seeds 0 and 1 both
+    // score 500 +/- 0 (`tamp bench learn --check --seed S`).
+    let cfg = DqnConfig::from_toml_file(configs().join("dqn_cartpole.toml")).unwrap();
+    let r = dqn_cartpole(&cfg, 50_000, 50, 0, 400.0, &mut ()).unwrap();
     eprintln!("{r:?}");
-    assert!(r.passed, "DQN CartPole mean return {:.1} < 300", r.mean_return);
+    assert!(r.passed, "DQN CartPole mean return {:.1} < 400", r.mean_return);
 }
 
 #[test]

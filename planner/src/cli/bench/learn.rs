@@ -7,7 +7,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use tamp_learners::bench::{Rate, ddpg_updates_per_s, dqn_updates_per_s, mlp_inference_per_s};
+use tamp_engine::features::FEATURES;
+use tamp_learners::bench::{OBS_DIM, Rate, ddpg_updates_per_s, dqn_updates_per_s, mlp_inference_per_s};
 use tamp_learners::textbook::{self, CheckResult};
 use tamp_learners::{DdpgConfig, DqnConfig, Engine, Progress, TrainHook};
 
@@ -140,18 +141,26 @@ pub fn run(args: LearnBenchArgs) -> anyhow::Result<()> {
         1e6 / batched.wall
     );
     if !args.no_burn {
-        let b32 = ddpg_updates_per_s(Engine::Burn, 32, &[32], s);
+        let b32 = ddpg_updates_per_s(Engine::Burn, 32, OBS_DIM, &[32], s);
         println!("burn ddpg_updates_per_s batch 32: {}", fmt(b32));
-        let b256 = ddpg_updates_per_s(Engine::Burn, 256, &[32], s);
+        let b256 = ddpg_updates_per_s(Engine::Burn, 256, OBS_DIM, &[32], s);
         println!("burn ddpg_updates_per_s batch 256: {}", fmt(b256));
-        let q = dqn_updates_per_s(Engine::Burn, 32, &[32], s);
+        let q = dqn_updates_per_s(Engine::Burn, 32, OBS_DIM, &[32], s);
         println!("burn dqn_updates_per_s batch 32: {}", fmt(q));
     }
-    let q = dqn_updates_per_s(Engine::Fast, 32, &[32], s);
+    let q = dqn_updates_per_s(Engine::Fast, 32, OBS_DIM, &[32], s);
     println!("dqn_updates_per_s batch 32: {}", fmt(q));
-    let d256 = ddpg_updates_per_s(Engine::Fast, 256, &[32], s);
+    // The driving task's shapes (`tamp train`): 96 features, batch 32; options and the high
+    // level have 32 hidden units, the end-to-end baselines 32 and 256.
+    let q = dqn_updates_per_s(Engine::Fast, 32, FEATURES, &[32], s);
+    println!("dqn_updates_per_s task (obs {FEATURES}, 32 hidden): {}", fmt(q));
+    for h in [32, 256] {
+        let d = ddpg_updates_per_s(Engine::Fast, 32, FEATURES, &[h], s);
+        println!("ddpg_updates_per_s task (obs {FEATURES}, {h} hidden): {}", fmt(d));
+    }
+    let d256 = ddpg_updates_per_s(Engine::Fast, 256, OBS_DIM, &[32], s);
     println!("ddpg_updates_per_s batch 256: {}", fmt(d256));
-    let headline = ddpg_updates_per_s(Engine::Fast, 32, &[32], s);
+    let headline = ddpg_updates_per_s(Engine::Fast, 32, OBS_DIM, &[32], s);
     println!("ddpg_updates_per_s batch 32: {}", fmt(headline));
     // The headline is the wall-clock rate (conservative on a loaded machine).
     println!("ddpg_updates_per_s: {:.0}", headline.wall);
