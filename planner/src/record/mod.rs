@@ -40,7 +40,7 @@
 //! The file is written by `writer.rs` (not the `mcap` crate's writer, which the reader and the
 //! tests still use): each message is a whole MCAP record as soon as it is written, a batch of
 //! `BATCH_TICKS` ticks becomes a chunk without a copy, and a chunk is compressed with one zstd
-//! call (level 1).
+//! call (level -3, a fast level: see `writer::ZSTD_LEVEL`).
 //!
 //! Threads: the calling thread writes the messages (JSON and record heads) into a batch buffer
 //! and its CRC; a writer thread compresses each batch as a chunk, writes the message indexes and

@@ -40,9 +40,11 @@ mod op {
     pub const DATA_END: u8 = 0x0F;
 }
 
-/// The zstd level of the chunks. Level 1 is zstd's fastest regular level; the negative (fast)
-/// levels were hardly faster on recordings (JSON compresses about 20:1 at level 1).
-pub const ZSTD_LEVEL: i32 = 1;
+/// The zstd level of the chunks: a negative ("fast") level, still plain zstd to every reader.
+/// When the other core is busy a recorded run pays for the compression in full, and there
+/// level -3 took 10-15% off the recorder's CPU time against level 1 (one-world `tamp sim`,
+/// 255 ticks), for files about 18% larger (JSON still compresses about 20:1).
+pub const ZSTD_LEVEL: i32 = -3;
 
 /// A chunk is closed before it grows past this many uncompressed bytes (chunks are normally
 /// closed every `FLUSH_TICKS` ticks, about 130 KB; this bounds one full of search trees).
