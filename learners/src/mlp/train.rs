@@ -294,11 +294,36 @@ fn grad_w_body(x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut 
     }
 }
 
-/// Rows `j..j + R` of [`grad_w_body`]'s `gw`: `R` rows x 16 columns in registers.
+/// Rows `j..j + R` of [`grad_w_body`]'s `gw`: `R` rows x 16 columns in registers, then 8, then
+/// one column at a time (narrow inputs such as 10 observations still get a vector tile).
 #[inline(always)]
 fn grad_w_rows<const R: usize>(x: &[f32], delta: &[f32], i: usize, o: usize, j: usize, gw: &mut [f32]) {
-    const C: usize = 16;
     let mut c = 0;
+    c = grad_w_tiles::<R, 16>(x, delta, i, o, j, c, gw);
+    c = grad_w_tiles::<R, 8>(x, delta, i, o, j, c, gw);
+    for r in 0..R {
+        for c in c..i {
+            let mut s = 0.0f32;
+            for (xb, db) in x.chunks_exact(i).zip(delta.chunks_exact(o)) {
+                s = db[j + r].mul_add(xb[c], s);
+            }
+            gw[(j + r) * i + c] = s;
+        }
+    }
+}
+
+/// Tiles of `R` rows x `C` columns of `gw` from column `c` while `C` columns remain; returns
+/// the first column not done.
+#[inline(always)]
+fn grad_w_tiles<const R: usize, const C: usize>(
+    x: &[f32],
+    delta: &[f32],
+    i: usize,
+    o: usize,
+    j: usize,
+    mut c: usize,
+    gw: &mut [f32],
+) -> usize {
     while c + C <= i {
         let mut acc = [[0.0f32; C]; R];
         for (xb, db) in x.chunks_exact(i).zip(delta.chunks_exact(o)) {
@@ -315,15 +340,7 @@ fn grad_w_rows<const R: usize>(x: &[f32], delta: &[f32], i: usize, o: usize, j: 
         }
         c += C;
     }
-    for r in 0..R {
-        for c in c..i {
-            let mut s = 0.0f32;
-            for (xb, db) in x.chunks_exact(i).zip(delta.chunks_exact(o)) {
-                s = db[j + r].mul_add(xb[c], s);
-            }
-            gw[(j + r) * i + c] = s;
-        }
-    }
+    c
 }
 
 dispatch!(grad_w_k, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut [f32], gb: &mut [f32]));
@@ -346,7 +363,8 @@ fn grad_x_body(w: &[f32], delta: &[f32], i: usize, o: usize, n: usize, c0: usize
     }
 }
 
-/// Samples `b..b + B` of [`grad_x_body`]'s `dx`: `B` samples x 16 columns in registers.
+/// Samples `b..b + B` of [`grad_x_body`]'s `dx`: `B` samples x 16 columns in registers, then
+/// 8, then one column at a time.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn grad_x_samples<const B: usize>(
@@ -359,15 +377,42 @@ fn grad_x_samples<const B: usize>(
     c1: usize,
     dx: &mut [f32],
 ) {
-    const C: usize = 16;
     let width = c1 - c0;
     let ds: [&[f32]; B] = std::array::from_fn(|s| &delta[(b + s) * o..(b + s + 1) * o]);
     let mut c = c0;
+    c = grad_x_tiles::<B, 16>(w, &ds, i, b, c0, c, c1, dx);
+    c = grad_x_tiles::<B, 8>(w, &ds, i, b, c0, c, c1, dx);
+    for (s, d) in ds.iter().enumerate() {
+        for c in c..c1 {
+            let mut t = 0.0f32;
+            for (dj, wj) in d.iter().zip(w.chunks_exact(i)) {
+                t = dj.mul_add(wj[c], t);
+            }
+            dx[(b + s) * width + (c - c0)] = t;
+        }
+    }
+}
+
+/// Tiles of `B` samples x `C` columns of `dx` from column `c` while `C` columns remain before
+/// `c1`; returns the first column not done.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn grad_x_tiles<const B: usize, const C: usize>(
+    w: &[f32],
+    ds: &[&[f32]; B],
+    i: usize,
+    b: usize,
+    c0: usize,
+    mut c: usize,
+    c1: usize,
+    dx: &mut [f32],
+) -> usize {
+    let width = c1 - c0;
     while c + C <= c1 {
         let mut acc = [[0.0f32; C]; B];
         for (j, wj) in w.chunks_exact(i).enumerate() {
             let ws: &[f32; C] = wj[c..c + C].try_into().expect("C columns");
-            for (a, d) in acc.iter_mut().zip(&ds) {
+            for (a, d) in acc.iter_mut().zip(ds) {
                 let d = d[j];
                 for (a, w) in a.iter_mut().zip(ws) {
                     *a = d.mul_add(*w, *a);
@@ -380,15 +425,7 @@ fn grad_x_samples<const B: usize>(
         }
         c += C;
     }
-    for (s, d) in ds.iter().enumerate() {
-        for c in c..c1 {
-            let mut t = 0.0f32;
-            for (dj, wj) in d.iter().zip(w.chunks_exact(i)) {
-                t = dj.mul_add(wj[c], t);
-            }
-            dx[(b + s) * width + (c - c0)] = t;
-        }
-    }
+    c
 }
 
 dispatch!(grad_x_k, grad_x_body, (w: &[f32], delta: &[f32], i: usize, o: usize, n: usize, c0: usize, c1: usize, dx: &mut [f32]));
