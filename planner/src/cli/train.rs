@@ -168,8 +168,9 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     let out = tc.out_dir.clone();
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
     // The largest end-to-end net first (the longest job: 256 hidden units cost ~5x the
-    // others per step), then the options, the high levels (which wait for the options), and
-    // the remaining end-to-end nets.
+    // others per step), then the options, the remaining end-to-end nets, and last the high
+    // levels: the learned one waits for every option, and a worker that took it earlier sat
+    // idle while a queued end-to-end net could have run (seen in the paper-budget run).
     let mut e2e = tc.end_to_end_hidden.clone();
     e2e.sort_unstable_by(|a, b| b.cmp(a));
     let mut queue: VecDeque<Job> = VecDeque::new();
@@ -177,11 +178,11 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
         queue.push_back(Job::EndToEnd(*h));
     }
     queue.extend(tc.options.iter().map(|o| Job::Option(o.clone())));
-    for s in &tc.high_level_sets {
-        queue.push_back(Job::HighLevel(s.clone()));
-    }
     for h in e2e.iter().skip(1) {
         queue.push_back(Job::EndToEnd(*h));
+    }
+    for s in &tc.high_level_sets {
+        queue.push_back(Job::HighLevel(s.clone()));
     }
     let n_options = tc.options.len();
     let queue = Mutex::new(queue);
