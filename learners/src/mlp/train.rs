@@ -22,6 +22,10 @@ pub(super) const SAMPLE_TILE: usize = 16;
 /// same results on every path (see the module doc).
 macro_rules! dispatch {
     ($name:ident, $body:ident, ($($a:ident: $t:ty),*)) => {
+        dispatch!($name, $body, $body, $body, ($($a: $t),*));
+    };
+    // One body per level (the same function at different tile sizes).
+    ($name:ident, $b512:path, $b2:path, $plain:path, ($($a:ident: $t:ty),*)) => {
         #[allow(clippy::too_many_arguments)]
         pub(super) fn $name($($a: $t),*) {
             #[cfg(target_arch = "x86_64")]
@@ -29,12 +33,12 @@ macro_rules! dispatch {
                 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx512($($a: $t),*) {
-                    $body($($a),*)
+                    $b512($($a),*)
                 }
                 #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx2($($a: $t),*) {
-                    $body($($a),*)
+                    $b2($($a),*)
                 }
                 match simd_level() {
                     // SAFETY: the CPU has AVX-512 F + VL, AVX2 and FMA (checked by `simd_level`).
@@ -44,7 +48,7 @@ macro_rules! dispatch {
                     Simd::Plain => {}
                 }
             }
-            $body($($a),*)
+            $plain($($a),*)
         }
     };
 }
@@ -97,6 +101,21 @@ pub(super) fn force(level: Simd) {
     CAP.store(v, std::sync::atomic::Ordering::Relaxed);
 }
 
+/// `f(k, true)` for `k = 0, R, 2R, ...` while `R` more remain of `len`, then `f(k, false)` for
+/// each one left.
+#[inline(always)]
+fn in_blocks<const R: usize>(len: usize, mut f: impl FnMut(usize, bool)) {
+    let mut k = 0;
+    while k + R <= len {
+        f(k, true);
+        k += R;
+    }
+    while k < len {
+        f(k, false);
+        k += 1;
+    }
+}
+
 /// `xt [i, np] = transpose(x [n, i])`, samples `n..np` zero (`np` = `n` rounded up to
 /// [`SAMPLE_TILE`]). Returns `np`.
 pub(super) fn transpose_padded(x: &[f32], n: usize, i: usize, xt: &mut Vec<f32>) -> usize {
@@ -138,15 +157,10 @@ fn affine_body<const R: usize>(
     relu: bool,
 ) {
     let (w, bias, xt, out) = (&w[..o * i], &bias[..o], &xt[..i * np], &mut out[..n * o]);
-    let mut j = 0;
-    while j + R <= o {
-        affine_rows::<R>(w, bias, i, o, j, xt, np, n, out, out_t, relu);
-        j += R;
-    }
-    while j < o {
-        affine_rows::<1>(w, bias, i, o, j, xt, np, n, out, out_t, relu);
-        j += 1;
-    }
+    in_blocks::<R>(o, |j, whole| match whole {
+        true => affine_rows::<R>(w, bias, i, o, j, xt, np, n, out, out_t, relu),
+        false => affine_rows::<1>(w, bias, i, o, j, xt, np, n, out, out_t, relu),
+    });
 }
 
 /// Rows `j..j + R` of [`affine_body`].
@@ -210,66 +224,10 @@ fn affine_rows<const R: usize>(
     }
 }
 
-/// [`affine_body`] on the widest instruction set this CPU has (bitwise the same on each).
-#[allow(clippy::too_many_arguments)]
-pub(super) fn affine_k(
-    w: &[f32],
-    bias: &[f32],
-    i: usize,
-    o: usize,
-    xt: &[f32],
-    np: usize,
-    n: usize,
-    out: &mut [f32],
-    out_t: &mut [f32],
-    relu: bool,
-) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        // 8 rows of 16 samples: 8 zmm accumulators (two FMA units x 4 cycles of latency).
-        #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-        #[allow(clippy::too_many_arguments)]
-        fn avx512(
-            w: &[f32],
-            b: &[f32],
-            i: usize,
-            o: usize,
-            xt: &[f32],
-            np: usize,
-            n: usize,
-            out: &mut [f32],
-            ot: &mut [f32],
-            relu: bool,
-        ) {
-            affine_body::<8>(w, b, i, o, xt, np, n, out, ot, relu)
-        }
-        // 4 rows of 16 samples: 8 ymm accumulators, leaving registers for the operands.
-        #[target_feature(enable = "avx2,fma")]
-        #[allow(clippy::too_many_arguments)]
-        fn avx2(
-            w: &[f32],
-            b: &[f32],
-            i: usize,
-            o: usize,
-            xt: &[f32],
-            np: usize,
-            n: usize,
-            out: &mut [f32],
-            ot: &mut [f32],
-            relu: bool,
-        ) {
-            affine_body::<4>(w, b, i, o, xt, np, n, out, ot, relu)
-        }
-        match simd_level() {
-            // SAFETY: the CPU has AVX-512 F + VL, AVX2 and FMA (checked by `simd_level`).
-            Simd::Avx512 => return unsafe { avx512(w, bias, i, o, xt, np, n, out, out_t, relu) },
-            // SAFETY: the CPU has AVX2 and FMA (checked by `simd_level`).
-            Simd::Avx2 => return unsafe { avx2(w, bias, i, o, xt, np, n, out, out_t, relu) },
-            Simd::Plain => {}
-        }
-    }
-    affine_body::<4>(w, bias, i, o, xt, np, n, out, out_t, relu)
-}
+// [`affine_body`] on the widest instruction set this CPU has (bitwise the same on each): on
+// AVX-512 8 rows of 16 samples (8 zmm accumulators cover two FMA units x 4 cycles of latency),
+// on AVX2 4 rows (8 ymm accumulators, leaving registers for the operands).
+dispatch!(affine_k, affine_body::<8>, affine_body::<4>, affine_body::<4>, (w: &[f32], bias: &[f32], i: usize, o: usize, xt: &[f32], np: usize, n: usize, out: &mut [f32], out_t: &mut [f32], relu: bool));
 
 /// `gw[j, :] = sum_b delta[b, j] x[b, :]` and `gb[j] = sum_b delta[b, j]` over the first `n`
 /// samples (overwritten), each from `0.0` in sample order.
@@ -283,15 +241,10 @@ fn grad_w_body(x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut 
         }
         *gb = s;
     }
-    let mut j = 0;
-    while j + 4 <= o {
-        grad_w_rows::<4>(x, delta, i, o, j, gw);
-        j += 4;
-    }
-    while j < o {
-        grad_w_rows::<1>(x, delta, i, o, j, gw);
-        j += 1;
-    }
+    in_blocks::<4>(o, |j, whole| match whole {
+        true => grad_w_rows::<4>(x, delta, i, o, j, gw),
+        false => grad_w_rows::<1>(x, delta, i, o, j, gw),
+    });
 }
 
 /// Rows `j..j + R` of [`grad_w_body`]'s `gw`: `R` rows x 16 columns in registers, then 8, then
@@ -352,15 +305,10 @@ dispatch!(grad_w_k, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, 
 fn grad_x_body(w: &[f32], delta: &[f32], i: usize, o: usize, n: usize, c0: usize, c1: usize, dx: &mut [f32]) {
     let (w, delta) = (&w[..o * i], &delta[..n * o]);
     let dx = &mut dx[..n * (c1 - c0)];
-    let mut b = 0;
-    while b + 4 <= n {
-        grad_x_samples::<4>(w, delta, i, o, b, c0, c1, dx);
-        b += 4;
-    }
-    while b < n {
-        grad_x_samples::<1>(w, delta, i, o, b, c0, c1, dx);
-        b += 1;
-    }
+    in_blocks::<4>(n, |b, whole| match whole {
+        true => grad_x_samples::<4>(w, delta, i, o, b, c0, c1, dx),
+        false => grad_x_samples::<1>(w, delta, i, o, b, c0, c1, dx),
+    });
 }
 
 /// Samples `b..b + B` of [`grad_x_body`]'s `dx`: `B` samples x 16 columns in registers, then
