@@ -19,7 +19,10 @@ pub(super) const SAMPLE_TILE: usize = 16;
 
 /// Runtime CPU dispatch: `$name` runs `$body` compiled for AVX-512 (F + VL) where the CPU has
 /// it, else for AVX2 + FMA, else as plain Rust. The bodies are `#[inline(always)]`; bitwise the
-/// same results on every path (see the module doc).
+/// same results on every path (see the module doc). No closures in the bodies: a closure is
+/// compiled as its own function without the target features, and `mul_add` there becomes a
+/// call to the software `fmaf` (a blocks-then-rest helper taking a closure made training about
+/// 10x slower before it was reverted).
 macro_rules! dispatch {
     ($name:ident, $body:ident, ($($a:ident: $t:ty),*)) => {
         dispatch!($name, $body, $body, $body, ($($a: $t),*));
@@ -101,21 +104,6 @@ pub(super) fn force(level: Simd) {
     CAP.store(v, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// `f(k, true)` for `k = 0, R, 2R, ...` while `R` more remain of `len`, then `f(k, false)` for
-/// each one left.
-#[inline(always)]
-fn in_blocks<const R: usize>(len: usize, mut f: impl FnMut(usize, bool)) {
-    let mut k = 0;
-    while k + R <= len {
-        f(k, true);
-        k += R;
-    }
-    while k < len {
-        f(k, false);
-        k += 1;
-    }
-}
-
 /// `xt [i, np] = transpose(x [n, i])`, samples `n..np` zero (`np` = `n` rounded up to
 /// [`SAMPLE_TILE`]). Returns `np`.
 pub(super) fn transpose_padded(x: &[f32], n: usize, i: usize, xt: &mut Vec<f32>) -> usize {
@@ -157,10 +145,15 @@ fn affine_body<const R: usize>(
     relu: bool,
 ) {
     let (w, bias, xt, out) = (&w[..o * i], &bias[..o], &xt[..i * np], &mut out[..n * o]);
-    in_blocks::<R>(o, |j, whole| match whole {
-        true => affine_rows::<R>(w, bias, i, o, j, xt, np, n, out, out_t, relu),
-        false => affine_rows::<1>(w, bias, i, o, j, xt, np, n, out, out_t, relu),
-    });
+    let mut j = 0;
+    while j + R <= o {
+        affine_rows::<R>(w, bias, i, o, j, xt, np, n, out, out_t, relu);
+        j += R;
+    }
+    while j < o {
+        affine_rows::<1>(w, bias, i, o, j, xt, np, n, out, out_t, relu);
+        j += 1;
+    }
 }
 
 /// Rows `j..j + R` of [`affine_body`].
@@ -241,10 +234,15 @@ fn grad_w_body(x: &[f32], delta: &[f32], i: usize, o: usize, n: usize, gw: &mut 
         }
         *gb = s;
     }
-    in_blocks::<4>(o, |j, whole| match whole {
-        true => grad_w_rows::<4>(x, delta, i, o, j, gw),
-        false => grad_w_rows::<1>(x, delta, i, o, j, gw),
-    });
+    let mut j = 0;
+    while j + 4 <= o {
+        grad_w_rows::<4>(x, delta, i, o, j, gw);
+        j += 4;
+    }
+    while j < o {
+        grad_w_rows::<1>(x, delta, i, o, j, gw);
+        j += 1;
+    }
 }
 
 /// Rows `j..j + R` of [`grad_w_body`]'s `gw`: `R` rows x 16 columns in registers, then 8, then
@@ -305,10 +303,15 @@ dispatch!(grad_w_k, grad_w_body, (x: &[f32], delta: &[f32], i: usize, o: usize, 
 fn grad_x_body(w: &[f32], delta: &[f32], i: usize, o: usize, n: usize, c0: usize, c1: usize, dx: &mut [f32]) {
     let (w, delta) = (&w[..o * i], &delta[..n * o]);
     let dx = &mut dx[..n * (c1 - c0)];
-    in_blocks::<4>(n, |b, whole| match whole {
-        true => grad_x_samples::<4>(w, delta, i, o, b, c0, c1, dx),
-        false => grad_x_samples::<1>(w, delta, i, o, b, c0, c1, dx),
-    });
+    let mut b = 0;
+    while b + 4 <= n {
+        grad_x_samples::<4>(w, delta, i, o, b, c0, c1, dx);
+        b += 4;
+    }
+    while b < n {
+        grad_x_samples::<1>(w, delta, i, o, b, c0, c1, dx);
+        b += 1;
+    }
 }
 
 /// Samples `b..b + B` of [`grad_x_body`]'s `dx`: `B` samples x 16 columns in registers, then
