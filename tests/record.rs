@@ -30,13 +30,22 @@ fn batch(scenario: &str, seed: u64, worlds: usize) -> WorldBatch {
     .expect("batch")
 }
 
-/// (slot, kind, cx, cy, theta) of every vehicle of world w.
-type Snapshot = Vec<(usize, Kind, f32, f32, f32)>;
+/// (slot, kind, cx, cy, theta, v) of every vehicle of world w.
+type Snapshot = Vec<(usize, Kind, f32, f32, f32, f32)>;
 
 fn snapshot(b: &WorldBatch, w: usize) -> Snapshot {
     b.vehicles(w)
-        .map(|v| (v.slot, v.kind, v.cx, v.cy, v.theta))
+        .map(|v| (v.slot, v.kind, v.cx, v.cy, v.theta, v.v))
         .collect()
+}
+
+/// The (slot, kind) of a snapshot's vehicles: what `/scene/vehicles` shows.
+fn cast(s: &Snapshot) -> Vec<(usize, Kind)> {
+    s.iter().map(|v| (v.0, v.1)).collect()
+}
+
+fn close(a: &serde_json::Value, b: f32) -> bool {
+    a.as_f64().is_some_and(|a| (a as f32 - b).abs() < 1e-4)
 }
 
 fn tree() -> TreeRecord {
@@ -161,10 +170,12 @@ fn library_recording_reads_back_with_the_mcap_crate() {
     let expected: BTreeMap<&str, &str> = [
         (topics::ROAD, "foxglove.SceneUpdate"),
         (topics::VEHICLES, "foxglove.SceneUpdate"),
+        (topics::TRANSFORMS, "foxglove.FrameTransforms"),
         (topics::PLANNED_PATH, "foxglove.SceneUpdate"),
         (topics::LAYOUT, "tamp.Layout"),
         (topics::INFO, "tamp.RunInfo"),
         (topics::EGO, "tamp.EgoState"),
+        (topics::VEHICLE_STATES, "tamp.Vehicles"),
         (topics::PREDICATES, "tamp.Predicates"),
         (topics::LTL, "tamp.Monitors"),
         (topics::REWARD, "tamp.Reward"),
@@ -179,13 +190,19 @@ fn library_recording_reads_back_with_the_mcap_crate() {
             .unwrap_or_else(|| panic!("no channel {topic}"));
         assert_eq!(name, schema, "{topic}");
         let parsed: serde_json::Value = serde_json::from_slice(data).expect("schema is JSON");
-        if *schema == "foxglove.SceneUpdate" {
-            let official: serde_json::Value = serde_json::from_str(record::SCENE_UPDATE_SCHEMA).unwrap();
-            assert_eq!(parsed, official, "the official schema, as a JSON document");
-            assert_eq!(parsed["title"], "foxglove.SceneUpdate");
-        } else {
-            assert_eq!(parsed["title"], *schema);
+        let official = match *schema {
+            "foxglove.SceneUpdate" => Some(record::SCENE_UPDATE_SCHEMA),
+            "foxglove.FrameTransforms" => Some(record::FRAME_TRANSFORMS_SCHEMA),
+            _ => None,
+        };
+        if let Some(official) = official {
+            let official: serde_json::Value = serde_json::from_str(official).unwrap();
+            assert_eq!(
+                parsed, official,
+                "{topic}: the official schema, as a JSON document"
+            );
         }
+        assert_eq!(parsed["title"], *schema);
     }
     assert_eq!(by_topic.len(), expected.len());
     let stats = summary.stats.as_ref().expect("statistics");
@@ -197,8 +214,9 @@ fn library_recording_reads_back_with_the_mcap_crate() {
             .unwrap_or(0)
     };
     for topic in [
-        topics::VEHICLES,
+        topics::TRANSFORMS,
         topics::EGO,
+        topics::VEHICLE_STATES,
         topics::PREDICATES,
         topics::LTL,
         topics::REWARD,
@@ -206,6 +224,14 @@ fn library_recording_reads_back_with_the_mcap_crate() {
     ] {
         assert_eq!(count(topic), ticks as u64, "{topic}");
     }
+    // The vehicles' entities: at tick 0, then whenever a vehicle came or went.
+    let changes = 1 + states.windows(2).filter(|w| cast(&w[0]) != cast(&w[1])).count();
+    assert_eq!(count(topics::VEHICLES), changes as u64);
+    assert!(
+        changes >= 2,
+        "the episode sees a vehicle leave: {changes} scene updates"
+    );
+    assert!(changes < ticks / 2, "{changes} scene updates in {ticks} ticks");
     assert_eq!(count(topics::ROAD), 1);
     assert_eq!(count(topics::LAYOUT), 1);
     assert_eq!(count(topics::INFO), 1);
@@ -224,40 +250,54 @@ fn library_recording_reads_back_with_the_mcap_crate() {
 
     // Every message, in order: the scene of tick t is the world of tick t.
     let mut scenes = Vec::new();
+    let mut transforms = Vec::new();
+    let mut vehicles = Vec::new();
     let mut ego = Vec::new();
     let mut preds = Vec::new();
     let mut ltl = Vec::new();
+    let mut layout = None;
     for m in mcap::MessageStream::new(&bytes).expect("stream") {
         let m = m.expect("message");
         let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
         match m.channel.topic.as_str() {
             t if t == topics::VEHICLES => scenes.push((m.log_time, v)),
+            t if t == topics::TRANSFORMS => transforms.push((m.log_time, v)),
+            t if t == topics::VEHICLE_STATES => vehicles.push(v),
             t if t == topics::EGO => ego.push(v),
             t if t == topics::PREDICATES => preds.push(v),
             t if t == topics::LTL => ltl.push(v),
+            t if t == topics::LAYOUT => layout = Some(v),
             _ => {}
         }
     }
     scenes.sort_by_key(|s| s.0);
-    assert_eq!(scenes.len(), ticks);
-    for (t, ((log_time, scene), state)) in scenes.iter().zip(&states).enumerate() {
+    transforms.sort_by_key(|s| s.0);
+    assert_eq!(transforms.len(), ticks);
+    for (t, ((log_time, tf), state)) in transforms.iter().zip(&states).enumerate() {
         assert_eq!(*log_time, t as u64 * 100_000_000, "log time = tick x dt in ns");
-        let entities = scene["entities"].as_array().expect("entities");
+        // The vehicles' entities shown at tick t: the last scene update at or before it.
+        let shown = scenes
+            .iter()
+            .rev()
+            .find(|(at, _)| at <= log_time)
+            .map(|(_, scene)| scene)
+            .unwrap_or_else(|| panic!("tick {t}: no vehicles scene yet"));
+        assert_eq!(shown["deletions"][0]["type"], 1, "each update replaces the last");
+        let entities = shown["entities"].as_array().expect("entities");
         assert_eq!(entities.len(), state.len(), "tick {t}: one entity per vehicle");
-        assert_eq!(scene["deletions"][0]["type"], 1, "each tick replaces the last");
-        for (e, &(slot, kind, cx, cy, theta)) in entities.iter().zip(state) {
-            assert_eq!(e["id"], format!("vehicle/{slot}"));
-            assert_eq!(e["frame_id"], "world");
+        let tfs = tf["transforms"].as_array().expect("transforms");
+        assert_eq!(tfs.len(), state.len(), "tick {t}: one transform per vehicle");
+        for ((e, tr), &(slot, kind, cx, cy, theta, _)) in entities.iter().zip(tfs).zip(state) {
+            let frame = format!("vehicle/{slot}");
+            assert_eq!(e["id"], frame);
+            assert_eq!(e["frame_id"], frame);
+            assert_eq!(e["frame_locked"], true);
             let cube = &e["cubes"][0];
             let p = &cube["pose"]["position"];
-            let q = &cube["pose"]["orientation"];
-            let close = |a: &serde_json::Value, b: f32| (a.as_f64().unwrap() as f32 - b).abs() < 1e-4;
             assert!(
-                close(&p["x"], cx) && close(&p["y"], cy),
-                "tick {t} slot {slot}: {p} vs ({cx}, {cy})"
+                close(&p["x"], 0.0) && close(&p["y"], 0.0),
+                "the cube sits on its frame's origin"
             );
-            assert!(close(&q["z"], (0.5 * theta).sin()) && close(&q["w"], (0.5 * theta).cos()));
-            assert!(close(&q["x"], 0.0) && close(&q["y"], 0.0));
             assert!(close(&cube["size"]["x"], 4.0) && close(&cube["size"]["y"], 1.8));
             let want = if kind == Kind::Ego {
                 record::scene::EGO
@@ -267,6 +307,38 @@ fn library_recording_reads_back_with_the_mcap_crate() {
                 record::scene::TRAFFIC
             };
             assert!(close(&cube["color"]["b"], want.b) && close(&cube["color"]["r"], want.r));
+            // The frame: the footprint centre and heading of tick t.
+            assert_eq!(tr["parent_frame_id"], "world");
+            assert_eq!(tr["child_frame_id"], frame);
+            assert_eq!(tr["timestamp"]["sec"], t as u64 / 10);
+            assert_eq!(tr["timestamp"]["nsec"], (t as u64 % 10) * 100_000_000);
+            let (p, q) = (&tr["translation"], &tr["rotation"]);
+            assert!(
+                close(&p["x"], cx) && close(&p["y"], cy) && close(&p["z"], 0.0),
+                "tick {t} slot {slot}: {p} vs ({cx}, {cy})"
+            );
+            assert!(close(&q["z"], (0.5 * theta).sin()) && close(&q["w"], (0.5 * theta).cos()));
+            assert!(close(&q["x"], 0.0) && close(&q["y"], 0.0));
+        }
+    }
+    for (at, _) in &scenes {
+        let t = (at / 100_000_000) as usize;
+        assert!(
+            t == 0 || cast(&states[t]) != cast(&states[t - 1]),
+            "a scene update at tick {t} without a change"
+        );
+    }
+    // Every vehicle's state per tick.
+    assert_eq!(vehicles.len(), ticks);
+    for (t, (m, state)) in vehicles.iter().zip(&states).enumerate() {
+        assert_eq!(m["tick"], t as u64);
+        let vs = m["vehicles"].as_array().expect("vehicles");
+        assert_eq!(vs.len(), state.len());
+        for (v, &(slot, kind, cx, cy, theta, speed)) in vs.iter().zip(state) {
+            assert_eq!(v["slot"], slot);
+            assert_eq!(v["kind"], record::scene::kind_name(kind));
+            assert!(close(&v["cx"], cx) && close(&v["cy"], cy) && close(&v["theta"], theta));
+            assert!(close(&v["v"], speed), "tick {t} slot {slot}");
         }
     }
     // Ego state, predicates and monitors per tick.
@@ -284,20 +356,31 @@ fn library_recording_reads_back_with_the_mcap_crate() {
         for n in &names {
             assert!(ego[*n].is_boolean(), "{n}");
         }
-        assert!(
-            p["vehicles"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .all(|v| v["predicates"].as_object().unwrap().len() == names.len())
+        let others = p["vehicles"].as_array().unwrap();
+        let t = p["tick"].as_u64().unwrap() as usize;
+        assert_eq!(
+            others.len(),
+            states[t].len() - 1,
+            "tick {t}: every vehicle but the ego"
         );
+        for (v, s) in others.iter().zip(&states[t][1..]) {
+            assert_eq!(v["slot"], s.0);
+            assert_eq!(v["predicates"].as_object().unwrap().len(), names.len());
+        }
     }
+    // The rules' formulas are in the layout, once; each tick's monitors refer to them by index.
     let rules = EngineConfig::default().rules.global;
+    let layout = layout.expect("layout");
+    assert_eq!(layout["rules"].as_array().unwrap().len(), rules.len());
     for m in &ltl {
         let r = m["rules"].as_array().unwrap();
         assert_eq!(r.len(), rules.len());
         for (i, f) in rules.iter().enumerate() {
-            assert_eq!(r[i]["formula"], f.as_str());
+            assert_eq!(r[i]["index"], i);
+            assert_eq!(
+                layout["rules"][r[i]["index"].as_u64().unwrap() as usize],
+                f.as_str()
+            );
             assert!(["accept", "reject", "undecided"].contains(&r[i]["verdict"].as_str().unwrap()));
         }
         assert_eq!(m["option"]["option"], "default");
@@ -504,6 +587,7 @@ fn python_official_readers_accept_the_recording() {
         .arg(root.join("tests/record_check.py"))
         .arg(&path)
         .arg(root.join("planner/src/record/SceneUpdate.json"))
+        .arg(root.join("planner/src/record/FrameTransforms.json"))
         .output()
     {
         Ok(o) => o,
@@ -523,6 +607,10 @@ fn python_official_readers_accept_the_recording() {
     }
     assert!(out.status.success(), "{text}");
     assert!(text.contains("OK"), "{text}");
+    assert!(
+        text.contains("foxglove.FrameTransforms") && text.contains("foxglove.SceneUpdate"),
+        "{text}"
+    );
     println!("{text}");
 }
 

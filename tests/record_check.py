@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Checks a tamp recording with the official readers (used by tests/record.rs).
 
-usage: record_check.py FILE.mcap OFFICIAL_SCENEUPDATE_SCHEMA.json
+usage: record_check.py FILE.mcap OFFICIAL_SCHEMA.json [OFFICIAL_SCHEMA.json ...]
 
 Reads every message with Python's `mcap` package (the seeking reader, which uses the
 summary, and the non-seeking reader, which scans the file; both check the chunk CRCs, the
-latter the data section's CRC as well), checks the summary section's CRC, checks that the
-embedded foxglove.SceneUpdate schema is the official one, and validates every message against
-its channel's JSON schema (`jsonschema`). Exit 0: valid; 1: invalid; 77: packages missing.
+latter the data section's CRC as well), checks the summary section's CRC, checks that every
+embedded schema named like one of the official files (foxglove.SceneUpdate,
+foxglove.FrameTransforms: by their titles) is that official document, and validates every
+message against its channel's JSON schema (`jsonschema`). Exit 0: valid; 1: invalid; 77:
+packages missing.
 """
 import json
 import struct
@@ -37,11 +39,14 @@ def strict(schema):
 
 
 def main():
-    path, official_path = sys.argv[1], sys.argv[2]
-    official = json.load(open(official_path))
+    path = sys.argv[1]
+    official = {}
+    for p in sys.argv[2:]:
+        doc = json.load(open(p))
+        official[doc["title"]] = doc
     counts = Counter()
     validators = {}
-    scene_checked = 0
+    foxglove_checked = Counter()
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
@@ -52,8 +57,9 @@ def main():
             assert channel.message_encoding == "json", channel.topic
             if schema.id not in validators:
                 s = json.loads(schema.data)
-                if schema.name == "foxglove.SceneUpdate":
-                    assert s == official, "embedded SceneUpdate schema differs from the official one"
+                if schema.name.startswith("foxglove."):
+                    assert schema.name in official, f"no official document given for {schema.name}"
+                    assert s == official[schema.name], f"embedded {schema.name} differs from the official one"
                 cls = jsonschema.validators.validator_for(s)
                 cls.check_schema(s)
                 validators[schema.id] = (cls(s), cls(strict(s)))
@@ -66,8 +72,8 @@ def main():
                 print(f"INVALID {channel.topic} at {message.log_time}: {errors[0].message} "
                       f"at {list(errors[0].path)}")
                 sys.exit(1)
-            if schema.name == "foxglove.SceneUpdate":
-                scene_checked += 1
+            if schema.name.startswith("foxglove."):
+                foxglove_checked[schema.name] += 1
         stats = summary.statistics
         assert stats.message_count == sum(counts.values()), (stats.message_count, counts)
     with open(path, "rb") as f:
@@ -80,7 +86,8 @@ def main():
     summary_start, _, summary_crc = struct.unpack_from("<QQI", footer, 9)
     if summary_crc != 0:
         assert zlib.crc32(data[summary_start:-8 - 4]) == summary_crc, "summary CRC"
-    print(f"OK {sum(counts.values())} messages, {scene_checked} foxglove.SceneUpdate valid, "
+    valid = ", ".join(f"{n} {name}" for name, n in sorted(foxglove_checked.items()))
+    print(f"OK {sum(counts.values())} messages ({valid} valid), "
           f"topics {dict(sorted(counts.items()))}")
 
 

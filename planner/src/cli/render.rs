@@ -69,7 +69,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 return Err(BadInput(format!(
                     "{}: no {} messages to draw",
                     args.file.display(),
-                    crate::record::topics::VEHICLES
+                    crate::record::topics::VEHICLE_STATES
                 ))
                 .into());
             }

@@ -80,7 +80,7 @@ use serde::Serialize;
 use tamp_engine::layout::Layout;
 use tamp_engine::world::rules::MAX_MONITORS;
 use tamp_engine::world::{REWARD_TERMS, VehicleView, WorldStatus};
-use tamp_engine::{Predicate, WorldBatch};
+use tamp_engine::{Kind, Predicate, WorldBatch};
 use writer::{Mcap, MessageAt};
 
 pub use read::{Recording, TickFrame, VehicleFrame};
@@ -89,10 +89,12 @@ pub use read::{Recording, TickFrame, VehicleFrame};
 pub mod topics {
     pub const ROAD: &str = "/scene/road";
     pub const VEHICLES: &str = "/scene/vehicles";
+    pub const TRANSFORMS: &str = "/scene/transforms";
     pub const PLANNED_PATH: &str = "/scene/planned_path";
     pub const LAYOUT: &str = "/world/layout";
     pub const INFO: &str = "/run/info";
     pub const EGO: &str = "/ego/state";
+    pub const VEHICLE_STATES: &str = "/vehicles";
     pub const PREDICATES: &str = "/predicates";
     pub const LTL: &str = "/ltl";
     pub const REWARD: &str = "/reward";
@@ -112,6 +114,14 @@ const SCENE_UPDATE_COMPACT_LEN: usize = json::minified_len(SCENE_UPDATE_SCHEMA.a
 /// `SCENE_UPDATE_SCHEMA` without its indentation (40% of the bytes; every recording holds it
 /// twice, in the data section and in the summary), computed at compile time.
 static SCENE_UPDATE_COMPACT: [u8; SCENE_UPDATE_COMPACT_LEN] = json::minify(SCENE_UPDATE_SCHEMA.as_bytes());
+
+/// The official `foxglove.FrameTransforms` JSON schema (foxglove/foxglove-sdk, MIT), embedded
+/// minified like `SCENE_UPDATE_SCHEMA`.
+pub const FRAME_TRANSFORMS_SCHEMA: &str = include_str!("FrameTransforms.json");
+
+const FRAME_TRANSFORMS_COMPACT_LEN: usize = json::minified_len(FRAME_TRANSFORMS_SCHEMA.as_bytes());
+static FRAME_TRANSFORMS_COMPACT: [u8; FRAME_TRANSFORMS_COMPACT_LEN] =
+    json::minify(FRAME_TRANSFORMS_SCHEMA.as_bytes());
 
 /// An error writing a recording.
 #[derive(Debug, thiserror::Error)]
@@ -153,10 +163,12 @@ pub struct TreeRecord {
 enum Topic {
     Road,
     Vehicles,
+    Transforms,
     Path,
     Layout,
     Info,
     Ego,
+    VehicleStates,
     Predicates,
     Ltl,
     Reward,
@@ -164,49 +176,29 @@ enum Topic {
     Tree,
 }
 
-const TOPICS: usize = 11;
+const TOPICS: usize = 13;
 
 /// The constant text of the per-tick messages (field names and vocabularies, escaped once).
 struct Text {
-    vehicles: scene::VehiclesText,
+    transforms: scene::TransformsText,
     /// Per predicate (`Predicate::ALL` order): `"name":false` and `"name":true`.
     preds: Vec<[String; 2]>,
     /// The `{name: bool}` objects of the masks seen so far (an episode sees a few dozen).
     pred_objects: RefCell<Vec<(u32, Box<[u8]>)>>,
-    /// Per global rule: its formula and `{"index":i,"formula":"...","state":`.
-    rules: Vec<(String, String)>,
     /// Per reward term: `"name":`.
     terms: Vec<String>,
 }
 
-fn rule_prefix(index: usize, formula: &str) -> String {
-    let mut out = Vec::with_capacity(formula.len() + 40);
-    json::raw(&mut out, "{\"index\":");
-    json::uint(&mut out, index as u64);
-    json::raw(&mut out, ",\"formula\":");
-    json::string(&mut out, formula);
-    json::raw(&mut out, ",\"state\":");
-    String::from_utf8(out).expect("JSON text is UTF-8")
-}
-
 impl Text {
-    fn new(batch: &WorldBatch) -> Text {
+    fn new() -> Text {
         let preds = Predicate::ALL
             .iter()
             .map(|p| [false, true].map(|b| format!("{}{b}", json::key(p.name()))))
             .collect();
-        let rules = batch
-            .rules()
-            .global
-            .iter()
-            .enumerate()
-            .map(|(i, t)| (t.source().to_string(), rule_prefix(i, t.source())))
-            .collect();
         Text {
-            vehicles: scene::VehiclesText::new(&batch.params().layout),
+            transforms: scene::TransformsText::new(),
             preds,
             pred_objects: RefCell::new(Vec::new()),
-            rules,
             terms: REWARD_TERMS.iter().map(|t| json::key(t)).collect(),
         }
     }
@@ -292,13 +284,39 @@ fn write_ego(
     out.push(b'}');
 }
 
-/// `/predicates` (`tamp.Predicates`): the ego's and every vehicle's predicates.
+/// `/vehicles` (`tamp.Vehicles`): every vehicle's slot, kind, footprint centre, heading, speed.
+fn write_vehicle_states(out: &mut Vec<u8>, head: &[u8], vehicles: &[VehicleView]) {
+    out.extend_from_slice(head);
+    json::raw(out, ",\"vehicles\":[");
+    for (i, v) in vehicles.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        json::raw(out, "{\"slot\":");
+        json::uint(out, v.slot as u64);
+        json::raw(out, ",\"kind\":");
+        json::string(out, scene::kind_name(v.kind));
+        for (key, value) in [
+            (",\"cx\":", v.cx),
+            (",\"cy\":", v.cy),
+            (",\"theta\":", v.theta),
+            (",\"v\":", v.v),
+        ] {
+            json::raw(out, key);
+            json::f32(out, value);
+        }
+        out.push(b'}');
+    }
+    json::raw(out, "]}");
+}
+
+/// `/predicates` (`tamp.Predicates`): the ego's predicates, and every other vehicle's.
 fn write_predicates(out: &mut Vec<u8>, text: &Text, head: &[u8], ego_mask: u32, vehicles: &[VehicleView]) {
     out.extend_from_slice(head);
     json::raw(out, ",\"ego\":");
     write_preds(out, text, ego_mask);
     json::raw(out, ",\"vehicles\":[");
-    for (i, v) in vehicles.iter().enumerate() {
+    for (i, v) in vehicles.iter().filter(|v| v.slot != 0).enumerate() {
         if i > 0 {
             out.push(b',');
         }
@@ -316,7 +334,6 @@ fn write_predicates(out: &mut Vec<u8>, text: &Text, head: &[u8], ego_mask: u32, 
 /// `/ltl` (`tamp.Monitors`): each global rule's state and verdict, and the running option's.
 fn write_monitors(
     out: &mut Vec<u8>,
-    text: &Text,
     batch: &WorldBatch,
     world: usize,
     head: &[u8],
@@ -329,10 +346,9 @@ fn write_monitors(
         if i > 0 {
             out.push(b',');
         }
-        match text.rules.get(i) {
-            Some((formula, prefix)) if formula == table.source() => json::raw(out, prefix),
-            _ => json::raw(out, &rule_prefix(i, table.source())),
-        }
+        json::raw(out, "{\"index\":");
+        json::uint(out, i as u64);
+        json::raw(out, ",\"state\":");
         json::uint(out, u64::from(states[i]));
         json::raw(out, ",\"verdict\":");
         json::string(out, table.verdict(states[i]).as_str());
@@ -443,6 +459,8 @@ pub struct Recorder {
     dt_ns: u64,
     /// The recorded world's vehicles of the current tick.
     views: Vec<VehicleView>,
+    /// (slot, kind) of the vehicles `/scene/vehicles` last showed (`None`: nothing yet).
+    shown: Option<Vec<(usize, Kind)>>,
     /// The current tick's `{"tick":T,"time_s":S` (`write_tick`).
     head: Vec<u8>,
     /// (episode, tick) of the last recorded tick: the same state is not recorded twice.
@@ -493,10 +511,10 @@ impl Gathered {
 /// that the batch becomes the chunk without a copy and the threads meet once per chunk.
 const BATCH_TICKS: u32 = FLUSH_TICKS;
 
-/// The room a batch starts with: `BATCH_TICKS` ticks of 5 to 8.5 KB, the first batch also the
-/// schemas (35 KB) (a buffer grows when it must; doubling would copy it).
-const BATCH_BYTES: usize = 224 * 1024;
-const BATCH_HEADS: usize = 8 * BATCH_TICKS as usize;
+/// The room a batch starts with: `BATCH_TICKS` ticks of 2 to 4.5 KB (a buffer grows when it
+/// must; doubling would copy it).
+const BATCH_BYTES: usize = 96 * 1024;
+const BATCH_HEADS: usize = 10 * BATCH_TICKS as usize;
 
 /// Batch buffers a recorder uses at most: one being filled, one queued, one the writer thread
 /// is compressing. Where the writer lags, the recorder waits for a buffer back rather than
@@ -629,9 +647,15 @@ fn open_mcap(file: File) -> std::io::Result<Mcap> {
             encoding: "jsonschema",
             data: &SCENE_UPDATE_COMPACT,
         },
+        writer::SchemaDef {
+            name: "foxglove.FrameTransforms",
+            encoding: "jsonschema",
+            data: &FRAME_TRANSFORMS_COMPACT,
+        },
         json("tamp.Layout", &s.layout),
         json("tamp.RunInfo", &s.info),
         json("tamp.EgoState", &s.ego),
+        json("tamp.Vehicles", &s.vehicles),
         json("tamp.Predicates", &s.predicates),
         json("tamp.Monitors", &s.monitors),
         json("tamp.Reward", &s.reward),
@@ -647,15 +671,17 @@ fn open_mcap(file: File) -> std::io::Result<Mcap> {
     let channels: [_; TOPICS] = [
         channel(topics::ROAD, 0),
         channel(topics::VEHICLES, 0),
+        channel(topics::TRANSFORMS, 1),
         channel(topics::PLANNED_PATH, 0),
-        channel(topics::LAYOUT, 1),
-        channel(topics::INFO, 2),
-        channel(topics::EGO, 3),
-        channel(topics::PREDICATES, 4),
-        channel(topics::LTL, 5),
-        channel(topics::REWARD, 6),
-        channel(topics::OPTION, 7),
-        channel(topics::TREE, 8),
+        channel(topics::LAYOUT, 2),
+        channel(topics::INFO, 3),
+        channel(topics::EGO, 4),
+        channel(topics::VEHICLE_STATES, 5),
+        channel(topics::PREDICATES, 6),
+        channel(topics::LTL, 7),
+        channel(topics::REWARD, 8),
+        channel(topics::OPTION, 9),
+        channel(topics::TREE, 10),
     ];
     Mcap::create(
         file,
@@ -844,11 +870,12 @@ impl Recorder {
                 heads,
                 sequence: OPENING_MESSAGES,
             },
-            text: Text::new(batch),
+            text: Text::new(),
             dt,
             // Whole microseconds: the f32 dt 0.1 is 100 ms exactly, not 100.000001.
             dt_ns: (f64::from(dt) * 1e6).round() as u64 * 1000,
             views: Vec::with_capacity(tamp_engine::SLOTS),
+            shown: None,
             head: Vec::with_capacity(64),
             last: None,
             had_path: false,
@@ -988,8 +1015,22 @@ impl Recorder {
         let head = &self.head[..];
         let text = &self.text;
 
-        self.out.push(Topic::Vehicles, t_ns, |out| {
-            scene::write_vehicles_scene(out, &text.vehicles, t, views.iter().copied())
+        // The vehicles' entities move with their frames: they are written again only when a
+        // vehicle comes or goes (or changes kind).
+        let same = self.shown.as_ref().is_some_and(|shown| {
+            shown.len() == views.len() && shown.iter().zip(&views).all(|(s, v)| *s == (v.slot, v.kind))
+        });
+        if !same {
+            let layout = &batch.params().layout;
+            self.out.put(
+                Topic::Vehicles,
+                t_ns,
+                &scene::vehicles_scene(layout, t, views.iter().copied()),
+            );
+            self.shown = Some(views.iter().map(|v| (v.slot, v.kind)).collect());
+        }
+        self.out.push(Topic::Transforms, t_ns, |out| {
+            scene::write_vehicle_transforms(out, &text.transforms, t, views.iter().copied())
         });
         if planned_path.is_some() || self.had_path {
             self.out
@@ -1002,12 +1043,15 @@ impl Recorder {
                 write_ego(out, batch, world, &s, head, ego)
             });
         }
+        self.out.push(Topic::VehicleStates, t_ns, |out| {
+            write_vehicle_states(out, head, &views)
+        });
         let ego_mask = ego.map_or(0, |v| v.mask);
         self.out.push(Topic::Predicates, t_ns, |out| {
             write_predicates(out, text, head, ego_mask, &views)
         });
         self.out.push(Topic::Ltl, t_ns, |out| {
-            write_monitors(out, text, batch, world, head, running_option)
+            write_monitors(out, batch, world, head, running_option)
         });
         self.out.push(Topic::Reward, t_ns, |out| {
             write_reward(out, text, batch, world, &s, head)
@@ -1160,6 +1204,23 @@ mod tests {
     }
 
     #[derive(Serialize)]
+    struct VehicleState {
+        slot: usize,
+        kind: &'static str,
+        cx: f32,
+        cy: f32,
+        theta: f32,
+        v: f32,
+    }
+
+    #[derive(Serialize)]
+    struct VehiclesMsg {
+        tick: u32,
+        time_s: f32,
+        vehicles: Vec<VehicleState>,
+    }
+
+    #[derive(Serialize)]
     struct VehiclePreds {
         slot: usize,
         kind: &'static str,
@@ -1175,9 +1236,8 @@ mod tests {
     }
 
     #[derive(Serialize)]
-    struct RuleMsg<'a> {
+    struct RuleMsg {
         index: usize,
-        formula: &'a str,
         state: u8,
         verdict: &'static str,
     }
@@ -1193,7 +1253,7 @@ mod tests {
     struct MonitorsMsg<'a> {
         tick: u32,
         time_s: f32,
-        rules: Vec<RuleMsg<'a>>,
+        rules: Vec<RuleMsg>,
         option: Option<OptionMonitorMsg<'a>>,
     }
 
@@ -1221,9 +1281,9 @@ mod tests {
         let time_s = s.tick as f32 * batch.params().dt;
         let t = scene::Time::from_ns(u64::from(s.tick) * 100_000_000);
         let p = batch.params();
-        let mut out =
-            vec![serde_json::to_vec(&scene::vehicles_scene(&p.layout, t, batch.vehicles(world))).unwrap()];
+        let mut out = vec![serde_json::to_vec(&scene::vehicle_transforms(t, batch.vehicles(world))).unwrap()];
         let mut vehicles = Vec::new();
+        let mut states = Vec::new();
         let mut ego_mask = 0;
         for v in batch.vehicles(world) {
             if v.slot == 0 {
@@ -1254,12 +1314,30 @@ mod tests {
                     .unwrap(),
                 );
             }
-            vehicles.push(VehiclePreds {
+            states.push(VehicleState {
                 slot: v.slot,
                 kind: scene::kind_name(v.kind),
-                predicates: Preds(v.mask),
+                cx: v.cx,
+                cy: v.cy,
+                theta: v.theta,
+                v: v.v,
             });
+            if v.slot != 0 {
+                vehicles.push(VehiclePreds {
+                    slot: v.slot,
+                    kind: scene::kind_name(v.kind),
+                    predicates: Preds(v.mask),
+                });
+            }
         }
+        out.push(
+            serde_json::to_vec(&VehiclesMsg {
+                tick: s.tick,
+                time_s,
+                vehicles: states,
+            })
+            .unwrap(),
+        );
         out.push(
             serde_json::to_vec(&PredicatesMsg {
                 tick: s.tick,
@@ -1277,7 +1355,6 @@ mod tests {
             .enumerate()
             .map(|(i, table)| RuleMsg {
                 index: i,
-                formula: table.source(),
                 state: states[i],
                 verdict: table.verdict(states[i]).as_str(),
             })
@@ -1333,7 +1410,7 @@ mod tests {
         let mut head = Vec::new();
         write_tick(&mut head, s.tick, time_s);
         let mut out = vec![Vec::new()];
-        scene::write_vehicles_scene(&mut out[0], &text.vehicles, t, views.iter().copied());
+        scene::write_vehicle_transforms(&mut out[0], &text.transforms, t, views.iter().copied());
         let ego = views.iter().find(|v| v.slot == 0);
         if let Some(ego) = ego {
             let mut m = Vec::new();
@@ -1341,10 +1418,13 @@ mod tests {
             out.push(m);
         }
         let mut m = Vec::new();
+        write_vehicle_states(&mut m, &head, &views);
+        out.push(m);
+        let mut m = Vec::new();
         write_predicates(&mut m, text, &head, ego.map_or(0, |v| v.mask), &views);
         out.push(m);
         let mut m = Vec::new();
-        write_monitors(&mut m, text, batch, world, &head, running_option);
+        write_monitors(&mut m, batch, world, &head, running_option);
         out.push(m);
         let mut m = Vec::new();
         write_reward(&mut m, text, batch, world, &s, &head);
@@ -1363,7 +1443,7 @@ mod tests {
         for (scenario, seed) in [("stopped-car", 3), ("no-stopped-car", 2), ("full-task", 5)] {
             let sc = Arc::new(TrafficScenario::new(set.get(scenario).unwrap().clone()));
             let mut batch = WorldBatch::new(&cfg, sc, 9, seed, AutoReset::Disabled).unwrap();
-            let text = Text::new(&batch);
+            let text = Text::new();
             for tick in 0..cfg.max_ticks() {
                 for world in [0, 4, 8] {
                     let option = (tick % 3 == 0).then_some("default");
@@ -1391,11 +1471,25 @@ mod tests {
     }
 
     #[test]
-    fn the_embedded_scene_update_schema_is_the_official_document() {
-        let official: serde_json::Value = serde_json::from_str(SCENE_UPDATE_SCHEMA).unwrap();
-        let compact: serde_json::Value = serde_json::from_slice(&SCENE_UPDATE_COMPACT).unwrap();
-        assert_eq!(official, compact);
-        assert!(SCENE_UPDATE_COMPACT.len() < SCENE_UPDATE_SCHEMA.len() * 6 / 10);
-        assert!(!SCENE_UPDATE_COMPACT.contains(&b'\n'));
+    fn the_embedded_foxglove_schemas_are_the_official_documents() {
+        for (text, compact, title) in [
+            (
+                SCENE_UPDATE_SCHEMA,
+                &SCENE_UPDATE_COMPACT[..],
+                "foxglove.SceneUpdate",
+            ),
+            (
+                FRAME_TRANSFORMS_SCHEMA,
+                &FRAME_TRANSFORMS_COMPACT[..],
+                "foxglove.FrameTransforms",
+            ),
+        ] {
+            let official: serde_json::Value = serde_json::from_str(text).unwrap();
+            let parsed: serde_json::Value = serde_json::from_slice(compact).unwrap();
+            assert_eq!(official, parsed);
+            assert_eq!(official["title"], title);
+            assert!(compact.len() < text.len() * 7 / 10, "{title}");
+            assert!(!compact.contains(&b'\n'));
+        }
     }
 }

@@ -44,19 +44,20 @@ pub struct LayoutInfo {
     pub rules: Vec<String>,
 }
 
-/// One vehicle as the scene showed it.
+/// One vehicle of one tick (`/vehicles`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct VehicleFrame {
     pub slot: usize,
     /// "ego", "traffic" or "parked".
     pub kind: String,
-    /// Footprint centre, m, and heading, rad.
+    /// Footprint centre, m, heading, rad, and speed, m/s.
     pub cx: f32,
     pub cy: f32,
     pub theta: f32,
+    pub v: f32,
 }
 
-/// The scene of one tick.
+/// The vehicles (and the ego's planned path) of one tick.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TickFrame {
     pub time_ns: u64,
@@ -70,7 +71,7 @@ pub struct Recording {
     pub path: PathBuf,
     pub layout: LayoutInfo,
     pub info: BTreeMap<String, String>,
-    /// `/scene/vehicles`, in log-time order.
+    /// `/vehicles`, in log-time order.
     pub frames: Vec<TickFrame>,
     /// `/ego/state` messages as JSON, in log-time order.
     pub ego: Vec<Value>,
@@ -87,27 +88,19 @@ fn f(v: &Value) -> f32 {
 }
 
 fn parse_vehicles(msg: &Value) -> Vec<VehicleFrame> {
-    let mut out = Vec::new();
-    for e in msg["entities"].as_array().into_iter().flatten() {
-        let meta = |k: &str| -> Option<String> {
-            e["metadata"]
-                .as_array()?
-                .iter()
-                .find(|kv| kv["key"] == k)
-                .and_then(|kv| kv["value"].as_str().map(str::to_string))
-        };
-        let Some(cube) = e["cubes"].get(0) else { continue };
-        let pos = &cube["pose"]["position"];
-        let q = &cube["pose"]["orientation"];
-        out.push(VehicleFrame {
-            slot: meta("slot").and_then(|s| s.parse().ok()).unwrap_or(0),
-            kind: meta("kind").unwrap_or_else(|| "traffic".into()),
-            cx: f(&pos["x"]),
-            cy: f(&pos["y"]),
-            theta: 2.0 * f(&q["z"]).atan2(f(&q["w"])),
-        });
-    }
-    out
+    msg["vehicles"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|v| VehicleFrame {
+            slot: v["slot"].as_u64().unwrap_or(0) as usize,
+            kind: v["kind"].as_str().unwrap_or("traffic").to_string(),
+            cx: f(&v["cx"]),
+            cy: f(&v["cy"]),
+            theta: f(&v["theta"]),
+            v: f(&v["v"]),
+        })
+        .collect()
 }
 
 fn parse_path(msg: &Value) -> Option<Vec<(f32, f32)>> {
@@ -162,7 +155,7 @@ impl Recording {
             let wanted = [
                 topics::LAYOUT,
                 topics::INFO,
-                topics::VEHICLES,
+                topics::VEHICLE_STATES,
                 topics::PLANNED_PATH,
                 topics::EGO,
                 topics::TREE,
@@ -191,7 +184,7 @@ impl Recording {
                         }
                     }
                 }
-                topics::VEHICLES => frames.push(TickFrame {
+                topics::VEHICLE_STATES => frames.push(TickFrame {
                     time_ns: m.log_time,
                     vehicles: parse_vehicles(&v),
                     planned_path: None,

@@ -1,5 +1,5 @@
-//! `foxglove.SceneUpdate` messages (the official JSON schema in `SceneUpdate.json`), built from
-//! the world's geometry and vehicles.
+//! `foxglove.SceneUpdate` and `foxglove.FrameTransforms` messages (the official JSON schemas in
+//! `SceneUpdate.json` and `FrameTransforms.json`), built from the world's geometry and vehicles.
 //!
 //! Only the fields the schema defines are written; every primitive list is present (empty when
 //! unused) so readers that do not fill defaults see complete entities.
@@ -194,7 +194,7 @@ pub struct KeyValue {
 #[derive(Serialize)]
 pub struct Entity {
     pub timestamp: Time,
-    pub frame_id: &'static str,
+    pub frame_id: String,
     pub id: String,
     pub lifetime: Duration,
     pub frame_locked: bool,
@@ -213,7 +213,7 @@ impl Entity {
     pub fn new(timestamp: Time, id: String) -> Entity {
         Entity {
             timestamp,
-            frame_id: FRAME,
+            frame_id: FRAME.into(),
             id,
             lifetime: FOREVER,
             frame_locked: false,
@@ -380,24 +380,34 @@ pub fn static_scene(l: &Layout, t: Time) -> SceneUpdate {
 /// Vehicle height in the scene, m (the world is 2-D).
 pub const VEHICLE_HEIGHT: f32 = 1.5;
 
-/// Every vehicle as a cube at its footprint centre, rotated by its heading, with an arrow
-/// along the heading and a label.
+/// The frame a vehicle's entity is drawn in: the vehicle's own (x forward, y left, origin at
+/// the footprint centre on the ground), placed in `FRAME` by `/scene/transforms`.
+pub fn vehicle_frame(slot: usize) -> String {
+    format!("vehicle/{slot}")
+}
+
+/// Every vehicle as an entity locked to its own frame (`vehicle_frame`): a cube, an arrow along
+/// the heading and a label. The entities do not move: `vehicle_transforms` moves their frames,
+/// so this is written only when the set of vehicles changes (one per vehicle `SceneUpdate`
+/// a tick would be half of a recording's bytes).
 pub fn vehicles_scene<I: Iterator<Item = VehicleView>>(l: &Layout, t: Time, vehicles: I) -> SceneUpdate {
     let mut entities = Vec::with_capacity(SLOTS);
     for v in vehicles {
-        let mut e = Entity::new(t, format!("vehicle/{}", v.slot));
-        let color = kind_color(v.kind);
+        let id = vehicle_frame(v.slot);
+        let mut e = Entity::new(t, id.clone());
+        e.frame_id = id;
+        e.frame_locked = true;
         e.cubes.push(Cube {
-            pose: Pose::at(v.cx, v.cy, 0.5 * VEHICLE_HEIGHT, v.theta),
+            pose: Pose::at(0.0, 0.0, 0.5 * VEHICLE_HEIGHT, 0.0),
             size: Vec3 {
                 x: 2.0 * l.half_length,
                 y: 2.0 * l.half_width,
                 z: VEHICLE_HEIGHT,
             },
-            color,
+            color: kind_color(v.kind),
         });
         e.arrows.push(Arrow {
-            pose: Pose::at(v.cx, v.cy, VEHICLE_HEIGHT + 0.1, v.theta),
+            pose: Pose::at(0.0, 0.0, VEHICLE_HEIGHT + 0.1, 0.0),
             shaft_length: 1.5,
             shaft_diameter: 0.25,
             head_length: 0.8,
@@ -405,16 +415,12 @@ pub fn vehicles_scene<I: Iterator<Item = VehicleView>>(l: &Layout, t: Time, vehi
             color: MARKING,
         });
         e.texts.push(Text {
-            pose: Pose::at(v.cx, v.cy, VEHICLE_HEIGHT + 1.2, 0.0),
+            pose: Pose::at(0.0, 0.0, VEHICLE_HEIGHT + 1.2, 0.0),
             billboard: true,
             font_size: 14.0,
             scale_invariant: true,
             color: MARKING,
-            text: if v.kind == Kind::Ego {
-                format!("ego {:.1} m/s", v.v)
-            } else {
-                format!("{} {:.1} m/s", v.slot, v.v)
-            },
+            text: label(v.slot, v.kind),
         });
         e.metadata.push(KeyValue {
             key: "kind",
@@ -429,26 +435,78 @@ pub fn vehicles_scene<I: Iterator<Item = VehicleView>>(l: &Layout, t: Time, vehi
     SceneUpdate::replacing(t, entities)
 }
 
-/// The constant text of `vehicles_scene`'s entities (field names, sizes, colours), built once
-/// per recording for `write_vehicles_scene`: the text between two values is one piece.
-pub struct VehiclesText {
-    /// After the entity's timestamp, up to its slot number.
-    id: String,
-    /// Per kind (`kind_index`): after the slot number in the id, up to the slot in the metadata.
-    meta: [String; 3],
-    /// After the metadata's slot: up to the arrow's x.
-    arrows: String,
-    /// Per primitive (arrow, cube): after the position's y, up to the orientation's z.
-    z: [String; 2],
-    /// Per primitive (arrow, cube): after the orientation's w, up to the next x (for the cube,
-    /// up to its colour).
-    after_pose: [String; 2],
-    /// Per kind: the cube's colour, up to the label's x.
-    cube_end: [String; 3],
-    /// After the label's y, up to its text.
-    text: String,
-    /// Room for the numbers of one tick's entity (no allocation per tick).
-    scratch: std::cell::RefCell<Vec<u8>>,
+/// A vehicle's label: "ego", or its slot and kind ("3 traffic").
+pub fn label(slot: usize, kind: Kind) -> String {
+    match kind {
+        Kind::Ego => "ego".into(),
+        _ => format!("{slot} {}", kind_name(kind)),
+    }
+}
+
+/// `foxglove.FrameTransform`.
+#[derive(Serialize)]
+pub struct FrameTransform {
+    pub timestamp: Time,
+    pub parent_frame_id: &'static str,
+    pub child_frame_id: String,
+    pub translation: Vec3,
+    pub rotation: Quat,
+}
+
+/// `foxglove.FrameTransforms` (the official JSON schema in `FrameTransforms.json`).
+#[derive(Serialize)]
+pub struct FrameTransforms {
+    pub transforms: Vec<FrameTransform>,
+}
+
+/// Where every vehicle is at `t`: its frame's origin at its footprint centre, rotated by its
+/// heading, in `FRAME`.
+pub fn vehicle_transforms<I: Iterator<Item = VehicleView>>(t: Time, vehicles: I) -> FrameTransforms {
+    FrameTransforms {
+        transforms: vehicles
+            .map(|v| FrameTransform {
+                timestamp: t,
+                parent_frame_id: FRAME,
+                child_frame_id: vehicle_frame(v.slot),
+                translation: Vec3 {
+                    x: v.cx,
+                    y: v.cy,
+                    z: 0.0,
+                },
+                rotation: Quat::yaw(v.theta),
+            })
+            .collect(),
+    }
+}
+
+/// The constant text of `vehicle_transforms` (escaped once per recording), for
+/// `write_vehicle_transforms`.
+pub struct TransformsText {
+    /// Up to a vehicle's slot: `,"parent_frame_id":"world","child_frame_id":"vehicle/`.
+    frame: String,
+    /// After the translation's y, up to the rotation's z.
+    rotation: String,
+}
+
+impl TransformsText {
+    pub fn new() -> TransformsText {
+        let mut parent = Vec::new();
+        json::string(&mut parent, FRAME);
+        let zero = number(0.0);
+        TransformsText {
+            frame: format!(
+                ",\"parent_frame_id\":{},\"child_frame_id\":\"vehicle/",
+                String::from_utf8(parent).expect("JSON text is UTF-8")
+            ),
+            rotation: format!(",\"z\":{zero}}},\"rotation\":{{\"x\":{zero},\"y\":{zero},\"z\":"),
+        }
+    }
+}
+
+impl Default for TransformsText {
+    fn default() -> Self {
+        TransformsText::new()
+    }
 }
 
 fn number(v: f32) -> String {
@@ -457,180 +515,36 @@ fn number(v: f32) -> String {
     String::from_utf8(out).expect("JSON text is UTF-8")
 }
 
-fn color_text(c: Color) -> String {
-    format!(
-        "{{\"r\":{},\"g\":{},\"b\":{},\"a\":{}}}",
-        number(c.r),
-        number(c.g),
-        number(c.b),
-        number(c.a)
-    )
-}
-
-fn kind_index(kind: Kind) -> usize {
-    match kind {
-        Kind::Ego => 0,
-        Kind::Traffic => 1,
-        Kind::Parked => 2,
-    }
-}
-
-const KINDS: [Kind; 3] = [Kind::Ego, Kind::Traffic, Kind::Parked];
-
-impl VehiclesText {
-    pub fn new(l: &Layout) -> VehiclesText {
-        let h = VEHICLE_HEIGHT;
-        let z = |height: f32| {
-            format!(
-                ",\"z\":{}}},\"orientation\":{{\"x\":{n},\"y\":{n},\"z\":",
-                number(height),
-                n = number(0.0)
-            )
-        };
-        let mut frame = Vec::new();
-        json::string(&mut frame, FRAME);
-        VehiclesText {
-            id: format!(
-                ",\"frame_id\":{},\"id\":\"vehicle/",
-                String::from_utf8(frame).expect("UTF-8")
-            ),
-            meta: KINDS.map(|k| {
-                format!(
-                    "\",\"lifetime\":{{\"sec\":0,\"nsec\":0}},\"frame_locked\":false,\
-                     \"metadata\":[{{\"key\":\"kind\",\"value\":\"{}\"}},{{\"key\":\"slot\",\"value\":\"",
-                    kind_name(k)
-                )
-            }),
-            arrows: "\"}],\"arrows\":[{\"pose\":{\"position\":{\"x\":".into(),
-            z: [z(h + 0.1), z(0.5 * h)],
-            after_pose: [
-                format!(
-                    "}}}},\"shaft_length\":{},\"shaft_diameter\":{},\"head_length\":{},\"head_diameter\":{},\
-                     \"color\":{}}}],\"cubes\":[{{\"pose\":{{\"position\":{{\"x\":",
-                    number(1.5),
-                    number(0.25),
-                    number(0.8),
-                    number(0.6),
-                    color_text(MARKING)
-                ),
-                format!(
-                    "}}}},\"size\":{{\"x\":{},\"y\":{},\"z\":{}}},\"color\":",
-                    number(2.0 * l.half_length),
-                    number(2.0 * l.half_width),
-                    number(h)
-                ),
-            ],
-            cube_end: KINDS.map(|k| {
-                format!(
-                    "{}}}],\"spheres\":[],\"cylinders\":[],\"lines\":[],\"triangles\":[],\
-                     \"texts\":[{{\"pose\":{{\"position\":{{\"x\":",
-                    color_text(kind_color(k))
-                )
-            }),
-            text: format!(
-                ",\"z\":{}}},\"orientation\":{{\"x\":{z},\"y\":{z},\"z\":{z},\"w\":{w}}}}},\"billboard\":true,\
-                 \"font_size\":{},\"scale_invariant\":true,\"color\":{},\"text\":",
-                number(h + 1.2),
-                number(14.0),
-                color_text(MARKING),
-                z = number(0.0),
-                w = number(1.0),
-            ),
-            scratch: std::cell::RefCell::new(Vec::with_capacity(128)),
-        }
-    }
-}
-
-/// Appends `format!("{v:.1}")` without `core::fmt` (its exact-precision path cost a recorded
-/// tick about a microsecond): an `f32` times 10 is exact in `f64`, and `core::fmt` rounds the
-/// exact value half to even, as `round_ties_even` does; a negative value keeps its sign
-/// ("-0.0"). Huge or non-finite values go through `core::fmt`.
-pub fn one_decimal(out: &mut Vec<u8>, v: f32) {
-    let x = f64::from(v) * 10.0;
-    if !x.is_finite() || x.abs() >= 1e18 {
-        use std::io::Write;
-        let _ = write!(out, "{v:.1}");
-        return;
-    }
-    let r = x.abs().round_ties_even() as u64;
-    if v.is_sign_negative() {
-        out.push(b'-');
-    }
-    json::uint(out, r / 10);
-    out.push(b'.');
-    out.push(b'0' + (r % 10) as u8);
-}
-
-/// Writes `vehicles_scene(l, t, vehicles)` as JSON to `out`: the same bytes `serde_json` writes,
-/// without its per-field work (a recorded tick's largest message).
-pub fn write_vehicles_scene<I: Iterator<Item = VehicleView>>(
+/// Writes `vehicle_transforms(t, vehicles)` as JSON to `out`: the same bytes `serde_json`
+/// writes, without its per-field work (written every tick).
+pub fn write_vehicle_transforms<I: Iterator<Item = VehicleView>>(
     out: &mut Vec<u8>,
-    text: &VehiclesText,
+    text: &TransformsText,
     t: Time,
     vehicles: I,
 ) {
-    // The timestamp, then per entity its four numbers, in one scratch buffer.
-    let mut scratch = text.scratch.borrow_mut();
-    let buf = &mut *scratch;
-    buf.clear();
-    json::raw(buf, "{\"sec\":");
-    json::uint(buf, t.sec);
-    json::raw(buf, ",\"nsec\":");
-    json::uint(buf, u64::from(t.nsec));
-    buf.push(b'}');
-    let time_end = buf.len();
-    json::raw(out, "{\"deletions\":[{\"timestamp\":");
-    out.extend_from_slice(&buf[..time_end]);
-    json::raw(out, ",\"type\":1,\"id\":\"\"}],\"entities\":[");
+    json::raw(out, "{\"transforms\":[");
     for (i, v) in vehicles.enumerate() {
         if i > 0 {
             out.push(b',');
         }
         let q = Quat::yaw(v.theta);
-        buf.truncate(time_end);
-        let mut ends = [0; 4];
-        for (end, value) in ends.iter_mut().zip([v.cx, v.cy, q.z, q.w]) {
-            json::f32(buf, value);
-            *end = buf.len();
-        }
-        let time = &buf[..time_end];
-        let (x, y) = (&buf[time_end..ends[0]], &buf[ends[0]..ends[1]]);
-        let (qz, qw) = (&buf[ends[1]..ends[2]], &buf[ends[2]..ends[3]]);
-        let kind = kind_index(v.kind);
-        json::raw(out, "{\"timestamp\":");
-        out.extend_from_slice(time);
-        json::raw(out, &text.id);
+        json::raw(out, "{\"timestamp\":{\"sec\":");
+        json::uint(out, t.sec);
+        json::raw(out, ",\"nsec\":");
+        json::uint(out, u64::from(t.nsec));
+        out.push(b'}');
+        json::raw(out, &text.frame);
         json::uint(out, v.slot as u64);
-        json::raw(out, &text.meta[kind]);
-        json::uint(out, v.slot as u64);
-        json::raw(out, &text.arrows);
-        // Arrow, then cube: position and heading.
-        for k in 0..2 {
-            out.extend_from_slice(x);
-            json::raw(out, ",\"y\":");
-            out.extend_from_slice(y);
-            json::raw(out, &text.z[k]);
-            out.extend_from_slice(qz);
-            json::raw(out, ",\"w\":");
-            out.extend_from_slice(qw);
-            json::raw(out, &text.after_pose[k]);
-        }
-        json::raw(out, &text.cube_end[kind]);
-        out.extend_from_slice(x);
+        json::raw(out, "\",\"translation\":{\"x\":");
+        json::f32(out, v.cx);
         json::raw(out, ",\"y\":");
-        out.extend_from_slice(y);
-        json::raw(out, &text.text);
-        // The label, as `vehicles_scene` formats it (digits, letters, '.', '-': nothing to escape).
-        if v.kind == Kind::Ego {
-            json::raw(out, "\"ego ");
-        } else {
-            out.push(b'"');
-            json::uint(out, v.slot as u64);
-            out.push(b' ');
-        }
-        one_decimal(out, v.v);
-        json::raw(out, " m/s\"");
-        json::raw(out, "}],\"models\":[]}");
+        json::f32(out, v.cy);
+        json::raw(out, &text.rotation);
+        json::f32(out, q.z);
+        json::raw(out, ",\"w\":");
+        json::f32(out, q.w);
+        json::raw(out, "}}");
     }
     json::raw(out, "]}");
 }
@@ -651,41 +565,4 @@ pub fn path_scene(t: Time, path: Option<&[(f32, f32)]>) -> SceneUpdate {
         None => Vec::new(),
     };
     SceneUpdate::replacing(t, entities)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn one_decimal_is_core_fmt() {
-        let check = |v: f32| {
-            let mut out = Vec::new();
-            one_decimal(&mut out, v);
-            assert_eq!(String::from_utf8(out).unwrap(), format!("{v:.1}"), "{v:e}");
-        };
-        // Every 9973rd bit pattern (both signs, all magnitudes), ties (k / 20, k / 4), signed zeros,
-        // the huge and the non-finite.
-        let mut b: u32 = 0;
-        while let Some(next) = b.checked_add(9973) {
-            check(f32::from_bits(b));
-            b = next;
-        }
-        for k in -20_000..20_000 {
-            check(k as f32 * 0.05);
-            check(k as f32 * 0.25);
-        }
-        for v in [
-            0.0,
-            -0.0,
-            -0.04,
-            1e-30,
-            f32::MAX,
-            f32::MIN,
-            f32::NAN,
-            f32::INFINITY,
-        ] {
-            check(v);
-        }
-    }
 }

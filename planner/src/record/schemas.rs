@@ -13,6 +13,7 @@ pub struct Schemas {
     pub layout: String,
     pub info: String,
     pub ego: String,
+    pub vehicles: String,
     pub predicates: String,
     pub monitors: String,
     pub reward: String,
@@ -105,6 +106,13 @@ fn terms(description: &str) -> String {
     ])
 }
 
+fn kind() -> String {
+    obj(&[
+        ("type", r#""string""#),
+        ("enum", &strings(["ego", "traffic", "parked"])),
+    ])
+}
+
 pub fn all() -> Schemas {
     let m = |d: &str| described("number", d);
     let preds = predicates();
@@ -182,13 +190,12 @@ pub fn all() -> Schemas {
                 ),
             ],
         ),
-        predicates: object(
-            "tamp.Predicates",
-            "Every predicate of every vehicle (Predicate::ALL)",
+        vehicles: object(
+            "tamp.Vehicles",
+            "Every vehicle (the ego too): slot, kind, footprint centre, heading and speed",
             &[
                 ("tick", TICK),
                 ("time_s", TIME),
-                ("ego", &preds),
                 (
                     "vehicles",
                     &obj(&[
@@ -201,15 +208,39 @@ pub fn all() -> Schemas {
                                     "properties",
                                     &obj(&[
                                         ("slot", INT),
-                                        (
-                                            "kind",
-                                            &obj(&[
-                                                ("type", r#""string""#),
-                                                ("enum", &strings(["ego", "traffic", "parked"])),
-                                            ]),
-                                        ),
-                                        ("predicates", &preds),
+                                        ("kind", &kind()),
+                                        ("cx", &m("footprint centre x, m")),
+                                        ("cy", &m("footprint centre y, m")),
+                                        ("theta", &m("heading, rad")),
+                                        ("v", &m("speed, m/s")),
                                     ]),
+                                ),
+                                ("required", &strings(["slot", "kind", "cx", "cy", "theta", "v"])),
+                            ]),
+                        ),
+                    ]),
+                ),
+            ],
+        ),
+        predicates: object(
+            "tamp.Predicates",
+            "Every predicate (Predicate::ALL) of the ego and of every other vehicle",
+            &[
+                ("tick", TICK),
+                ("time_s", TIME),
+                ("ego", &preds),
+                (
+                    "vehicles",
+                    &obj(&[
+                        ("type", r#""array""#),
+                        ("description", r#""the other vehicles (the ego's are under ego)""#),
+                        (
+                            "items",
+                            &obj(&[
+                                ("type", r#""object""#),
+                                (
+                                    "properties",
+                                    &obj(&[("slot", INT), ("kind", &kind()), ("predicates", &preds)]),
                                 ),
                                 ("required", &strings(["slot", "kind", "predicates"])),
                             ]),
@@ -235,8 +266,10 @@ pub fn all() -> Schemas {
                                 (
                                     "properties",
                                     &obj(&[
-                                        ("index", INT),
-                                        ("formula", STRING),
+                                        (
+                                            "index",
+                                            r#"{"type":"integer","minimum":0,"description":"the rule's formula is /world/layout rules[index]"}"#,
+                                        ),
                                         ("state", INT),
                                         (
                                             "verdict",
@@ -247,7 +280,7 @@ pub fn all() -> Schemas {
                                         ),
                                     ]),
                                 ),
-                                ("required", &strings(["index", "formula", "state", "verdict"])),
+                                ("required", &strings(["index", "state", "verdict"])),
                             ]),
                         ),
                     ]),
@@ -349,6 +382,7 @@ mod tests {
             ("tamp.Layout", &s.layout),
             ("tamp.RunInfo", &s.info),
             ("tamp.EgoState", &s.ego),
+            ("tamp.Vehicles", &s.vehicles),
             ("tamp.Predicates", &s.predicates),
             ("tamp.Monitors", &s.monitors),
             ("tamp.Reward", &s.reward),
