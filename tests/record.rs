@@ -653,7 +653,9 @@ fn start_long_recording(path: &Path, bytes: u64) -> Option<std::process::Child> 
 #[test]
 fn killed_recording_is_readable_up_to_the_last_chunk() {
     let path = temp("killed.mcap");
-    let Some(mut child) = start_long_recording(&path, 30_000) else {
+    // Past the schemas (about 38 KB, uncompressed before the first chunk) and the opening
+    // chunk: at least one chunk of ticks is in the file.
+    let Some(mut child) = start_long_recording(&path, 50_000) else {
         println!("SKIP: the run finished before it could be killed");
         return;
     };
@@ -677,7 +679,7 @@ fn killed_recording_is_readable_up_to_the_last_chunk() {
 #[test]
 fn ctrl_c_finishes_the_recording() {
     let path = temp("interrupted.mcap");
-    let Some(mut child) = start_long_recording(&path, 20_000) else {
+    let Some(mut child) = start_long_recording(&path, 50_000) else {
         println!("SKIP: the run finished before it could be interrupted");
         return;
     };

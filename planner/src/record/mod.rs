@@ -18,23 +18,29 @@
 //! | topic | schema | when |
 //! |---|---|---|
 //! | `/scene/road` | `foxglove.SceneUpdate` | once, t = 0 |
-//! | `/scene/vehicles` | `foxglove.SceneUpdate` | every tick |
+//! | `/scene/vehicles` | `foxglove.SceneUpdate` | tick 0, and ticks where a vehicle came or went |
+//! | `/scene/transforms` | `foxglove.FrameTransforms` | every tick |
 //! | `/scene/planned_path` | `foxglove.SceneUpdate` | ticks with a planned path (and the first without) |
 //! | `/world/layout` | `tamp.Layout` | once, t = 0 |
 //! | `/run/info` | `tamp.RunInfo` | `record_info` |
 //! | `/ego/state` | `tamp.EgoState` | every tick |
+//! | `/vehicles` | `tamp.Vehicles` | every tick |
 //! | `/predicates` | `tamp.Predicates` | every tick |
 //! | `/ltl` | `tamp.Monitors` | every tick |
 //! | `/reward` | `tamp.Reward` | every tick |
 //! | `/option` | `tamp.Option` | every tick |
 //! | `/plan/tree` | `tamp.SearchTree` | `record_plan` |
 //!
+//! A vehicle is an entity locked to its own frame `vehicle/<slot>` (cube, heading arrow, label),
+//! and `/scene/transforms` moves the frames: the per-tick scene is one transform per vehicle
+//! rather than whole entities (which were half of a recording's bytes).
+//!
 //! Durability: a zstd chunk is closed every `FLUSH_TICKS` ticks and written to the file, so a
-//! killed process leaves a file readable up to the last closed chunk (the first chunk, with the
-//! schemas, layout and road, is written as soon as the writer thread has it); `finish` (or
-//! dropping the recorder, as a panic does) writes the index and footer. Long loops that record
-//! should call `install_interrupt_handler` once and stop when `interrupted()` says so, then
-//! `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a kill
+//! killed process leaves a file readable up to the last closed chunk (the schemas and channels,
+//! uncompressed, and the first chunk, with the layout and road, are written as soon as the
+//! writer thread has them); `finish` (or dropping the recorder, as a panic does) writes the
+//! index and footer. Long loops that record should call `install_interrupt_handler` once and
+//! stop when `interrupted()` says so, then `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a kill
 //! in a `tamp plan`, where 2 s simulated is two searches of wall time.
 //!
 //! The file is written by `writer.rs` (not the `mcap` crate's writer, which the reader and the
@@ -53,13 +59,14 @@
 //!
 //! Cost (issue #8: an unrecorded run pays nothing, a recorded one-world `tamp sim` less than
 //! 2x; `tamp bench record` measures it, `docs/recordings.md` has the figures). A recorded tick
-//! is about 5 KB of JSON, so the per-tick messages are written by hand (`json.rs`: field names
+//! is about 2.5 KB of JSON, so the per-tick messages are written by hand (`json.rs`: field names
 //! escaped once, predicate objects cached per mask, no `core::fmt`; the same bytes `serde_json`
 //! writes, checked by the unit tests), and the per-file work is kept small (the official schema
 //! is minified at compile time, the own schemas are written as text, an existing file is
 //! replaced rather than truncated: see `create_file`). What remains is zstd on the writer
-//! thread (about 1.2 ns per byte, 130 KB per chunk), the JSON on the calling thread (6-8 us per
-//! tick) and the first chunks of a process, which compress several times slower than the rest.
+//! thread (a 20-tick chunk of about 57 KB takes 90-200 us, the first chunks of a process up to
+//! four times that), the JSON on the calling thread (5-10 us per tick) and the per-process
+//! start (the writer thread, the file).
 
 pub mod draw;
 pub mod font;
@@ -734,8 +741,8 @@ fn lock_pool() -> std::sync::MutexGuard<'static, Pool> {
     POOL.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-/// The first chunk, of its own: the schemas, channels, `/world/layout` and `/scene/road`. The
-/// calling thread writes it while the writer thread starts and makes its zstd context, and
+/// The first chunk, of its own: `/world/layout` and `/scene/road` (the schemas and channels
+/// precede it, outside the chunks). The calling thread writes it while the writer thread starts and makes its zstd context, and
 /// hands it over at once: the writer compresses it while the first ticks are simulated (a
 /// first compression is slow: code and memory that nothing else touched).
 struct Opening {
@@ -747,10 +754,13 @@ struct Opening {
     worlds: usize,
 }
 
+/// Room for the opening chunk's messages (the road is about 6 KB).
+const OPENING_BYTES: usize = 16 * 1024;
+
 /// Messages of the opening chunk (their sequence numbers come first).
 const OPENING_MESSAGES: u32 = 2;
 
-fn write_opening(w: &Mcap, o: &Opening) -> Gathered {
+fn write_opening(o: &Opening) -> Gathered {
     let l = &o.layout;
     let layout = LayoutMsg {
         dt: o.dt,
@@ -771,7 +781,7 @@ fn write_opening(w: &Mcap, o: &Opening) -> Gathered {
         reward_terms: &REWARD_TERMS,
     };
     let mut g = Gathered {
-        data: w.first_records(),
+        data: Vec::with_capacity(OPENING_BYTES),
         heads: Vec::with_capacity(OPENING_MESSAGES as usize),
         sequence: 0,
     };
@@ -855,7 +865,7 @@ impl Recorder {
             .spawn(move || write_jobs(handed, queue, give_back, told))
             .map_err(io_err(&path))?;
         let mcap = open_mcap(file).map_err(io_err(&path))?;
-        let first = write_opening(&mcap, &opening);
+        let first = write_opening(&opening);
         let _ = hand.send(mcap);
         let mut rec = Recorder {
             path,

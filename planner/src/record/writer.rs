@@ -214,9 +214,10 @@ fn widen(bounds: Option<(u64, u64)>, t: u64) -> Option<(u64, u64)> {
 }
 
 impl Mcap {
-    /// Starts the file: magic and header (written out with the first chunk). The first batch
-    /// of messages must begin with `first_records()` (the schemas and channels: they open the
-    /// first chunk).
+    /// Starts the file: magic, header, and the schema and channel records (written out with the
+    /// first chunk). They stand outside the chunks, uncompressed: they are constant text (most
+    /// of it the official Foxglove schemas), which compressed cold made the first chunk of a
+    /// recording its slowest; the summary repeats them, as the format wants.
     pub fn create(
         file: File,
         library: &str,
@@ -253,6 +254,8 @@ impl Mcap {
             put_u32(&mut channel_records, 0); // metadata: an empty map
             end_record(&mut channel_records, at);
         }
+        pending.extend_from_slice(&schema_records);
+        pending.extend_from_slice(&channel_records);
         Ok(Mcap {
             file: Some(file),
             pending,
@@ -305,13 +308,8 @@ impl Mcap {
         self.zstd = Some(l.zstd);
     }
 
-    /// The schema and channel records, which the first batch must begin with.
-    pub fn first_records(&self) -> Vec<u8> {
-        [&self.schema_records[..], &self.channel_records[..]].concat()
-    }
-
-    /// Adds a batch of records (`first_records()` in the first one; then message records
-    /// written with `begin_message` / `end_message`, back to back) to the open chunk;
+    /// Adds a batch of message records (written with `begin_message` / `end_message`, back to
+    /// back) to the open chunk;
     /// `messages` says where each message starts; `crc`, the batch's CRC-32 where the caller
     /// computed it (it still has the bytes in its cache). A batch that opens a chunk becomes
     /// the chunk (no copy). Returns an empty buffer for the next batch (the chunk's old one, or
@@ -325,10 +323,6 @@ impl Mcap {
         if !self.chunk.is_empty() && self.chunk.len() + data.len() > CHUNK_LIMIT {
             self.close_chunk()?;
         }
-        debug_assert!(
-            self.chunk_count > 0 || !self.chunk.is_empty() || data.starts_with(&self.schema_records),
-            "the first batch begins with first_records()"
-        );
         let base = self.chunk.len() as u64;
         match crc {
             Some(crc) => self
@@ -620,8 +614,8 @@ mod tests {
     }
 
     /// A batch of messages: (channel, log time, JSON), after `prefix`.
-    fn batch(prefix: &[u8], messages: &[(u8, u64, &str)], sequence: &mut u32) -> (Vec<u8>, Vec<MessageAt>) {
-        let (mut data, mut heads) = (prefix.to_vec(), Vec::new());
+    fn batch(messages: &[(u8, u64, &str)], sequence: &mut u32) -> (Vec<u8>, Vec<MessageAt>) {
+        let (mut data, mut heads) = (Vec::new(), Vec::new());
         for &(channel, log_time, json) in messages {
             let start = begin_message(&mut data);
             data.extend_from_slice(json.as_bytes());
@@ -641,14 +635,13 @@ mod tests {
         let path = temp("w.mcap");
         let mut w = open(&path);
         let mut seq = 0;
-        let (d, h) = batch(&w.first_records(), &[(0, 0, "{}"), (1, 0, "1.5")], &mut seq);
+        let (d, h) = batch(&[(0, 0, "{}"), (1, 0, "1.5")], &mut seq);
         w.messages(d, &h, None).unwrap();
         let mut map = BTreeMap::new();
         map.insert("k".to_string(), "v".to_string());
         w.metadata("info", &map);
         // A second batch in the same chunk (appended), then a third that opens a new one.
         let (d, h) = batch(
-            &[],
             &[(0, 100, r#"{"x":1}"#), (2, 100, "{}"), (0, 200, "{}")],
             &mut seq,
         );
@@ -661,7 +654,7 @@ mod tests {
             .take_while(Result::is_ok)
             .count();
         assert_eq!(n, 5);
-        let (d, h) = batch(&[], &[(1, 300, "2")], &mut seq);
+        let (d, h) = batch(&[(1, 300, "2")], &mut seq);
         w.messages(d, &h, None).unwrap();
         w.finish().unwrap();
 
@@ -724,7 +717,7 @@ mod tests {
     fn a_file_without_messages_is_valid() {
         let path = temp("empty.mcap");
         let mut w = open(&path);
-        let (d, h) = batch(&w.first_records(), &[], &mut 0);
+        let (d, h) = batch(&[], &mut 0);
         w.messages(d, &h, None).unwrap();
         w.finish().unwrap();
         let bytes = std::fs::read(&path).unwrap();
