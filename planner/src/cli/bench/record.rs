@@ -3,8 +3,10 @@
 //!
 //! 1. Whole runs, as a user sees them: `tamp sim --worlds 1 --quiet` of each episode, with and
 //!    without `--record`, as child processes of this same binary, alternated (unrecorded,
-//!    recorded, unrecorded, ...) so that both see the same machine; medians of wall time, and
-//!    the mean CPU time of all their threads (Linux: `/proc`, 10 ms ticks summed over the runs).
+//!    recorded, unrecorded, ...) so that both see the same machine; medians of wall time and of
+//!    the CPU time of all their threads (`getrusage` of the children). The CPU ratio is what
+//!    the wall ratio becomes when the other cores are busy (the writer thread then runs on the
+//!    same core as the simulation).
 //! 2. In this process: an episode (batch creation included) unrecorded and recorded, wall
 //!    and CPU time, and the recorder's time on the calling thread: creating the file (with the
 //!    run info), each tick, and `finish` (which waits for the writer thread to write the rest).
@@ -56,28 +58,30 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
-/// CPU time so far, in seconds, of this process (all threads) or of its waited-for children,
-/// from `/proc/self/stat` (clock ticks of 1/100 s); `None` where there is no such file.
+/// CPU time so far (user + system), in seconds, of this process (all threads) or of its
+/// waited-for children: `getrusage`, to the microsecond.
+#[cfg(unix)]
 fn cpu_s(children: bool) -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the command name (which is in parentheses and may hold spaces): state is
-    // field 3, utime 14, stime 15, cutime 16, cstime 17.
-    let rest = &stat[stat.rfind(')')? + 1..];
-    let f: Vec<u64> = rest
-        .split_whitespace()
-        .skip(11)
-        .take(4)
-        .map(|x| x.parse().unwrap_or(0))
-        .collect();
-    let ticks = if children {
-        f.get(2)? + f.get(3)?
+    let who = if children {
+        libc::RUSAGE_CHILDREN
     } else {
-        f.first()? + f.get(1)?
+        libc::RUSAGE_SELF
     };
-    Some(ticks as f64 / 100.0)
+    // SAFETY: `getrusage` only writes the `rusage` it is given, which lives through the call.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(who, &mut usage) } != 0 {
+        return None;
+    }
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Some(s(usage.ru_utime) + s(usage.ru_stime))
 }
 
-/// Mean CPU time per call of `f` over `n` calls, in ms (`None` without `/proc`).
+#[cfg(not(unix))]
+fn cpu_s(_children: bool) -> Option<f64> {
+    None
+}
+
+/// Mean CPU time per call of `f` over `n` calls, in ms (`None` where it cannot be read).
 fn cpu_per_call(
     children: bool,
     n: usize,
@@ -90,10 +94,10 @@ fn cpu_per_call(
     Ok(before.zip(cpu_s(children)).map(|(a, b)| (b - a) * 1e3 / n as f64))
 }
 
-fn cpu_text(without: Option<f64>, with: Option<f64>) -> String {
+fn cpu_text(what: &str, without: Option<f64>, with: Option<f64>) -> String {
     match (without, with) {
         (Some(a), Some(b)) if a > 0.0 => format!(
-            "; CPU (all threads, mean) {a:.2} ms vs {b:.2} ms, ratio {:.2}",
+            "; CPU (all threads, {what}) {a:.2} ms vs {b:.2} ms, ratio {:.2}",
             b / a
         ),
         _ => String::new(),
@@ -269,38 +273,54 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
         whole_run(&exe, scenario, seed, args.threads, None)?;
         whole_run(&exe, scenario, seed, args.threads, Some(&file))?;
         let (mut without, mut with) = (Vec::new(), Vec::new());
-        let (mut cpu_without, mut cpu_with) = (Some(0.0), Some(0.0));
+        let (mut cpu_without, mut cpu_with) = (Vec::new(), Vec::new());
         for _ in 0..args.runs {
             let c = cpu_s(true);
             without.push(whole_run(&exe, scenario, seed, args.threads, None)?);
             let d = cpu_s(true);
             with.push(whole_run(&exe, scenario, seed, args.threads, Some(&file))?);
             let e = cpu_s(true);
-            cpu_without = cpu_without.zip(c.zip(d)).map(|(sum, (c, d))| sum + d - c);
-            cpu_with = cpu_with.zip(d.zip(e)).map(|(sum, (d, e))| sum + e - d);
+            if let (Some(c), Some(d), Some(e)) = (c, d, e) {
+                cpu_without.push((d - c) * 1e3);
+                cpu_with.push((e - d) * 1e3);
+            }
         }
-        let per_run = |sum: Option<f64>| sum.map(|s| s * 1e3 / args.runs as f64);
+        let cpu_median = |v: &mut Vec<f64>| (!v.is_empty()).then(|| median(v));
+        let (cpu_without, cpu_with) = (cpu_median(&mut cpu_without), cpu_median(&mut cpu_with));
         let (without, with) = (median(&mut without), median(&mut with));
         let ratio = with / without;
         worst = worst.max(ratio);
         println!("  {scenario} seed {seed} ({ticks} ticks recorded):");
         println!(
             "    tamp sim, whole run: median wall unrecorded {without:.2} ms, recorded {with:.2} ms, ratio {ratio:.2}{}",
-            cpu_text(per_run(cpu_without), per_run(cpu_with))
+            cpu_text("median", cpu_without, cpu_with)
         );
         println!(
             "    in process: median wall episode unrecorded {plain:.3} ms, recorded {recorded:.3} ms, ratio {:.2}{}",
             recorded / plain,
-            cpu_text(cpu_plain, cpu_recorded)
+            cpu_text("mean", cpu_plain, cpu_recorded)
         );
         println!(
             "    recorder on the calling thread (median): create + run info {create:.3} ms, \
              per tick {per_tick:.2} us, finish (waits for the writer thread) {finish:.3} ms"
         );
-        rows.push((scenario, ratio));
+        let cpu_ratio = cpu_without
+            .zip(cpu_with)
+            .and_then(|(a, b)| (a > 0.0).then(|| b / a));
+        rows.push((scenario, ratio, cpu_ratio));
     }
     let _ = std::fs::remove_file(&file);
-    let names: Vec<String> = rows.iter().map(|(s, r)| format!("{s} {r:.2}")).collect();
+    let cpu: Vec<String> = rows
+        .iter()
+        .filter_map(|(s, _, c)| c.map(|c| format!("{s} {c:.2}")))
+        .collect();
+    if !cpu.is_empty() {
+        println!(
+            "  CPU-time ratios of whole runs (the wall ratio when the other cores are busy): {}",
+            cpu.join(", ")
+        );
+    }
+    let names: Vec<String> = rows.iter().map(|(s, r, _)| format!("{s} {r:.2}")).collect();
     println!(
         "  ratios of whole runs: {}; headline = the largest",
         names.join(", ")
