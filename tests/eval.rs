@@ -162,4 +162,60 @@ fn bad_input_exits_with_2() {
         "/nonexistent/eval.toml",
     );
     bad(&["eval", "merge", "/nonexistent/dir"], "/nonexistent/dir");
+    bad(
+        &[
+            "bench",
+            "plan",
+            "--searches",
+            "1",
+            "--planner-config",
+            "/nonexistent/planner.toml",
+        ],
+        "/nonexistent/planner.toml",
+    );
+}
+
+#[test]
+fn bench_plan_takes_a_planner_config() {
+    let out = dir("bench-plan");
+    std::fs::create_dir_all(&out).unwrap();
+    let cfg = out.join("planner.toml");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/planner.toml")).unwrap();
+    let text: String = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("iterations =") {
+                "iterations = 20"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&cfg, text).unwrap();
+    let o = ok(tamp(&[
+        "bench",
+        "plan",
+        "--searches",
+        "2",
+        "--planner-config",
+        cfg.to_str().unwrap(),
+    ]));
+    assert!(o.contains(" x 20 iterations"), "{o}");
+    assert!(
+        o.lines().last().unwrap_or("").starts_with("search_ms_median: "),
+        "{o}"
+    );
+    // The search flags override the file.
+    let o = ok(tamp(&[
+        "bench",
+        "plan",
+        "--searches",
+        "2",
+        "--planner-config",
+        cfg.to_str().unwrap(),
+        "--iterations",
+        "30",
+    ]));
+    assert!(o.contains(" x 30 iterations"), "{o}");
 }

@@ -1,14 +1,14 @@
 //! `tamp bench plan`: wall time of one search (100 iterations to 10 s) on stopped-car worlds.
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
 use tamp_engine::{AutoReset, WorldBatch};
 
 use crate::cli::BadInput;
-use crate::cli::plan::{SearchArgs, build_options};
+use crate::cli::plan::{SearchArgs, build_options, load_planner_config};
 use crate::cli::world_args::{WorldArgs, with_threads};
-use crate::config::PlannerConfig;
 use crate::mcts::Planner;
 
 #[derive(Args, Debug)]
@@ -18,6 +18,10 @@ pub struct PlanBenchArgs {
     pub searches: usize,
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Planner config (TOML); default: the embedded configs/planner.toml. The search flags
+    /// override it.
+    #[arg(long, value_name = "FILE")]
+    pub planner_config: Option<PathBuf>,
     #[command(flatten)]
     pub search: SearchArgs,
     #[command(flatten)]
@@ -30,7 +34,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     }
     let engine = args.world.engine()?;
     let generator = args.world.generator("stopped-car")?;
-    let mut cfg = PlannerConfig::default();
+    let mut cfg = load_planner_config(&args.planner_config)?;
     args.search.apply(&mut cfg)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
