@@ -55,6 +55,11 @@ enum TrainCommand {
     /// One option (Default, Follow, Pass, Stop, Wait, Left, Right, Finish).
     Option {
         name: String,
+        /// Copy the policy to configs/pretrained/ and replace its entry in manifest.toml, whose
+        /// [config] becomes --config's text. The shipped high levels were trained over the old
+        /// option: retrain them too (`train high-level --ship`).
+        #[arg(long)]
+        ship: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -78,6 +83,10 @@ enum TrainCommand {
     EndToEnd {
         #[arg(long, default_value_t = 32)]
         hidden: usize,
+        /// Copy the policy to configs/pretrained/ and replace (or add) its entry in
+        /// manifest.toml, whose [config] becomes --config's text.
+        #[arg(long)]
+        ship: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -299,10 +308,30 @@ fn ship_to_pretrained(out: &Path, summary: &Summary) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--ship` of a job trained alone: its policy into configs/pretrained/, its entry (with this
+/// commit and command) into the manifest.
+fn ship_alone(common: &Common, out: &Path, job: &JobSummary) -> anyhow::Result<()> {
+    let config_text = match &common.config {
+        Some(p) => Some(std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?),
+        None => None,
+    };
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    manifest::ship_one(
+        out,
+        &ship_dir(),
+        job,
+        &git_commit(),
+        &command,
+        config_text.as_deref(),
+    )?;
+    println!("shipped {} to {}", job.file, ship_dir().display());
+    Ok(())
+}
+
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     match args.command {
         TrainCommand::All { common, ship } => run_all(common, ship),
-        TrainCommand::Option { name, common } => {
+        TrainCommand::Option { name, ship, common } => {
             let (tc, _) = load_config(&common)?;
             if crate::options::learned::spec_by_name(&name).is_none() {
                 return Err(BadInput(format!(
@@ -312,7 +341,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             }
             let engine = common.world.engine()?;
             let s = train_option_job(&engine, &tc, &name, &tc.out_dir, None)?;
-            print_summary(&[s]);
+            print_summary(std::slice::from_ref(&s));
+            if ship {
+                ship_alone(&common, &tc.out_dir, &s)?;
+            }
             Ok(())
         }
         TrainCommand::HighLevel {
@@ -331,33 +363,21 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, None)?;
             print_summary(std::slice::from_ref(&s));
             if ship {
-                let config_text = match &common.config {
-                    Some(p) => Some(
-                        std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
-                    ),
-                    None => None,
-                };
-                let command = std::env::args().collect::<Vec<_>>().join(" ");
-                manifest::ship_one(
-                    &tc.out_dir,
-                    &ship_dir(),
-                    &s,
-                    &git_commit(),
-                    &command,
-                    config_text.as_deref(),
-                )?;
-                println!("shipped {} to {}", s.file, ship_dir().display());
+                ship_alone(&common, &tc.out_dir, &s)?;
             }
             Ok(())
         }
-        TrainCommand::EndToEnd { hidden, common } => {
+        TrainCommand::EndToEnd { hidden, ship, common } => {
             let (tc, _) = load_config(&common)?;
             if hidden == 0 {
                 return Err(BadInput("--hidden must be at least 1".into()).into());
             }
             let engine = common.world.engine()?;
             let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, None)?;
-            print_summary(&[s]);
+            print_summary(std::slice::from_ref(&s));
+            if ship {
+                ship_alone(&common, &tc.out_dir, &s)?;
+            }
             Ok(())
         }
         TrainCommand::Eval {
