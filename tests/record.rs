@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use tamp::record::{self, Recorder, Recording, TreeNode, TreeRecord, topics};
+use tamp::record::{self, Recorder, Recording, TreeNode, TreeRecord, WriterMode, topics};
 use tamp_engine::{AutoReset, EngineConfig, Kind, ScenarioSet, TrafficScenario, WorldBatch};
 
 fn temp(name: &str) -> PathBuf {
@@ -71,9 +71,21 @@ fn tree() -> TreeRecord {
 /// Records world 1 of a 3-world batch through the library, with a planned path on even ticks
 /// and a tree every 10 ticks; returns the file and the world state of every recorded tick.
 fn record_library(path: &Path) -> (Vec<Snapshot>, usize) {
+    record_library_with(path, WriterMode::Auto)
+}
+
+fn record_library_with(path: &Path, mode: WriterMode) -> (Vec<Snapshot>, usize) {
     let mut b = batch("stopped-car", 3, 3);
     let w = 1;
-    let mut rec = Recorder::create(path, &b).expect("create");
+    let mut rec = Recorder::create_with(path, &b, mode).expect("create");
+    assert_eq!(
+        rec.writer_thread(),
+        match mode {
+            WriterMode::Thread => true,
+            WriterMode::Inline => false,
+            WriterMode::Auto => rec.writer_thread(),
+        }
+    );
     rec.record_info(&[("scenario", "stopped-car"), ("seed", "3")])
         .expect("info");
     let mut states = Vec::new();
@@ -146,6 +158,17 @@ fn check_indexes(bytes: &[u8], summary: &mcap::Summary) {
     assert_eq!(indexed, stats.message_count);
     let counted: BTreeMap<u16, u64> = stats.channel_message_counts.clone().into_iter().collect();
     assert_eq!(per_channel, counted);
+}
+
+#[test]
+fn the_writer_thread_and_the_inline_writer_write_the_same_file() {
+    let (a, b) = (temp("thread.mcap"), temp("inline.mcap"));
+    let (sa, pa) = record_library_with(&a, WriterMode::Thread);
+    let (sb, pb) = record_library_with(&b, WriterMode::Inline);
+    assert_eq!((sa.len(), pa), (sb.len(), pb));
+    let (a, b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert!(a.len() > 10_000);
+    assert!(a == b, "{} vs {} bytes", a.len(), b.len());
 }
 
 #[test]
@@ -713,45 +736,47 @@ fn ctrl_c_finishes_the_recording() {
     );
 }
 
-/// The writer thread behind the recorder: `flush` returns once the closed chunk is in the file
-/// (readable while the recording goes on), and dropping an unfinished recorder (as a panic
-/// does) still writes the summary.
+/// The writer behind the recorder (a thread, or the calling thread): `flush` returns once the
+/// closed chunk is in the file (readable while the recording goes on), and dropping an
+/// unfinished recorder (as a panic does) still writes the summary.
 #[test]
 fn flush_reaches_the_file_and_drop_finishes_it() {
-    let path = temp("flush.mcap");
-    let mut b = batch("no-stopped-car", 2, 1);
-    let mut rec = Recorder::create(&path, &b).expect("create");
-    rec.record_tick(&b, 0, None, None).expect("tick");
-    for _ in 0..7 {
-        b.step(None);
+    for mode in [WriterMode::Thread, WriterMode::Inline] {
+        let path = temp(&format!("flush-{mode:?}.mcap"));
+        let mut b = batch("no-stopped-car", 2, 1);
+        let mut rec = Recorder::create_with(&path, &b, mode).expect("create");
         rec.record_tick(&b, 0, None, None).expect("tick");
-    }
-    rec.flush().expect("flush");
-    let cut = Recording::open(&path).expect("a flushed recording opens");
-    assert_eq!(cut.frames.len(), 8, "every tick before the flush is in the file");
-    assert!(
-        cut.truncated.is_some()
-            || mcap::Summary::read(&std::fs::read(&path).unwrap())
-                .ok()
-                .flatten()
-                .is_none()
-    );
-    for _ in 0..30 {
-        b.step(None);
-        rec.record_tick(&b, 0, None, None).expect("tick");
-    }
-    drop(rec);
-    let bytes = std::fs::read(&path).unwrap();
-    let summary = mcap::Summary::read(&bytes)
-        .expect("summary")
-        .expect("a dropped recorder finishes the file");
-    check_indexes(&bytes, &summary);
-    let n = summary.stats.as_ref().unwrap().message_count;
-    assert_eq!(n, mcap::MessageStream::new(&bytes).unwrap().count() as u64);
-    let rec = Recording::open(&path).expect("open");
-    assert!(rec.truncated.is_none());
-    assert_eq!(rec.frames.len(), 38);
-    for (t, fr) in rec.frames.iter().enumerate() {
-        assert_eq!(fr.time_ns, t as u64 * 100_000_000);
+        for _ in 0..7 {
+            b.step(None);
+            rec.record_tick(&b, 0, None, None).expect("tick");
+        }
+        rec.flush().expect("flush");
+        let cut = Recording::open(&path).expect("a flushed recording opens");
+        assert_eq!(cut.frames.len(), 8, "every tick before the flush is in the file");
+        assert!(
+            cut.truncated.is_some()
+                || mcap::Summary::read(&std::fs::read(&path).unwrap())
+                    .ok()
+                    .flatten()
+                    .is_none()
+        );
+        for _ in 0..30 {
+            b.step(None);
+            rec.record_tick(&b, 0, None, None).expect("tick");
+        }
+        drop(rec);
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes)
+            .expect("summary")
+            .expect("a dropped recorder finishes the file");
+        check_indexes(&bytes, &summary);
+        let n = summary.stats.as_ref().unwrap().message_count;
+        assert_eq!(n, mcap::MessageStream::new(&bytes).unwrap().count() as u64);
+        let rec = Recording::open(&path).expect("open");
+        assert!(rec.truncated.is_none());
+        assert_eq!(rec.frames.len(), 38);
+        for (t, fr) in rec.frames.iter().enumerate() {
+            assert_eq!(fr.time_ns, t as u64 * 100_000_000);
+        }
     }
 }

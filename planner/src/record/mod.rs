@@ -441,12 +441,13 @@ enum Job {
 
 /// Writes one world's episode to an MCAP file.
 ///
-/// The calling thread only writes the messages' JSON, gathering `BATCH_TICKS` ticks at a time;
-/// a writer thread owns the MCAP writer (zstd, indexes, the file) and gets each batch, and
-/// every `FLUSH_TICKS` ticks the order to close the chunk, through a short queue, in order,
-/// so compression overlaps the simulation and the threads meet once per batch, not once per
-/// message.
-/// `finish` (or dropping the recorder) waits for it to write everything.
+/// The calling thread writes the messages' JSON, gathering `BATCH_TICKS` ticks at a time. With
+/// a writer thread (`WriterMode`), that thread owns the MCAP writer (zstd, indexes, the file)
+/// and gets each batch, and every `FLUSH_TICKS` ticks the order to close the chunk, through a
+/// short queue, in order, so compression overlaps the simulation and the threads meet once per
+/// batch, not once per message; `finish` (or dropping the recorder) waits for it to write
+/// everything. Inline, the calling thread does the same work itself at those points. The file
+/// is the same byte for byte either way.
 pub struct Recorder {
     path: PathBuf,
     /// `None` once finished or failed.
@@ -455,8 +456,10 @@ pub struct Recorder {
     spare: mpsc::Receiver<(Vec<u8>, Vec<MessageAt>)>,
     /// Batch buffers made so far (at most `BUFFERS`).
     buffers: usize,
-    /// The writer thread, until its outcome is known.
+    /// The writer thread, until its outcome is known (`None` inline).
     thread: Option<std::thread::JoinHandle<()>>,
+    /// Inline (`WriterMode::Inline`), the writer itself, until finished or failed.
+    inline: Option<Inline>,
     /// How the file ended: written and closed, or the error that stopped the writer thread.
     outcome: mpsc::Receiver<std::io::Result<()>>,
     /// The messages gathered since the last `send`.
@@ -797,35 +800,131 @@ fn run_jobs(
     spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
 ) -> std::io::Result<()> {
     for job in jobs {
-        match job {
-            Job::Messages {
-                data,
-                mut heads,
-                crc,
-                flush,
-            } => {
-                let data = w.messages(data, &heads, Some(crc))?;
-                heads.clear();
-                let _ = spare.send((data, heads));
-                if flush {
-                    w.flush()?;
-                }
-            }
-            Job::Metadata(name, map) => w.metadata(&name, &map),
-            Job::Flush { done } => {
-                w.flush()?;
-                if let Some(done) = done {
-                    let _ = done.send(());
-                }
-            }
-        }
+        run_job(w, job, spare)?;
     }
     w.finish()
 }
 
+/// Does one job (on the writer thread, or inline on the calling thread).
+fn run_job(w: &mut Mcap, job: Job, spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>) -> std::io::Result<()> {
+    match job {
+        Job::Messages {
+            data,
+            mut heads,
+            crc,
+            flush,
+        } => {
+            let data = w.messages(data, &heads, Some(crc))?;
+            heads.clear();
+            let _ = spare.send((data, heads));
+            if flush {
+                w.flush()?;
+            }
+        }
+        Job::Metadata(name, map) => w.metadata(&name, &map),
+        Job::Flush { done } => {
+            w.flush()?;
+            if let Some(done) = done {
+                let _ = done.send(());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Who compresses the chunks and writes the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WriterMode {
+    /// A writer thread, where a core is free for it now (`core_free_for_writer`); else inline.
+    Auto,
+    /// A writer thread: compression overlaps the simulation, at the cost of a second runnable
+    /// thread.
+    Thread,
+    /// The calling thread, between ticks: no second thread (cheaper in CPU time, and faster
+    /// where the other cores are busy).
+    Inline,
+}
+
+impl WriterMode {
+    /// `TAMP_RECORD_WRITER` = `auto` (the default), `thread` or `inline`; anything else is
+    /// `auto`.
+    pub fn from_env() -> WriterMode {
+        match std::env::var("TAMP_RECORD_WRITER").as_deref() {
+            Ok("thread") => WriterMode::Thread,
+            Ok("inline") => WriterMode::Inline,
+            _ => WriterMode::Auto,
+        }
+    }
+}
+
+/// Whether a writer thread would find a core to itself now: the runnable tasks of other
+/// processes (Linux: `/proc/loadavg`'s count less this process's running threads, which
+/// include the caller and thread-pool workers still spinning after their last job) leave a
+/// core free beside the calling thread. Where that cannot be read, yes. A writer thread pays
+/// only with a free core: with the other core busy, a one-world `tamp sim` recorded took
+/// 8.89 ms with it and 7.21 ms inline (3.53 ms unrecorded), and on an idle machine 6.92 ms
+/// with it and 7.75 ms inline (`docs/recordings.md`).
+pub fn core_free_for_writer() -> bool {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cores < 2 {
+        return false;
+    }
+    let Ok(text) = std::fs::read_to_string("/proc/loadavg") else {
+        return true;
+    };
+    // "0.29 1.42 1.47 1/113 13003": the fourth field is runnable / all tasks.
+    let Some(runnable) = text
+        .split_whitespace()
+        .nth(3)
+        .and_then(|f| f.split('/').next())
+        .and_then(|n| n.parse::<usize>().ok())
+    else {
+        return true;
+    };
+    let others = runnable.saturating_sub(own_running_threads().max(1));
+    others + 1 < cores
+}
+
+/// This process's threads in state R (running or runnable), from `/proc/self/task/*/stat`;
+/// 1 (the caller) where that cannot be read.
+fn own_running_threads() -> usize {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 1;
+    };
+    tasks
+        .filter_map(Result::ok)
+        .filter(|t| {
+            std::fs::read_to_string(t.path().join("stat"))
+                .ok()
+                .and_then(|stat| {
+                    // The state follows the command name, which is in parentheses.
+                    let rest = &stat[stat.rfind(')')? + 1..];
+                    rest.split_whitespace().next().map(|state| state == "R")
+                })
+                .unwrap_or(false)
+        })
+        .count()
+}
+
+/// The inline writer: the MCAP writer, and where it gives the batch buffers back.
+struct Inline {
+    mcap: Mcap,
+    give_back: mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
+}
+
 impl Recorder {
-    /// Creates `path` and writes the static scene (road, stop regions, box) and the layout.
+    /// Creates `path` and writes the static scene (road, stop regions, box) and the layout;
+    /// the writer as `WriterMode::from_env()` says (by default `Auto`).
     pub fn create(path: impl AsRef<Path>, batch: &WorldBatch) -> Result<Recorder, RecordError> {
+        Recorder::create_with(path, batch, WriterMode::from_env())
+    }
+
+    /// `create` with the writer chosen by `mode`.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        batch: &WorldBatch,
+        mode: WriterMode,
+    ) -> Result<Recorder, RecordError> {
         let path = path.as_ref().to_path_buf();
         let io_err = |p: &Path| {
             let p = p.to_path_buf();
@@ -860,20 +959,35 @@ impl Recorder {
         for b in kept {
             let _ = give_back.send(b);
         }
-        let thread = std::thread::Builder::new()
-            .name("tamp-record".into())
-            .spawn(move || write_jobs(handed, queue, give_back, told))
-            .map_err(io_err(&path))?;
-        let mcap = open_mcap(file).map_err(io_err(&path))?;
+        let threaded = match mode {
+            WriterMode::Thread => true,
+            WriterMode::Inline => false,
+            WriterMode::Auto => core_free_for_writer(),
+        };
+        let (jobs, thread, inline) = if threaded {
+            let thread = std::thread::Builder::new()
+                .name("tamp-record".into())
+                .spawn(move || write_jobs(handed, queue, give_back, told))
+                .map_err(io_err(&path))?;
+            let mcap = open_mcap(file).map_err(io_err(&path))?;
+            let _ = hand.send(mcap);
+            (Some(jobs), Some(thread), None)
+        } else {
+            drop((jobs, queue, hand, handed, told));
+            let mut mcap = open_mcap(file).map_err(io_err(&path))?;
+            let zstd = Mcap::compressor(lock_pool().writer.take()).map_err(io_err(&path))?;
+            mcap.set_compressor(zstd);
+            (None, None, Some(Inline { mcap, give_back }))
+        };
         let first = write_opening(&opening);
-        let _ = hand.send(mcap);
         let mut rec = Recorder {
             path,
-            jobs: Some(jobs),
+            jobs,
             spare,
             // The opening's buffer joins the batch buffers.
             buffers: buffers + 1,
-            thread: Some(thread),
+            thread,
+            inline,
             outcome,
             out: Gathered {
                 data,
@@ -917,8 +1031,25 @@ impl Recorder {
         self.plan_steps
     }
 
-    /// Hands a job to the writer thread; if it has stopped, its error.
+    /// Whether a writer thread writes the file (else the calling thread, inline).
+    pub fn writer_thread(&self) -> bool {
+        self.thread.is_some()
+    }
+
+    /// Hands a job to the writer thread, or does it inline; if the writer has stopped, its
+    /// error.
     fn job(&mut self, job: Job) -> Result<(), RecordError> {
+        if let Some(inline) = self.inline.as_mut() {
+            let result = run_job(&mut inline.mcap, job, &inline.give_back);
+            return result.map_err(|source| {
+                // A failed writer writes nothing more (as a failed writer thread).
+                self.inline = None;
+                RecordError::Io {
+                    path: self.path.clone(),
+                    source,
+                }
+            });
+        }
         let jobs = self.jobs.as_ref().ok_or_else(|| RecordError::Finished {
             path: self.path.clone(),
         })?;
@@ -1122,6 +1253,12 @@ impl Recorder {
     /// unfinished recorder finishes it too (best effort, errors lost).
     pub fn finish(mut self) -> Result<(), RecordError> {
         self.send(false)?;
+        if let Some(inline) = self.inline.take() {
+            return finish_inline(inline).map_err(|source| RecordError::Io {
+                path: self.path.clone(),
+                source,
+            });
+        }
         if self.jobs.take().is_none() {
             return Err(RecordError::Finished {
                 path: self.path.clone(),
@@ -1131,9 +1268,21 @@ impl Recorder {
     }
 }
 
+/// Finishes the file inline, and keeps the zstd context for the next recording.
+fn finish_inline(mut inline: Inline) -> std::io::Result<()> {
+    let result = inline.mcap.finish();
+    if let Some(left) = inline.mcap.into_leftovers() {
+        lock_pool().writer.get_or_insert(left);
+    }
+    result
+}
+
 impl Drop for Recorder {
     fn drop(&mut self) {
         let _ = self.send(false);
+        if let Some(inline) = self.inline.take() {
+            let _ = finish_inline(inline);
+        }
         self.jobs = None;
         let _ = self.join();
         // The writer has given every buffer back: keep them for the next recording.

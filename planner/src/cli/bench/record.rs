@@ -150,6 +150,8 @@ struct Phases {
     /// Recorder::finish.
     finish: Duration,
     n_ticks: u32,
+    /// Whether the recording had a writer thread (`WriterMode::Auto` decides per recording).
+    threaded: bool,
 }
 
 /// One episode as `tamp sim` drives it (batch creation included), recorded to `record` or not.
@@ -166,6 +168,7 @@ fn episode(
         Some(path) => {
             let t = Instant::now();
             let mut rec = Recorder::create(path, &batch)?;
+            ph.threaded = rec.writer_thread();
             let s = seed.to_string();
             rec.record_info(&[("command", "bench record"), ("seed", &s)])?;
             ph.create += t.elapsed();
@@ -211,7 +214,11 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
         args.repeats,
         args.threads.map_or("default".to_string(), |t| t.to_string())
     );
-    println!("  recording to {}", file.display());
+    println!(
+        "  recording to {}, writer {:?} (TAMP_RECORD_WRITER; the runs inherit it)",
+        file.display(),
+        crate::record::WriterMode::from_env()
+    );
 
     let cfg = EngineConfig::default();
     let set = ScenarioSet::default();
@@ -251,6 +258,7 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
         let (mut plain, mut recorded) = (Vec::new(), Vec::new());
         let (mut create, mut per_tick, mut finish) = (Vec::new(), Vec::new(), Vec::new());
         let mut ticks = 0;
+        let mut threaded = 0;
         episode(&cfg, &sc, seed, None)?; // warm-up
         episode(&cfg, &sc, seed, Some(&file))?;
         for _ in 0..args.repeats {
@@ -261,6 +269,7 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
             per_tick.push(ms(ph.ticks) * 1e3 / f64::from(ph.n_ticks.max(1)));
             finish.push(ms(ph.finish));
             ticks = ph.n_ticks;
+            threaded += usize::from(ph.threaded);
         }
         let cpu_plain = cpu_per_call(false, args.repeats, || episode(&cfg, &sc, seed, None).map(drop))?;
         let cpu_recorded = cpu_per_call(false, args.repeats, || {
@@ -302,7 +311,9 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
         );
         println!(
             "    recorder on the calling thread (median): create + run info {create:.3} ms, \
-             per tick {per_tick:.2} us, finish (waits for the writer thread) {finish:.3} ms"
+             per tick {per_tick:.2} us, finish (waits for the writer thread) {finish:.3} ms; \
+             a writer thread in {threaded} of {} recordings",
+            args.repeats
         );
         let cpu_ratio = cpu_without
             .zip(cpu_with)
