@@ -92,9 +92,14 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
         if let Some(rec) = rec {
             let (path, ticks) = (rec.path().to_path_buf(), rec.ticks());
+            let writer = if rec.writer_thread() {
+                "a writer thread"
+            } else {
+                "written inline"
+            };
             rec.finish()?;
             eprintln!(
-                "recorded world {} ({ticks} ticks) to {}",
+                "recorded world {} ({ticks} ticks) to {} ({writer})",
                 args.record_world,
                 path.display()
             );

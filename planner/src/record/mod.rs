@@ -835,7 +835,8 @@ fn run_job(w: &mut Mcap, job: Job, spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>
 /// Who compresses the chunks and writes the file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WriterMode {
-    /// A writer thread, where a core is free for it now (`core_free_for_writer`); else inline.
+    /// A writer thread where this process may use two cores or more (`core_free_for_writer`);
+    /// else inline.
     Auto,
     /// A writer thread: compression overlaps the simulation, at the cost of a second runnable
     /// thread.
@@ -857,53 +858,17 @@ impl WriterMode {
     }
 }
 
-/// Whether a writer thread would find a core to itself now: the runnable tasks of other
-/// processes (Linux: `/proc/loadavg`'s count less this process's running threads, which
-/// include the caller and thread-pool workers still spinning after their last job) leave a
-/// core free beside the calling thread. Where that cannot be read, yes. A writer thread pays
-/// only with a free core: with the other core busy, a one-world `tamp sim` recorded took
-/// 8.89 ms with it and 7.21 ms inline (3.53 ms unrecorded), and on an idle machine 6.92 ms
-/// with it and 7.75 ms inline (`docs/recordings.md`).
+/// Whether a writer thread can have a core of its own: this process may use two or more.
+///
+/// Whether the other cores are free is not guessed: `/proc/loadavg` less this process's
+/// running threads was tried, and this process's own pool workers (spinning after their last
+/// job, or waking) made it pick the inline writer in about one run in ten on an idle machine,
+/// while the reads cost about as much as the choice saved. Where the other cores are known to
+/// be busy, `TAMP_RECORD_WRITER=inline` is the faster choice: a one-world `tamp sim` recorded
+/// took 7.21 ms inline and 8.89 ms with the writer thread there (3.53 ms unrecorded), and on
+/// an idle machine 7.75 ms inline and 6.92 ms with it (`docs/recordings.md`).
 pub fn core_free_for_writer() -> bool {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if cores < 2 {
-        return false;
-    }
-    let Ok(text) = std::fs::read_to_string("/proc/loadavg") else {
-        return true;
-    };
-    // "0.29 1.42 1.47 1/113 13003": the fourth field is runnable / all tasks.
-    let Some(runnable) = text
-        .split_whitespace()
-        .nth(3)
-        .and_then(|f| f.split('/').next())
-        .and_then(|n| n.parse::<usize>().ok())
-    else {
-        return true;
-    };
-    let others = runnable.saturating_sub(own_running_threads().max(1));
-    others + 1 < cores
-}
-
-/// This process's threads in state R (running or runnable), from `/proc/self/task/*/stat`;
-/// 1 (the caller) where that cannot be read.
-fn own_running_threads() -> usize {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return 1;
-    };
-    tasks
-        .filter_map(Result::ok)
-        .filter(|t| {
-            std::fs::read_to_string(t.path().join("stat"))
-                .ok()
-                .and_then(|stat| {
-                    // The state follows the command name, which is in parentheses.
-                    let rest = &stat[stat.rfind(')')? + 1..];
-                    rest.split_whitespace().next().map(|state| state == "R")
-                })
-                .unwrap_or(false)
-        })
-        .count()
+    std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2)
 }
 
 /// The inline writer: the MCAP writer, and where it gives the batch buffers back.
