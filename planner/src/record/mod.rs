@@ -50,7 +50,8 @@
 //!
 //! Threads: the calling thread writes the messages (JSON and record heads) into a batch buffer
 //! and its CRC; a writer thread compresses each batch as a chunk, writes the message indexes and
-//! the file, and finishes it. They meet once per chunk: a bounded queue of jobs, and three batch
+//! the file, and finishes it (or the calling thread does that itself, `WriterMode::Inline`:
+//! cheaper where the other cores are busy; the file is the same byte for byte). They meet once per chunk: a bounded queue of jobs, and three batch
 //! buffers that go round (where the writer lags, the recorder waits for one rather than touch
 //! fresh memory), so the file trails the simulation by at most about two chunks; `flush` waits
 //! until the chunk is in the file. The writer starts before the calling thread opens the file
