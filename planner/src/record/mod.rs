@@ -865,9 +865,9 @@ impl WriterMode {
 /// running threads was tried, and this process's own pool workers (spinning after their last
 /// job, or waking) made it pick the inline writer in about one run in ten on an idle machine,
 /// while the reads cost about as much as the choice saved. Where the other cores are known to
-/// be busy, `TAMP_RECORD_WRITER=inline` is the faster choice: a one-world `tamp sim` recorded
-/// took 7.21 ms inline and 8.89 ms with the writer thread there (3.53 ms unrecorded), and on
-/// an idle machine 7.75 ms inline and 6.92 ms with it (`docs/recordings.md`).
+/// be busy, `TAMP_RECORD_WRITER=inline` tends to be faster (a one-world `tamp sim` recorded:
+/// 2.04-2.53x against 1.99-2.52x with the writer thread, which wins on an idle machine, 1.89x
+/// against 2.12x; `docs/recordings.md`).
 pub fn core_free_for_writer() -> bool {
     std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2)
 }
