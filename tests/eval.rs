@@ -193,29 +193,25 @@ fn bench_plan_takes_a_planner_config() {
         .collect::<Vec<_>>()
         .join("\n");
     std::fs::write(&cfg, text).unwrap();
-    let o = ok(tamp(&[
-        "bench",
-        "plan",
-        "--searches",
-        "2",
-        "--planner-config",
-        cfg.to_str().unwrap(),
-    ]));
+    let bench = |extra: &[&str]| {
+        let mut args = vec![
+            "bench",
+            "plan",
+            "--searches",
+            "2",
+            "--planner-config",
+            cfg.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ok(tamp(&args))
+    };
+    let o = bench(&[]);
     assert!(o.contains(" x 20 iterations"), "{o}");
     assert!(
         o.lines().last().unwrap_or("").starts_with("search_ms_median: "),
         "{o}"
     );
     // The search flags override the file.
-    let o = ok(tamp(&[
-        "bench",
-        "plan",
-        "--searches",
-        "2",
-        "--planner-config",
-        cfg.to_str().unwrap(),
-        "--iterations",
-        "30",
-    ]));
+    let o = bench(&["--iterations", "30"]);
     assert!(o.contains(" x 30 iterations"), "{o}");
 }

@@ -261,30 +261,30 @@ fn write_ego(
     json::uint(out, world as u64);
     json::raw(out, ",\"world_index\":");
     json::uint(out, s.world_index);
-    for (key, value) in [
-        (",\"x\":", v.px),
-        (",\"y\":", v.py),
-        (",\"theta\":", v.theta),
-        (",\"v\":", v.v),
-        (",\"psi\":", v.psi),
-        (",\"cx\":", v.cx),
-        (",\"cy\":", v.cy),
-    ] {
-        json::raw(out, key);
-        json::f32(out, value);
-    }
+    write_floats(
+        out,
+        &[
+            (",\"x\":", v.px),
+            (",\"y\":", v.py),
+            (",\"theta\":", v.theta),
+            (",\"v\":", v.v),
+            (",\"psi\":", v.psi),
+            (",\"cx\":", v.cx),
+            (",\"cy\":", v.cy),
+        ],
+    );
     json::raw(out, ",\"lane\":");
     json::uint(out, u64::from(v.lane));
-    for (key, value) in [
-        (",\"v_ref\":", p.v_ref(v.cx, stopped)),
-        (",\"a\":", v.acc),
-        (",\"psi_dot\":", v.steer_rate),
-        (",\"reward\":", s.last_reward),
-        (",\"episode_return\":", s.episode_return),
-    ] {
-        json::raw(out, key);
-        json::f32(out, value);
-    }
+    write_floats(
+        out,
+        &[
+            (",\"v_ref\":", p.v_ref(v.cx, stopped)),
+            (",\"a\":", v.acc),
+            (",\"psi_dot\":", v.steer_rate),
+            (",\"reward\":", s.last_reward),
+            (",\"episode_return\":", s.episode_return),
+        ],
+    );
     json::raw(out, ",\"done\":");
     json::boolean(out, s.done);
     json::raw(out, ",\"reason\":");
@@ -292,27 +292,41 @@ fn write_ego(
     out.push(b'}');
 }
 
+/// `,"key":value` for each (`,"key":`, value) pair.
+fn write_floats(out: &mut Vec<u8>, fields: &[(&str, f32)]) {
+    for &(key, value) in fields {
+        json::raw(out, key);
+        json::f32(out, value);
+    }
+}
+
+/// The start of the `i`-th vehicle of a list: `{"slot":N,"kind":"..."` (after a comma but for
+/// the first).
+fn write_vehicle_id(out: &mut Vec<u8>, i: usize, v: &VehicleView) {
+    if i > 0 {
+        out.push(b',');
+    }
+    json::raw(out, "{\"slot\":");
+    json::uint(out, v.slot as u64);
+    json::raw(out, ",\"kind\":");
+    json::string(out, scene::kind_name(v.kind));
+}
+
 /// `/vehicles` (`tamp.Vehicles`): every vehicle's slot, kind, footprint centre, heading, speed.
 fn write_vehicle_states(out: &mut Vec<u8>, head: &[u8], vehicles: &[VehicleView]) {
     out.extend_from_slice(head);
     json::raw(out, ",\"vehicles\":[");
     for (i, v) in vehicles.iter().enumerate() {
-        if i > 0 {
-            out.push(b',');
-        }
-        json::raw(out, "{\"slot\":");
-        json::uint(out, v.slot as u64);
-        json::raw(out, ",\"kind\":");
-        json::string(out, scene::kind_name(v.kind));
-        for (key, value) in [
-            (",\"cx\":", v.cx),
-            (",\"cy\":", v.cy),
-            (",\"theta\":", v.theta),
-            (",\"v\":", v.v),
-        ] {
-            json::raw(out, key);
-            json::f32(out, value);
-        }
+        write_vehicle_id(out, i, v);
+        write_floats(
+            out,
+            &[
+                (",\"cx\":", v.cx),
+                (",\"cy\":", v.cy),
+                (",\"theta\":", v.theta),
+                (",\"v\":", v.v),
+            ],
+        );
         out.push(b'}');
     }
     json::raw(out, "]}");
@@ -325,13 +339,7 @@ fn write_predicates(out: &mut Vec<u8>, text: &Text, head: &[u8], ego_mask: u32, 
     write_preds(out, text, ego_mask);
     json::raw(out, ",\"vehicles\":[");
     for (i, v) in vehicles.iter().filter(|v| v.slot != 0).enumerate() {
-        if i > 0 {
-            out.push(b',');
-        }
-        json::raw(out, "{\"slot\":");
-        json::uint(out, v.slot as u64);
-        json::raw(out, ",\"kind\":");
-        json::string(out, scene::kind_name(v.kind));
+        write_vehicle_id(out, i, v);
         json::raw(out, ",\"predicates\":");
         write_preds(out, text, v.mask);
         out.push(b'}');
