@@ -142,6 +142,8 @@ pub enum RecordError {
     },
     #[error("{path}: the recording is already finished")]
     Finished { path: PathBuf },
+    #[error("TAMP_RECORD_WRITER={value:?}: expected auto, thread or inline")]
+    WriterMode { value: String },
 }
 
 /// One node of a search tree, as the planner reports it.
@@ -856,13 +858,24 @@ pub enum WriterMode {
 }
 
 impl WriterMode {
-    /// `TAMP_RECORD_WRITER` = `auto` (the default), `thread` or `inline`; anything else is
-    /// `auto`.
-    pub fn from_env() -> WriterMode {
-        match std::env::var("TAMP_RECORD_WRITER").as_deref() {
-            Ok("thread") => WriterMode::Thread,
-            Ok("inline") => WriterMode::Inline,
-            _ => WriterMode::Auto,
+    /// `TAMP_RECORD_WRITER` = `auto` (also when unset or empty), `thread` or `inline`;
+    /// anything else is an error.
+    pub fn from_env() -> Result<WriterMode, RecordError> {
+        match std::env::var_os("TAMP_RECORD_WRITER") {
+            None => Ok(WriterMode::Auto),
+            Some(v) => WriterMode::parse(&v.to_string_lossy()),
+        }
+    }
+
+    /// `auto` (or empty), `thread` or `inline`.
+    pub fn parse(value: &str) -> Result<WriterMode, RecordError> {
+        match value {
+            "" | "auto" => Ok(WriterMode::Auto),
+            "thread" => Ok(WriterMode::Thread),
+            "inline" => Ok(WriterMode::Inline),
+            _ => Err(RecordError::WriterMode {
+                value: value.to_string(),
+            }),
         }
     }
 }
@@ -890,7 +903,7 @@ impl Recorder {
     /// Creates `path` and writes the static scene (road, stop regions, box) and the layout;
     /// the writer as `WriterMode::from_env()` says (by default `Auto`).
     pub fn create(path: impl AsRef<Path>, batch: &WorldBatch) -> Result<Recorder, RecordError> {
-        Recorder::create_with(path, batch, WriterMode::from_env())
+        Recorder::create_with(path, batch, WriterMode::from_env()?)
     }
 
     /// `create` with the writer chosen by `mode`.
@@ -1601,6 +1614,19 @@ mod tests {
             }
         }
         assert!(compared > 1000, "{compared} messages compared");
+    }
+
+    #[test]
+    fn writer_modes_parse_and_a_typo_is_an_error() {
+        assert_eq!(WriterMode::parse("").unwrap(), WriterMode::Auto);
+        assert_eq!(WriterMode::parse("auto").unwrap(), WriterMode::Auto);
+        assert_eq!(WriterMode::parse("thread").unwrap(), WriterMode::Thread);
+        assert_eq!(WriterMode::parse("inline").unwrap(), WriterMode::Inline);
+        let e = WriterMode::parse("inlin").unwrap_err().to_string();
+        assert!(
+            e.contains("TAMP_RECORD_WRITER=\"inlin\"") && e.contains("inline"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -217,7 +217,7 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
     println!(
         "  recording to {}, writer {:?} (TAMP_RECORD_WRITER; the runs inherit it)",
         file.display(),
-        crate::record::WriterMode::from_env()
+        crate::record::WriterMode::from_env()?
     );
 
     let cfg = EngineConfig::default();
