@@ -83,7 +83,7 @@ fn record_library_with(path: &Path, mode: WriterMode) -> (Vec<Snapshot>, usize) 
         match mode {
             WriterMode::Thread => true,
             WriterMode::Inline => false,
-            WriterMode::Auto => rec.writer_thread(),
+            WriterMode::Auto => record::core_free_for_writer(),
         }
     );
     rec.record_info(&[("scenario", "stopped-car"), ("seed", "3")])
