@@ -83,7 +83,7 @@ fn record_library_with(path: &Path, mode: WriterMode) -> (Vec<Snapshot>, usize) 
         match mode {
             WriterMode::Thread => true,
             WriterMode::Inline => false,
-            WriterMode::Auto => record::core_free_for_writer(),
+            WriterMode::Auto => record::two_cores_available(),
         }
     );
     rec.record_info(&[("scenario", "stopped-car"), ("seed", "3")])

@@ -756,9 +756,10 @@ fn lock_pool() -> std::sync::MutexGuard<'static, Pool> {
 }
 
 /// The first chunk, of its own: `/world/layout` and `/scene/road` (the schemas and channels
-/// precede it, outside the chunks). The calling thread writes it while the writer thread starts and makes its zstd context, and
-/// hands it over at once: the writer compresses it while the first ticks are simulated (a
-/// first compression is slow: code and memory that nothing else touched).
+/// precede it, outside the chunks). The calling thread writes it while the writer thread
+/// starts and makes its zstd context, and hands it over at once: the writer compresses it
+/// while the first ticks are simulated (a first compression is slow: code and memory that
+/// nothing else touched).
 struct Opening {
     layout: Layout,
     rules: Vec<String>,
@@ -846,14 +847,14 @@ fn run_job(w: &mut Mcap, job: Job, spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>
 /// Who compresses the chunks and writes the file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WriterMode {
-    /// A writer thread where this process may use two cores or more (`core_free_for_writer`);
+    /// A writer thread where this process may use two cores or more (`two_cores_available`);
     /// else inline.
     Auto,
     /// A writer thread: compression overlaps the simulation, at the cost of a second runnable
     /// thread.
     Thread,
-    /// The calling thread, between ticks: no second thread (cheaper in CPU time, and faster
-    /// where the other cores are busy).
+    /// The calling thread, between ticks: no second thread (a little less CPU time; often,
+    /// not always, faster where the other cores are busy).
     Inline,
 }
 
@@ -880,16 +881,17 @@ impl WriterMode {
     }
 }
 
-/// Whether a writer thread can have a core of its own: this process may use two or more.
+/// Whether this process may use two cores or more (`WriterMode::Auto` then has a writer
+/// thread).
 ///
 /// Whether the other cores are free is not guessed: `/proc/loadavg` less this process's
 /// running threads was tried, and this process's own pool workers (spinning after their last
 /// job, or waking) made it pick the inline writer in about one run in ten on an idle machine,
-/// while the reads cost about as much as the choice saved. Where the other cores are known to
-/// be busy, `TAMP_RECORD_WRITER=inline` tends to be faster (a one-world `tamp sim` recorded:
-/// 2.04-2.53x against 1.99-2.52x with the writer thread, which wins on an idle machine, 1.89x
-/// against 2.12x; `docs/recordings.md`).
-pub fn core_free_for_writer() -> bool {
+/// while the reads cost about as much as the choice saved. On an idle 2-core machine the
+/// writer thread wins (a one-world `tamp sim` recorded: 1.89x against 2.12x inline); with the
+/// other core busy the two overlapped (2.04-2.53x inline, 1.99-2.52x with the thread;
+/// `docs/recordings.md`).
+pub fn two_cores_available() -> bool {
     std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2)
 }
 
@@ -949,7 +951,7 @@ impl Recorder {
         let threaded = match mode {
             WriterMode::Thread => true,
             WriterMode::Inline => false,
-            WriterMode::Auto => core_free_for_writer(),
+            WriterMode::Auto => two_cores_available(),
         };
         let (jobs, thread, inline) = if threaded {
             let thread = std::thread::Builder::new()

@@ -524,16 +524,24 @@ pub fn write_vehicle_transforms<I: Iterator<Item = VehicleView>>(
     vehicles: I,
 ) {
     json::raw(out, "{\"transforms\":[");
+    // Every transform has the same timestamp: formatted for the first, copied for the others.
+    let mut stamp = 0..0;
     for (i, v) in vehicles.enumerate() {
         if i > 0 {
             out.push(b',');
         }
         let q = Quat::yaw(v.theta);
-        json::raw(out, "{\"timestamp\":{\"sec\":");
-        json::uint(out, t.sec);
-        json::raw(out, ",\"nsec\":");
-        json::uint(out, u64::from(t.nsec));
-        out.push(b'}');
+        if i == 0 {
+            let start = out.len();
+            json::raw(out, "{\"timestamp\":{\"sec\":");
+            json::uint(out, t.sec);
+            json::raw(out, ",\"nsec\":");
+            json::uint(out, u64::from(t.nsec));
+            out.push(b'}');
+            stamp = start..out.len();
+        } else {
+            out.extend_from_within(stamp.clone());
+        }
         json::raw(out, &text.frame);
         json::uint(out, v.slot as u64);
         json::raw(out, "\",\"translation\":{\"x\":");
