@@ -1,7 +1,9 @@
 //! Where the manual ego's reward goes: the mean per-episode sum of each weighted reward term
 //! over many worlds of a scenario (for calibrating `configs/engine.toml` `[reward]`).
 //!
-//! `cargo run --release -p tamp-engine --example reward_terms -- [scenario] [worlds]`
+//! `cargo run --release -p tamp-engine --example reward_terms -- [scenario] [worlds] [seed]`
+//!
+//! Calibrate on a seed of no test split (the eval's test seed is 0).
 
 use std::sync::Arc;
 
@@ -12,6 +14,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let scenario = args.get(1).map(String::as_str).unwrap_or("no-stopped-car");
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let seed: u64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
     let cfg = EngineConfig::default();
     let set = ScenarioSet::default();
     let sc = match set.get(scenario) {
@@ -25,7 +28,7 @@ fn main() {
         &cfg,
         Arc::new(TrafficScenario::new(sc)),
         n,
-        0,
+        seed,
         AutoReset::Disabled,
     )
     .expect("default config is valid");
@@ -48,5 +51,17 @@ fn main() {
     }
     let time: f64 =
         (0..n).map(|i| f64::from(b.status(i).tick)).sum::<f64>() / n as f64 * f64::from(cfg.time.dt);
-    println!("mean return {ret:.1}, mean episode {time:.1} s");
+    let var: f64 = (0..n)
+        .map(|i| (f64::from(b.status(i).episode_return) - ret).powi(2))
+        .sum::<f64>()
+        / (n as f64 - 1.0).max(1.0);
+    let mut ends = std::collections::BTreeMap::new();
+    for i in 0..n {
+        *ends.entry(b.status(i).reason.name()).or_insert(0usize) += 1;
+    }
+    println!("ends {ends:?}");
+    println!(
+        "mean return {ret:.1} (std {:.1}), mean episode {time:.1} s",
+        var.sqrt()
+    );
 }

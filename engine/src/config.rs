@@ -267,27 +267,39 @@ pub struct ScenarioConfig {
     /// Probability of one vehicle stopped in the ego's lane ahead.
     #[serde(default)]
     pub stopped_car_probability: f32,
-    /// The ego's footprint-centre x range, m.
+    /// The ego's footprint-centre x range, m; it starts on the reference curve
+    /// min(v_limit, v_ref(d)) (SPEC 3).
     #[serde(default = "default_ego_x")]
     pub ego_x: [f32; 2],
-    /// The stopped car's centre lies in [ego x + stopped_car_min_ahead, stopped_car_max_x], m.
+    /// The stopped car's centre is uniform over two pieces of the ego's lane, weighted by
+    /// their lengths: before the stop region, [ego x + stopped_car_min_ahead,
+    /// stopped_car_max_x], and past the box, `stopped_car_after` (SPEC 3), m.
     #[serde(default = "default_stopped_min_ahead")]
     pub stopped_car_min_ahead: f32,
     #[serde(default = "default_stopped_max_x")]
     pub stopped_car_max_x: f32,
+    #[serde(default = "default_stopped_after")]
+    pub stopped_car_after: [f32; 2],
     /// Placement attempts per vehicle before it is left out.
     #[serde(default = "default_spawn_tries")]
     pub spawn_tries: u32,
 }
 
-fn default_ego_x() -> [f32; 2] {
-    [0.0, 10.0]
+/// SPEC 3: the ego appears like the other actors, anywhere in the first 20 m, on the curve
+/// (the test environments' range; Default's training worlds use it too).
+pub fn default_ego_x() -> [f32; 2] {
+    [0.0, 20.0]
 }
+// SPEC 3: the stopped car keeps half a car length clear of the stop region (40-45 m) and
+// of the box (45-51 m), and stays inside the section (90 m).
 fn default_stopped_min_ahead() -> f32 {
-    15.0
+    10.0
 }
 fn default_stopped_max_x() -> f32 {
     37.0
+}
+fn default_stopped_after() -> [f32; 2] {
+    [53.5, 88.0]
 }
 fn default_spawn_tries() -> u32 {
     32
@@ -319,6 +331,16 @@ impl ScenarioConfig {
             || self.ego_x.iter().any(|x| !x.is_finite())
         {
             return bad("ego_x", format!("need min <= max, got {:?}", self.ego_x));
+        }
+        let a = self.stopped_car_after;
+        if !(a[0].is_finite() && a[1].is_finite() && a[0] <= a[1]) {
+            return bad("stopped_car_after", format!("need min <= max, got {a:?}"));
+        }
+        if !(self.stopped_car_min_ahead.is_finite() && self.stopped_car_max_x.is_finite()) {
+            return bad(
+                "stopped_car_min_ahead",
+                "must be finite (so must stopped_car_max_x)".into(),
+            );
         }
         if self.spawn_tries == 0 {
             return bad("spawn_tries", "must be at least 1".into());

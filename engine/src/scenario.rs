@@ -170,6 +170,20 @@ pub fn sample_traffic(cfg: &EngineConfig, layout: &Layout, rng: &mut Rng) -> Veh
     VehicleSpec::new(Kind::Traffic, road, lane, s, v)
 }
 
+/// The ego in a random lane of the main road with its centre uniform on `x_range`, moving on
+/// the reference curve min(v_limit, v_ref(d)) (SPEC 3).
+pub fn spawn_ego_on_curve(
+    cfg: &EngineConfig,
+    layout: &Layout,
+    x_range: [f32; 2],
+    rng: &mut Rng,
+) -> VehicleSpec {
+    let lane = rng.below(2) as u8;
+    let x = rng.range_f32(x_range[0], x_range[1]);
+    let v = reference_speed(cfg, layout.stop_point[Road::Main as usize] - x);
+    VehicleSpec::new(Kind::Ego, Road::Main, lane, x, v)
+}
+
 /// The paper's environments: the ego, an optional stopped car ahead, and random traffic.
 #[derive(Clone, Debug)]
 pub struct TrafficScenario {
@@ -181,11 +195,26 @@ impl TrafficScenario {
         TrafficScenario { config }
     }
 
-    /// Places the ego per the scenario's ranges, at the speed limit.
-    pub fn spawn_ego(&self, cfg: &EngineConfig, rng: &mut Rng) -> VehicleSpec {
-        let lane = rng.below(2) as u8;
-        let x = rng.range_f32(self.config.ego_x[0], self.config.ego_x[1]);
-        VehicleSpec::new(Kind::Ego, Road::Main, lane, x, cfg.road.speed_limit)
+    /// Places the ego per the scenario's range, on the reference curve (SPEC 3): like every
+    /// actor before a stop sign, so that every start can stop comfortably in the region.
+    pub fn spawn_ego(&self, cfg: &EngineConfig, layout: &Layout, rng: &mut Rng) -> VehicleSpec {
+        spawn_ego_on_curve(cfg, layout, self.config.ego_x, rng)
+    }
+
+    /// The stopped car's centre: uniform over the two pieces of the ego's lane that keep
+    /// clear of the stop region and the box (SPEC 3), weighted by their lengths.
+    pub fn stopped_car_s(&self, ego_s: f32, rng: &mut Rng) -> f32 {
+        let c = &self.config;
+        let before = [ego_s + c.stopped_car_min_ahead, c.stopped_car_max_x];
+        let after = c.stopped_car_after;
+        let len_before = (before[1] - before[0]).max(0.0);
+        let len_after = after[1] - after[0];
+        let u = rng.range_f32(0.0, len_before + len_after);
+        if u < len_before {
+            before[0] + u
+        } else {
+            (after[0] + (u - len_before)).min(after[1])
+        }
     }
 
     /// Whether `cand` can join `spec`: no shared lane position closer than a feasible gap.
@@ -206,13 +235,11 @@ impl TrafficScenario {
 impl Generator for TrafficScenario {
     fn generate(&self, cfg: &EngineConfig, layout: &Layout, rng: &mut Rng, out: &mut WorldSpec) {
         out.clear();
-        let ego = self.spawn_ego(cfg, rng);
+        let ego = self.spawn_ego(cfg, layout, rng);
         out.set_ego(ego);
         let c = &self.config;
         if rng.chance(c.stopped_car_probability) {
-            let lo = ego.s + c.stopped_car_min_ahead;
-            let hi = c.stopped_car_max_x.max(lo);
-            let s = rng.range_f32(lo, hi);
+            let s = self.stopped_car_s(ego.s, rng);
             out.push(VehicleSpec::new(Kind::Parked, Road::Main, ego.lane, s, 0.0));
         }
         let n = c.cars[0] + rng.below(c.cars[1] - c.cars[0] + 1);
@@ -247,6 +274,12 @@ mod tests {
                 sc.generate(&cfg, &layout, &mut rng, &mut spec);
                 let ego = *spec.ego().unwrap();
                 assert!(ego.s >= sc.config.ego_x[0] && ego.s <= sc.config.ego_x[1]);
+                // On the reference curve: sqrt(2 b d) to the stop point (below the limit here).
+                let d = layout.stop_point[0] - ego.s;
+                let on_curve = (2.0 * cfg.traffic.comfortable_decel * d)
+                    .sqrt()
+                    .min(cfg.road.speed_limit);
+                assert!((ego.v - on_curve).abs() < 1e-4, "{name} world {i}: ego {ego:?}");
                 let vs: Vec<VehicleSpec> = spec.iter().map(|(_, v)| *v).collect();
                 for a in &vs {
                     for b in &vs {
@@ -262,12 +295,33 @@ mod tests {
                     if a.kind == Kind::Parked {
                         parked += 1;
                         assert_eq!(a.lane, ego.lane);
-                        assert!(a.s >= ego.s + 15.0 - 1e-4 && a.s <= 37.0 + 1e-4);
+                        let before = a.s >= ego.s + 10.0 - 1e-4 && a.s <= 37.0 + 1e-4;
+                        let after = a.s >= 53.5 - 1e-4 && a.s <= 88.0 + 1e-4;
+                        assert!(before || after, "{name} world {i}: stopped car at {}", a.s);
+                        // Its footprint keeps clear of the stop region and the box (40-51 m)
+                        // by at least half a car length.
+                        let (lo, hi) = (a.s - 2.0, a.s + 2.0);
+                        assert!(hi <= 40.0 - 1.0 + 1e-4 || lo >= 51.0 + 0.5 - 1e-4, "{a:?}");
+                        assert!(hi <= 90.0 && lo > ego.s - 2.0 + 4.0, "{a:?} ego {ego:?}");
                     }
                     if a.kind == Kind::Traffic {
                         // Never spawned between the stop point and the end of the box.
                         let r = a.road as usize;
                         assert!(a.s <= layout.stop_point[r] || a.s > layout.box_s[r][1] + 2.0);
+                    }
+                }
+                // No two footprints overlap (axis-aligned at reset).
+                for (x, a) in vs.iter().enumerate() {
+                    for b in &vs[x + 1..] {
+                        let (ax, ay) = Layout::to_world(a.road, a.s, layout.lane_centre_lat(a.road, a.lane));
+                        let (bx, by) = Layout::to_world(b.road, b.s, layout.lane_centre_lat(b.road, b.lane));
+                        let half = |v: &VehicleSpec| match v.road {
+                            Road::Main => (2.0, 0.9),
+                            Road::Cross => (0.9, 2.0),
+                        };
+                        let (ha, hb) = (half(a), half(b));
+                        let apart = (ax - bx).abs() >= ha.0 + hb.0 || (ay - by).abs() >= ha.1 + hb.1;
+                        assert!(apart, "{name} world {i}: {a:?} overlaps {b:?}");
                     }
                 }
                 let moving = vs.iter().filter(|v| v.kind == Kind::Traffic).count() as u32;

@@ -311,6 +311,24 @@ fn traffic_rules_hold_over_ten_thousand_random_worlds() {
                 n,
                 "{env}: the manual ego always finishes"
             );
+        } else {
+            // The paper's manual policy "will usually come to a safe stop behind" the stopped
+            // car: 19 of its 100 worlds collided (SPEC 3). The placement is calibrated to that
+            // (ARCHITECTURE.md, departures); the rest stop behind it and wait (timeouts).
+            let rate = outcomes[Reason::Collision as usize] as f64 / n as f64;
+            eprintln!(
+                "{env}: manual ego collides with the stopped car in {:.1}% of {n} worlds (paper 19%)",
+                100.0 * rate
+            );
+            assert!(
+                (0.12..=0.28).contains(&rate),
+                "{env}: manual collision rate {rate}"
+            );
+            assert_eq!(
+                outcomes[Reason::Violation as usize] + outcomes[Reason::OffRoad as usize],
+                0,
+                "{env}: the manual ego never breaks a rule nor leaves the road"
+            );
         }
     }
 }

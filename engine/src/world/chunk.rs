@@ -156,6 +156,9 @@ soa! {
         reward: f32 = 0.0,
         /// Reward terms of the last step (`REWARD_TERMS`), unweighted.
         terms: [f32; N_TERMS] = [0.0; N_TERMS],
+        /// The ego's reference speed after the last labelling, m/s (`Chunk::label_v_ref`):
+        /// what the reward, the features and the recordings read.
+        v_ref: f32 = 0.0,
         /// The lane the running option started in.
         ref_lane: u8 = 0,
         /// (world index, episode): what the generator was seeded with.
@@ -650,6 +653,42 @@ impl Chunk {
         for l in 0..LANES {
             self.label_ego_lanes(p, l);
         }
+        self.label_v_ref(p, &alive);
+    }
+
+    /// The ego's reference speed (SPEC 7): the speed limit, lowered by the reference curve
+    /// min(v_limit, sqrt(2 b d)) towards the next point where the rules make it stop:
+    /// - the stop point, until it has priority and the box is clear (`released`) or it has
+    ///   crossed; 0 once it has stopped there, so a legal wait for its turn costs nothing;
+    /// - the minimum gap behind the nearest stopped vehicle ahead in its current lane
+    ///   (0 while it stays behind it; a lane change away restores the limit).
+    ///
+    /// Reads only labelled state (centres, lanes, speeds, stop bits, release), so it is
+    /// idempotent like the rest of `label`.
+    #[inline(always)]
+    fn label_v_ref(&mut self, p: &Params, alive: &[M8; SLOTS]) {
+        let splat = F8::splat;
+        let zero = splat(0.0);
+        let lay = &p.layout;
+        let ex = F8(self.cx[0]);
+        let curve = |d: F8| (2.0 * p.idm_b * d.max(zero)).sqrt().min(splat(p.speed_limit));
+        let holding = !(M8::from_bools(&self.released[0]) | M8::from_bools(&self.cleared[0]));
+        let stopped = M8::has_bit(&self.mask[0], P::HasStoppedInStopRegion.bit());
+        let to_stop = splat(lay.stop_point[0]) - ex;
+        let at_stop = stopped.select(zero, curve(to_stop));
+        let mut v_ref = holding.select(at_stop, splat(p.speed_limit));
+        let occ = self.occupied();
+        for j in (1..SLOTS).filter(|&j| occ[j]) {
+            let ahead = F8(self.cx[j]) - ex;
+            let parked = alive[j]
+                & M8::eq_u8(&self.road[j], 0)
+                & M8::eq_u8s(&self.lane[j], &self.lane[0])
+                & F8(self.v[j]).le(splat(p.stop_speed))
+                & ahead.gt(zero);
+            let behind_it = curve(ahead - p.length - p.min_gap);
+            v_ref = parked.select(v_ref.min(behind_it), v_ref);
+        }
+        self.v_ref = v_ref.0;
     }
 
     /// First come, first served: the earliest stop (ties: lower slot) among the vehicles
@@ -766,7 +805,7 @@ impl Chunk {
                 lay.nearest_lane(crate::layout::Road::Main, lat),
             );
             let stopped = P::HasStoppedInStopRegion.holds(mask);
-            let v_ref = p.v_ref(x, stopped);
+            let v_ref = self.v_ref[l];
             let a = self.acc[0][l];
             let sr = self.steer_rate[0][l];
             let terms = [
@@ -863,16 +902,10 @@ impl Chunk {
         let mut col = [zero; FEATURES];
         let (v, psi, mask) = (F8(self.v[0]), F8(self.psi[0]), self.mask[0]);
         let lat = ey;
-        let stopped = M8::has_bit(&mask, P::HasStoppedInStopRegion.bit());
         let main_lane_lat = |lane: F8| lay.surface_lat[0][0] + (lane + 0.5) * lay.lane_width;
         let reference = main_lane_lat(F8::from_u8(&self.ref_lane));
         let nearest = main_lane_lat(F8::from_u8(&self.lane[0]));
-        // `Params::v_ref` on eight lanes.
-        let to_stop = (lay.stop_point[0] - ex).max(zero);
-        let v_ref = stopped.select(
-            splat(p.speed_limit),
-            (2.0 * p.idm_b * to_stop).sqrt().min(splat(p.speed_limit)),
-        );
+        let v_ref = F8(self.v_ref);
         let a_scale = p.accel_max.max(-p.accel_min);
         col[0] = v / p.v_max;
         col[1] = v_ref / p.v_max;

@@ -66,9 +66,10 @@ impl Reason {
         }
     }
 
-    /// Success means reaching the goal; every other end is a failure.
+    /// A failure is a collision, a violation or leaving the road (SPEC 11, the paper's
+    /// Table 1 arithmetic); a timeout is neither a success nor a failure.
     pub fn is_failure(self) -> bool {
-        !matches!(self, Reason::Goal | Reason::Running)
+        matches!(self, Reason::Collision | Reason::Violation | Reason::OffRoad)
     }
 }
 
@@ -177,18 +178,6 @@ impl Params {
             horizon: cfg.features.horizon,
             waited_scale: cfg.features.waited_scale,
             max_yaw_rate: v.v_max * v.psi_max.tan() / v.wheelbase,
-        }
-    }
-
-    /// The ego's reference speed at centre x: the reference curve towards the main road's
-    /// stop point until it has stopped there, the speed limit afterwards.
-    #[inline(always)]
-    pub fn v_ref(&self, x: f32, has_stopped: bool) -> f32 {
-        if has_stopped {
-            self.speed_limit
-        } else {
-            let d = (self.layout.stop_point[0] - x).max(0.0);
-            (2.0 * self.idm_b * d).sqrt().min(self.speed_limit)
         }
     }
 }
@@ -336,6 +325,8 @@ pub struct WorldStatus {
     pub last_reward: f32,
     pub world_index: u64,
     pub episode: u32,
+    /// The ego's reference speed after the last labelling (SPEC 7), m/s.
+    pub v_ref: f32,
 }
 
 /// The step context from a batch's fields (a macro, so the borrow stays field-disjoint
@@ -629,6 +620,7 @@ impl WorldBatch {
             last_reward: ch.reward[l],
             world_index: ch.world_index[l],
             episode: ch.episode[l],
+            v_ref: ch.v_ref[l],
         }
     }
 

@@ -28,9 +28,10 @@
 
 use std::sync::Arc;
 
-use tamp_engine::config::EngineConfig;
+use tamp_engine::config::{EngineConfig, default_ego_x};
 use tamp_engine::layout::{Layout, Road};
 use tamp_engine::rng::Rng;
+use tamp_engine::scenario::spawn_ego_on_curve;
 use tamp_engine::{Generator, Predicate, WorldSpec};
 
 use super::EgoObs;
@@ -87,16 +88,17 @@ impl OptionSpec for DefaultOption {
     }
 }
 
-/// Default's training worlds: the ego at the speed limit early on the main road (x in
-/// [0, 10], where a stop inside the region is always feasible), and 0-5 random vehicles,
-/// none in the ego's lane of the main road.
+/// Default's training worlds: the ego placed as in the test environments (SPEC 3: x in
+/// [0, 20] on the reference curve, so a comfortable stop in the region is always feasible),
+/// and 0-5 random vehicles, none in the ego's lane of the main road.
 pub struct DefaultWorlds;
 
 impl Generator for DefaultWorlds {
     fn generate(&self, cfg: &EngineConfig, layout: &Layout, rng: &mut Rng, out: &mut WorldSpec) {
         out.clear();
-        let lane = rng.below(2) as u8;
-        out.set_ego(ego(lane, rng.range_f32(0.0, 10.0), cfg.road.speed_limit));
+        let e = spawn_ego_on_curve(cfg, layout, default_ego_x(), rng);
+        let lane = e.lane;
+        out.set_ego(ego(lane, e.s, e.v));
         let n = rng.below(6);
         add_traffic(cfg, layout, rng, out, n, &|v| {
             !(v.road == Road::Main && v.lane == lane)

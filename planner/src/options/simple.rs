@@ -100,8 +100,10 @@ impl DrivingOption for Brake {
     }
 }
 
-/// Drive the reference speed profile: brake to stop at the stop point, then (after a stop)
-/// up to the speed limit. Ends when stopped in the stop region.
+/// Stop at the next goal (SPEC 6): brake on the reference profile to the stop point and stay
+/// stopped there for the option's whole duration; only Accelerate (or a turn) moves off again.
+/// Past the stop region the next goal is the end of the section, so it drives on at the limit.
+/// No goal condition ends it early: it does what its name says for as long as it runs.
 pub struct StopAtGoal;
 
 impl DrivingOption for StopAtGoal {
@@ -116,25 +118,19 @@ impl DrivingOption for StopAtGoal {
         let stopped = obs.ego.holds(Predicate::HasStoppedInStopRegion);
         let v = obs.ego.v;
         let d = p.layout.stop_point[0] - obs.ego.cx;
-        let a = if stopped || d < -p.layout.half_length {
-            p.idm_a * (1.0 - (v / p.speed_limit).powi(4))
+        let cruise = p.idm_a * (1.0 - (v / p.speed_limit).powi(4));
+        let a = if stopped && obs.ego.holds(Predicate::InStopRegion) {
+            p.accel_min // hold at the line
+        } else if stopped || d < -p.layout.half_length {
+            cruise
         } else if d <= 0.05 {
             p.accel_min
         } else {
             // The constant deceleration that ends at the stop point, once it is needed.
             let need = v * v / (2.0 * d);
-            if need >= p.idm_b {
-                -need
-            } else {
-                p.idm_a * (1.0 - (v / p.speed_limit).powi(4))
-            }
+            if need >= p.idm_b { -need } else { cruise }
         };
         [clamp(a, p.accel_min, p.accel_max), keep_lane(obs)]
-    }
-    fn goal(&self, obs: &EgoObs) -> bool {
-        obs.ego.holds(Predicate::HasStoppedInStopRegion)
-            && obs.ego.v <= obs.params.stop_speed
-            && obs.option_ticks > 0
     }
 }
 
@@ -243,23 +239,28 @@ mod tests {
     }
 
     #[test]
-    fn stop_at_goal_stops_in_the_stop_region() {
-        let mut b = world(5.0, 0, 11.0);
+    fn stop_at_goal_stops_in_the_stop_region_and_holds_until_accelerate() {
+        let mut b = world(5.0, 0, 9.0);
         let o = StopAtGoal;
         b.begin_option(0, None);
-        let mut reached = false;
-        for _ in 0..200 {
+        let mut stopped_at = None;
+        for t in 0..300 {
             let u = o.act(&EgoObs::of(&b, 0));
             b.step(Some(&[u]));
-            if o.goal(&EgoObs::of(&b, 0)) {
-                reached = true;
-                break;
+            let ego = b.vehicle(0, 0).unwrap();
+            if stopped_at.is_none() && ego.holds(Predicate::HasStoppedInStopRegion) {
+                stopped_at = Some((t, ego.cx));
+            }
+            if stopped_at.is_some() {
+                assert!(ego.v <= b.params().stop_speed, "tick {t}: moved off at {}", ego.v);
             }
         }
-        assert!(reached);
-        let ego = b.vehicle(0, 0).unwrap();
-        assert!((ego.cx - 42.5).abs() < 1.0, "stopped at {}", ego.cx);
+        let (t, x) = stopped_at.expect("stopped");
+        assert!(t < 150 && (x - 42.5).abs() < 1.0, "stopped at {x} (tick {t})");
+        assert!(!o.goal(&EgoObs::of(&b, 0)), "no early end: it holds");
         assert_eq!(b.status(0).reason, tamp_engine::Reason::Running);
+        drive(&mut b, &Accelerate, 10);
+        assert!(b.vehicle(0, 0).unwrap().v > 0.5, "Accelerate moves off");
     }
 
     #[test]

@@ -248,16 +248,7 @@ fn write_preds(out: &mut Vec<u8>, text: &Text, mask: u32) {
 }
 
 /// `/ego/state` (`tamp.EgoState`).
-fn write_ego(
-    out: &mut Vec<u8>,
-    batch: &WorldBatch,
-    world: usize,
-    s: &WorldStatus,
-    head: &[u8],
-    v: &VehicleView,
-) {
-    let p = batch.params();
-    let stopped = v.holds(Predicate::HasStoppedInStopRegion);
+fn write_ego(out: &mut Vec<u8>, world: usize, s: &WorldStatus, head: &[u8], v: &VehicleView) {
     out.extend_from_slice(head);
     json::raw(out, ",\"world\":");
     json::uint(out, world as u64);
@@ -280,7 +271,7 @@ fn write_ego(
     write_floats(
         out,
         &[
-            (",\"v_ref\":", p.v_ref(v.cx, stopped)),
+            (",\"v_ref\":", s.v_ref),
             (",\"a\":", v.acc),
             (",\"psi_dot\":", v.steer_rate),
             (",\"reward\":", s.last_reward),
@@ -1169,9 +1160,8 @@ impl Recorder {
         }
         let ego = views.iter().find(|v| v.slot == 0).copied();
         if let Some(ego) = &ego {
-            self.out.push(Topic::Ego, t_ns, |out| {
-                write_ego(out, batch, world, &s, head, ego)
-            });
+            self.out
+                .push(Topic::Ego, t_ns, |out| write_ego(out, world, &s, head, ego));
         }
         self.out.push(Topic::VehicleStates, t_ns, |out| {
             write_vehicle_states(out, head, &views)
@@ -1436,7 +1426,6 @@ mod tests {
         for v in batch.vehicles(world) {
             if v.slot == 0 {
                 ego_mask = v.mask;
-                let stopped = v.holds(Predicate::HasStoppedInStopRegion);
                 out.push(
                     serde_json::to_vec(&EgoMsg {
                         tick: s.tick,
@@ -1451,7 +1440,7 @@ mod tests {
                         cx: v.cx,
                         cy: v.cy,
                         lane: v.lane,
-                        v_ref: p.v_ref(v.cx, stopped),
+                        v_ref: s.v_ref,
                         a: v.acc,
                         psi_dot: v.steer_rate,
                         reward: F(s.last_reward),
@@ -1562,7 +1551,7 @@ mod tests {
         let ego = views.iter().find(|v| v.slot == 0);
         if let Some(ego) = ego {
             let mut m = Vec::new();
-            write_ego(&mut m, batch, world, &s, &head, ego);
+            write_ego(&mut m, world, &s, &head, ego);
             out.push(m);
         }
         let mut m = Vec::new();
