@@ -13,8 +13,10 @@ pub struct RowStats {
     pub violations: usize,
     pub collisions: usize,
     pub off_road: usize,
+    /// Runs that reached the time limit without another end: not failures (SPEC 11).
     pub timeouts: usize,
-    /// Every run that did not reach the goal.
+    /// Collisions + violations + off-road ends (SPEC 11: the paper's "failures"; a timeout
+    /// is not one).
     pub failures: usize,
     /// Collisions where the ego was trapped (see `run::trapped`).
     pub trapped: usize,
@@ -55,14 +57,15 @@ pub fn row_stats(outcomes: &[&WorldOutcome], resamples: usize, seed: u64, env: &
         resamples,
         seed ^ fnv1a(format!("{env}/{row}").as_bytes()),
     );
+    let (violations, collisions, off_road) = (count("violation"), count("collision"), count("off_road"));
     RowStats {
         worlds: n,
         goals: count("goal"),
-        violations: count("violation"),
-        collisions: count("collision"),
-        off_road: count("off_road"),
+        violations,
+        collisions,
+        off_road,
         timeouts: count("timeout"),
-        failures: n - count("goal"),
+        failures: violations + collisions + off_road,
         trapped: outcomes.iter().filter(|o| o.trapped == Some(true)).count(),
         mean_reward: mean,
         std_reward: std,
@@ -94,6 +97,60 @@ pub fn bootstrap(x: &[f64], resamples: usize, seed: u64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn outcome(world: u64, reason: &str, reward: f32) -> WorldOutcome {
+        WorldOutcome {
+            env: "e".into(),
+            row: "r".into(),
+            world,
+            seed: 0,
+            reason: reason.into(),
+            ticks: 10,
+            time_s: 1.0,
+            reward,
+            trapped: (reason == "collision").then_some(world.is_multiple_of(2)),
+            options: vec![],
+        }
+    }
+
+    #[test]
+    fn failures_are_collisions_violations_and_off_road_not_timeouts() {
+        let reasons = [
+            "goal",
+            "timeout",
+            "collision",
+            "violation",
+            "off_road",
+            "timeout",
+            "collision",
+            "goal",
+            "timeout",
+        ];
+        let o: Vec<WorldOutcome> = reasons
+            .iter()
+            .enumerate()
+            .map(|(i, r)| outcome(i as u64, r, i as f32))
+            .collect();
+        let refs: Vec<&WorldOutcome> = o.iter().collect();
+        let s = row_stats(&refs, 100, 1, "e", "r");
+        assert_eq!(s.worlds, 9);
+        assert_eq!((s.goals, s.timeouts), (2, 3));
+        assert_eq!((s.collisions, s.violations, s.off_road), (2, 1, 1));
+        assert_eq!(s.failures, s.collisions + s.violations + s.off_road);
+        assert_eq!(s.failures, 4, "a timeout is not a failure");
+        assert_eq!(s.goals + s.failures + s.timeouts, s.worlds);
+        // Trapped counts collisions only (worlds 2 and 6 collided, both even).
+        assert_eq!(s.trapped, 2);
+    }
+
+    #[test]
+    fn a_row_of_timeouts_has_no_failures() {
+        let o: Vec<WorldOutcome> = (0..5).map(|i| outcome(i, "timeout", -10.0)).collect();
+        let refs: Vec<&WorldOutcome> = o.iter().collect();
+        let s = row_stats(&refs, 100, 1, "e", "r");
+        assert_eq!((s.failures, s.timeouts, s.goals), (0, 5, 0));
+        assert_eq!(s.mean_reward, -10.0);
+    }
 
     #[test]
     fn bootstrap_brackets_the_mean_and_is_seeded() {
