@@ -18,6 +18,7 @@ pub type PaperFigures = [f64; 5];
 #[serde(deny_unknown_fields)]
 struct RawConfig {
     seed: u64,
+    validation_seed: u64,
     worlds: u64,
     bootstrap_resamples: usize,
     bootstrap_seed: u64,
@@ -97,9 +98,31 @@ pub struct RowSpec {
     pub paper: BTreeMap<String, PaperFigures>,
 }
 
+/// Which worlds an evaluation drives: the same scenarios seeded with `seed` (test, the
+/// reported table) or `validation_seed` (validation, for choosing settings without looking
+/// at the test worlds).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    Test,
+    Validation,
+}
+
+impl Split {
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Test => "test",
+            Split::Validation => "validation",
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct EvalConfig {
+    /// The test split's batch seed.
     pub seed: u64,
+    /// The validation split's batch seed (differs from `seed`).
+    pub validation_seed: u64,
     pub worlds: u64,
     pub bootstrap_resamples: usize,
     pub bootstrap_seed: u64,
@@ -129,6 +152,16 @@ impl EvalConfig {
     }
 }
 
+impl EvalConfig {
+    /// The batch seed of `split`'s worlds.
+    pub fn seed_of(&self, split: Split) -> u64 {
+        match split {
+            Split::Test => self.seed,
+            Split::Validation => self.validation_seed,
+        }
+    }
+}
+
 impl Default for EvalConfig {
     fn default() -> Self {
         EvalConfig::parse(DEFAULT_EVAL_TOML, DEFAULT_EVAL_FILE)
@@ -153,6 +186,15 @@ impl RawConfig {
             key,
             message,
         };
+        if self.validation_seed == self.seed {
+            return Err(bad(
+                "validation_seed".into(),
+                format!(
+                    "must differ from seed ({}): the validation split's worlds would be the test split's",
+                    self.seed
+                ),
+            ));
+        }
         if self.worlds == 0 || self.worlds > 1_000_000 {
             return Err(bad("worlds".into(), "must be in 1..=1000000".into()));
         }
@@ -267,6 +309,7 @@ impl RawConfig {
         }
         Ok(EvalConfig {
             seed: self.seed,
+            validation_seed: self.validation_seed,
             worlds: self.worlds,
             bootstrap_resamples: self.bootstrap_resamples,
             bootstrap_seed: self.bootstrap_seed,
@@ -296,8 +339,23 @@ mod tests {
             e.contains("t.toml") && e.contains("rows[2].prior") && e.contains("unifrm"),
             "{e}"
         );
-        let text = DEFAULT_EVAL_TOML.replace("seed = 0", "seed = 0\nsede = 1");
+        let text = DEFAULT_EVAL_TOML.replace("\nseed = 0", "\nseed = 0\nsede = 1");
         let e = EvalConfig::parse(&text, "t.toml").unwrap_err().to_string();
         assert!(e.contains("sede"), "{e}");
+    }
+
+    #[test]
+    fn the_splits_have_different_seeds() {
+        let c = EvalConfig::default();
+        assert_eq!(c.seed_of(Split::Test), c.seed);
+        assert_eq!(c.seed_of(Split::Validation), c.validation_seed);
+        assert_ne!(c.seed, c.validation_seed);
+        let text = DEFAULT_EVAL_TOML.replace(
+            &format!("validation_seed = {}", c.validation_seed),
+            &format!("validation_seed = {}", c.seed),
+        );
+        assert_ne!(text, DEFAULT_EVAL_TOML);
+        let e = EvalConfig::parse(&text, "t.toml").unwrap_err().to_string();
+        assert!(e.contains("t.toml") && e.contains("validation_seed"), "{e}");
     }
 }
