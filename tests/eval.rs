@@ -1,5 +1,6 @@
-//! `tamp eval` end to end at small scale: deterministic across thread counts, shard + merge
-//! reproduces the unsharded files, bad input exits with 2.
+//! `tamp eval` end to end at small scale: deterministic across thread counts (both search
+//! protocols), shard + merge reproduces the unsharded files, the title names the protocol and
+//! the split, failures exclude timeouts, bad input exits with 2.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -31,10 +32,27 @@ fn ok(out: Output) -> String {
 }
 
 fn eval(out: &Path, extra: &[&str]) -> String {
+    eval_worlds(out, "4", extra)
+}
+
+fn eval_worlds(out: &Path, worlds: &str, extra: &[&str]) -> String {
     let out = out.to_str().unwrap();
-    let mut args = vec!["eval", "--worlds", "4", "--rows", ROWS, "--quiet", "--out", out];
+    let mut args = vec![
+        "eval", "--worlds", worlds, "--rows", ROWS, "--quiet", "--out", out,
+    ];
     args.extend_from_slice(extra);
     ok(tamp(&args))
+}
+
+fn worlds_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("worlds.json")).unwrap()).unwrap()
+}
+
+/// The line of `text` that starts with `start`.
+fn line_starting<'a>(text: &'a str, start: &str) -> &'a str {
+    text.lines()
+        .find(|l| l.starts_with(start))
+        .unwrap_or_else(|| panic!("no line starts with {start:?} in\n{text}"))
 }
 
 fn same_files(a: &Path, b: &Path) {
@@ -55,12 +73,31 @@ fn threads_and_shards_give_identical_files() {
         stdout.contains("Manual policy / None") && stdout.contains("Simple / Manual"),
         "{stdout}"
     );
+    // The default is the paper's protocol on the test split; the title line says so, above
+    // the console table and in table1.md.
+    let title = line_starting(
+        &stdout,
+        "Table 1, paper protocol (SPEC 10): one tree, 100 iterations",
+    );
+    assert!(
+        title.contains("no subtree reuse, no early stop") && title.ends_with("; test split, seed 0"),
+        "{title}"
+    );
+    let md = std::fs::read_to_string(one.join("table1.md")).unwrap();
+    assert_eq!(line_starting(&md, "Table 1, paper protocol"), title);
+    assert!(
+        line_starting(&stdout, "env ").contains(" fail  tout "),
+        "{stdout}"
+    );
     let two = dir("t2");
     eval(&two, &["--threads", "2"]);
     same_files(&one, &two);
 
-    let worlds: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(one.join("worlds.json")).unwrap()).unwrap();
+    let worlds = worlds_json(&one);
+    assert_eq!(worlds["header"]["protocol"], "paper");
+    assert_eq!(worlds["header"]["split"], "test");
+    assert_eq!(worlds["header"]["search"]["trees"], 1);
+    assert_eq!(worlds["header"]["search"]["leaf"], "rollout");
     let outcomes = worlds["outcomes"].as_array().unwrap();
     assert_eq!(outcomes.len(), 2 * 2 * 4, "2 envs x 2 rows x 4 worlds");
     for o in outcomes {
@@ -69,7 +106,14 @@ fn threads_and_shards_give_identical_files() {
         ] {
             assert!(o.get(key).is_some(), "outcome lacks {key}: {o}");
         }
+        let reason = o["reason"].as_str().unwrap();
+        assert!(
+            ["goal", "collision", "violation", "off_road", "timeout"].contains(&reason),
+            "{o}"
+        );
+        assert_eq!(o["seed"], 0, "the test split's seed");
     }
+    failures_match_reasons(&one);
     let timing = std::fs::read_to_string(one.join("timing.json")).unwrap();
     assert!(timing.contains("total_s"));
 
@@ -105,6 +149,124 @@ fn threads_and_shards_give_identical_files() {
         merged.to_str().unwrap(),
     ]));
     same_files(&one, &merged);
+}
+
+/// table1.csv's failures are the collision, violation and off-road ends of worlds.json, its
+/// timeouts the timeout ends (not failures).
+fn failures_match_reasons(dir: &Path) {
+    let worlds = worlds_json(dir);
+    let outcomes = worlds["outcomes"].as_array().unwrap();
+    let csv = std::fs::read_to_string(dir.join("table1.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let mut checked = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let count = |reasons: &[&str]| {
+            outcomes
+                .iter()
+                .filter(|o| {
+                    o["env"] == f[col("env")]
+                        && o["row"] == f[col("row")]
+                        && reasons.contains(&o["reason"].as_str().unwrap())
+                })
+                .count()
+                .to_string()
+        };
+        assert_eq!(
+            f[col("failures")],
+            count(&["collision", "violation", "off_road"]),
+            "{line}"
+        );
+        assert_eq!(f[col("timeouts")], count(&["timeout"]), "{line}");
+        checked += 1;
+    }
+    assert_eq!(checked, 4, "{csv}");
+}
+
+#[test]
+fn tuned_protocol_is_deterministic_and_titled() {
+    let one = dir("tuned1");
+    let stdout = eval_worlds(&one, "3", &["--protocol", "tuned", "--threads", "1"]);
+    let title = line_starting(&stdout, "Beyond the paper (tuned protocol): value leaves");
+    assert!(
+        title.contains("8 root-parallel trees")
+            && title.contains("subtree reuse, early stop")
+            && title.ends_with("; test split, seed 0"),
+        "{title}"
+    );
+    let md = std::fs::read_to_string(one.join("table1.md")).unwrap();
+    assert_eq!(line_starting(&md, "Beyond the paper"), title);
+    let two = dir("tuned2");
+    eval_worlds(&two, "3", &["--protocol", "tuned", "--threads", "2"]);
+    same_files(&one, &two);
+    let h = &worlds_json(&one)["header"];
+    assert_eq!(h["protocol"], "tuned");
+    assert_eq!(
+        (h["search"]["trees"].as_u64(), h["search"]["reuse_tree"].as_bool()),
+        (Some(8), Some(true))
+    );
+    // The paper's shards and the tuned protocol's do not merge.
+    let mixed = dir("mixed");
+    eval_worlds(&mixed, "2", &["--shard", "0/2"]);
+    eval_worlds(&mixed, "2", &["--shard", "1/2", "--protocol", "tuned"]);
+    bad(
+        &[
+            "eval",
+            "merge",
+            mixed.to_str().unwrap(),
+            "--out",
+            dir("mixed-out").to_str().unwrap(),
+        ],
+        "protocol (paper vs tuned)",
+    );
+}
+
+#[test]
+fn validation_split_drives_other_worlds() {
+    let test = dir("split-test");
+    eval_worlds(&test, "3", &[]);
+    let val = dir("split-val");
+    let stdout = eval_worlds(&val, "3", &["--split", "validation"]);
+    let title = line_starting(&stdout, "Table 1, paper protocol");
+    assert!(title.ends_with("; validation split, seed 1000003"), "{title}");
+    let (t, v) = (worlds_json(&test), worlds_json(&val));
+    assert_eq!(
+        (v["header"]["split"].as_str(), v["header"]["seed"].as_u64()),
+        (Some("validation"), Some(1000003))
+    );
+    let (to, vo) = (
+        t["outcomes"].as_array().unwrap(),
+        v["outcomes"].as_array().unwrap(),
+    );
+    assert_eq!(to.len(), vo.len());
+    for (a, b) in to.iter().zip(vo) {
+        assert_eq!(
+            (&a["env"], &a["row"], &a["world"]),
+            (&b["env"], &b["row"], &b["world"])
+        );
+        assert_eq!((a["seed"].as_u64(), b["seed"].as_u64()), (Some(0), Some(1000003)));
+    }
+    assert!(
+        to.iter().zip(vo).any(|(a, b)| a["reward"] != b["reward"]),
+        "the validation worlds are other worlds"
+    );
+    failures_match_reasons(&val);
+    // Test and validation shards do not merge.
+    let mixed = dir("split-mixed");
+    eval_worlds(&mixed, "2", &["--shard", "0/2"]);
+    eval_worlds(&mixed, "2", &["--shard", "1/2", "--split", "validation"]);
+    bad(
+        &[
+            "eval",
+            "merge",
+            mixed.to_str().unwrap(),
+            "--out",
+            dir("split-mixed-out").to_str().unwrap(),
+        ],
+        "split (test seed 0 vs validation seed 1000003)",
+    );
 }
 
 fn bad(args: &[&str], needle: &str) {
@@ -161,7 +323,38 @@ fn bad_input_exits_with_2() {
         &["eval", "--config", "/nonexistent/eval.toml", "--out", o],
         "/nonexistent/eval.toml",
     );
+    std::fs::write(
+        &cfg,
+        text.replace("validation_seed = 1000003", "validation_seed = 0"),
+    )
+    .unwrap();
+    bad(
+        &["eval", "--config", cfg.to_str().unwrap(), "--out", o],
+        "validation_seed",
+    );
     bad(&["eval", "merge", "/nonexistent/dir"], "/nonexistent/dir");
+    bad(
+        &["eval", "--worlds", "1", "--protocol", "fast", "--out", o],
+        "--protocol",
+    );
+    bad(
+        &["eval", "--worlds", "1", "--split", "train", "--out", o],
+        "--split",
+    );
+    bad(
+        &[
+            "eval",
+            "--worlds",
+            "1",
+            "--protocol",
+            "tuned",
+            "--planner-config",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/configs/planner-tuned.toml"),
+            "--out",
+            o,
+        ],
+        "cannot be used with",
+    );
     bad(
         &[
             "bench",
@@ -214,4 +407,27 @@ fn bench_plan_takes_a_planner_config() {
     // The search flags override the file.
     let o = bench(&["--iterations", "30"]);
     assert!(o.contains(" x 30 iterations"), "{o}");
+    // Without a file: the tuned protocol (what the benchmark always measured), or --protocol's.
+    let o = ok(tamp(&["bench", "plan", "--searches", "1", "--iterations", "10"]));
+    assert!(o.contains("protocol custom, 1 tree x 10 iterations"), "{o}");
+    let o = ok(tamp(&["bench", "plan", "--searches", "1"]));
+    assert!(o.contains("protocol tuned, 1 tree x 100 iterations"), "{o}");
+    assert!(
+        o.lines().last().unwrap_or("").starts_with("search_ms_median: "),
+        "{o}"
+    );
+    let o = ok(tamp(&[
+        "bench",
+        "plan",
+        "--searches",
+        "1",
+        "--protocol",
+        "paper",
+        "--iterations",
+        "20",
+    ]));
+    assert!(
+        o.contains("protocol custom, 1 tree x 20 iterations") && o.contains("leaf Rollout"),
+        "{o}"
+    );
 }

@@ -1,4 +1,5 @@
-//! The planner's configuration (`configs/planner.toml`, embedded as the default).
+//! The planner's configuration: two shipped, embedded search protocols (SPEC section 10),
+//! `configs/planner.toml` (the paper's, the default) and `configs/planner-tuned.toml` (ours).
 
 use std::path::Path;
 
@@ -7,7 +8,62 @@ use tamp_engine::config::{ConfigError, parse_toml, read_toml};
 
 use crate::mcts::SearchConfig;
 
+/// The paper's protocol (the default): one tree, 100 iterations, rollouts, a new tree every
+/// second, no early stop.
 pub const DEFAULT_PLANNER_TOML: &str = include_str!("../../configs/planner.toml");
+pub const DEFAULT_PLANNER_FILE: &str = "configs/planner.toml (embedded)";
+/// Our improvements: value leaves, 8 root-parallel trees, subtree reuse, early stop.
+pub const TUNED_PLANNER_TOML: &str = include_str!("../../configs/planner-tuned.toml");
+pub const TUNED_PLANNER_FILE: &str = "configs/planner-tuned.toml (embedded)";
+
+/// A shipped search protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Protocol {
+    /// The paper's (SPEC 10, `configs/planner.toml`): one tree, 100 iterations to 10 s,
+    /// rollouts sampling the prior, a new tree every second, no early stop.
+    Paper,
+    /// Ours (`configs/planner-tuned.toml`): value leaves where the prior has a Q-function,
+    /// 8 root-parallel trees elsewhere, subtree reuse, early stop.
+    Tuned,
+}
+
+impl Protocol {
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Paper => "paper",
+            Protocol::Tuned => "tuned",
+        }
+    }
+
+    /// The protocol's embedded config.
+    pub fn config(self) -> PlannerConfig {
+        let (text, file) = match self {
+            Protocol::Paper => (DEFAULT_PLANNER_TOML, DEFAULT_PLANNER_FILE),
+            Protocol::Tuned => (TUNED_PLANNER_TOML, TUNED_PLANNER_FILE),
+        };
+        parse_toml(text, file)
+            .and_then(|c: PlannerConfig| c.validated(file))
+            .expect("the embedded planner configs are valid (tested)")
+    }
+
+    /// The shipped protocol whose settings `search` has (every field but the seed), if any:
+    /// a config file or a flag that changes a setting makes a search neither.
+    pub fn of(search: &SearchConfig) -> Option<Protocol> {
+        [Protocol::Paper, Protocol::Tuned].into_iter().find(|p| {
+            let want = p.config().search;
+            SearchConfig {
+                seed: want.seed,
+                ..search.clone()
+            } == want
+        })
+    }
+
+    /// `Protocol::of(search)`'s name, or "custom".
+    pub fn name_of(search: &SearchConfig) -> &'static str {
+        Protocol::of(search).map_or("custom", Protocol::name)
+    }
+}
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -15,11 +71,10 @@ pub struct PlannerConfig {
     pub search: SearchConfig,
 }
 
+/// The paper's protocol (`configs/planner.toml`).
 impl Default for PlannerConfig {
     fn default() -> Self {
-        parse_toml(DEFAULT_PLANNER_TOML, "configs/planner.toml (embedded)")
-            .and_then(|c: PlannerConfig| c.validated("configs/planner.toml (embedded)"))
-            .expect("the embedded configs/planner.toml is valid (tested)")
+        Protocol::Paper.config()
     }
 }
 
@@ -27,6 +82,19 @@ impl PlannerConfig {
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let cfg: PlannerConfig = read_toml(path)?;
         cfg.validated(&path.display().to_string())
+    }
+
+    /// The config a command searches with: the file if one is given, else `protocol`'s,
+    /// else `default`'s. (The commands make `--protocol` and `--planner-config` exclusive.)
+    pub fn load(
+        protocol: Option<Protocol>,
+        file: Option<&Path>,
+        default: Protocol,
+    ) -> Result<Self, ConfigError> {
+        match file {
+            Some(p) => Self::from_file(p),
+            None => Ok(protocol.unwrap_or(default).config()),
+        }
     }
 
     fn validated(self, file: &str) -> Result<Self, ConfigError> {
@@ -77,11 +145,67 @@ impl PlannerConfig {
 mod tests {
     use super::*;
 
+    use crate::mcts::Leaf;
+
     #[test]
-    fn embedded_default_parses() {
-        let c = PlannerConfig::default();
-        assert_eq!(c.search.iterations, 100);
-        assert_eq!(c.search.c, 1.0);
+    fn embedded_default_is_the_papers_protocol() {
+        let s = PlannerConfig::default().search;
+        assert_eq!(
+            (s.iterations, s.trees, s.horizon, s.replan_every),
+            (100, 1, 10.0, 1.0)
+        );
+        assert_eq!(s.c, 1.0);
+        assert_eq!(s.leaf, Leaf::Rollout);
+        assert_eq!(s.rollout, crate::mcts::RolloutPick::Sample);
+        assert!(!s.reuse_tree && !s.stop_when_decided);
+        assert_eq!(Protocol::of(&s), Some(Protocol::Paper));
+    }
+
+    #[test]
+    fn tuned_protocol_differs_only_in_the_improvements() {
+        let paper = Protocol::Paper.config().search;
+        let tuned = Protocol::Tuned.config().search;
+        assert_eq!((tuned.trees, tuned.leaf), (8, Leaf::Value));
+        assert!(tuned.reuse_tree && tuned.stop_when_decided);
+        let back = SearchConfig {
+            trees: paper.trees,
+            leaf: paper.leaf,
+            reuse_tree: paper.reuse_tree,
+            stop_when_decided: paper.stop_when_decided,
+            ..tuned.clone()
+        };
+        assert_eq!(back, paper);
+        assert_eq!(Protocol::of(&tuned), Some(Protocol::Tuned));
+    }
+
+    #[test]
+    fn a_changed_setting_is_no_protocol_but_a_seed_is() {
+        let mut s = Protocol::Paper.config().search;
+        s.seed = 42;
+        assert_eq!(Protocol::name_of(&s), "paper");
+        s.leaf = Leaf::Value;
+        assert_eq!(Protocol::name_of(&s), "custom");
+        let mut t = Protocol::Tuned.config().search;
+        t.iterations = 50;
+        assert_eq!(Protocol::name_of(&t), "custom");
+    }
+
+    #[test]
+    fn load_prefers_the_file_then_the_protocol_then_the_default() {
+        let tuned = Protocol::Tuned.config();
+        assert_eq!(PlannerConfig::load(None, None, Protocol::Tuned).unwrap(), tuned);
+        assert_eq!(
+            PlannerConfig::load(Some(Protocol::Tuned), None, Protocol::Paper).unwrap(),
+            tuned
+        );
+        let e = PlannerConfig::load(
+            Some(Protocol::Tuned),
+            Some(Path::new("/nonexistent/p.toml")),
+            Protocol::Paper,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("/nonexistent/p.toml"), "{e}");
     }
 
     #[test]

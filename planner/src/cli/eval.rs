@@ -9,9 +9,10 @@ use tamp_engine::config::{DEFAULT_ENGINE_TOML, DEFAULT_SCENARIOS_TOML};
 use crate::cli::BadInput;
 use crate::cli::plan::load_planner_config;
 use crate::cli::world_args::{WorldArgs, with_threads};
+use crate::config::Protocol;
 use crate::eval::config::{DEFAULT_EVAL_FILE, DEFAULT_EVAL_TOML};
 use crate::eval::{
-    EvalConfig, EvalSetup, FORMAT, RunHeader, Shard, evaluate, fnv1a, merge, select, write_outputs,
+    EvalConfig, EvalSetup, FORMAT, RunHeader, Shard, Split, evaluate, fnv1a, merge, select, write_outputs,
 };
 
 #[derive(Args, Debug)]
@@ -59,10 +60,25 @@ pub struct RunArgs {
     /// Rows to evaluate (ids, comma-separated; default: all), e.g. manual-policy,simple-manual.
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<String>,
-    /// Planner config (TOML); default: the embedded configs/planner.toml.
+    /// Search protocol of every search row [default: paper]. paper: the paper's (SPEC 10,
+    /// the embedded configs/planner.toml): one tree, 100 iterations to 10 s, rollouts
+    /// sampling the row's prior, a new tree every second, no early stop. tuned: ours (the
+    /// embedded configs/planner-tuned.toml): value leaves where the prior has a Q-function,
+    /// 8 root-parallel trees elsewhere, subtree reuse, early stop. Not together with
+    /// --planner-config (an error).
+    #[arg(long, value_enum, conflicts_with = "planner_config")]
+    pub protocol: Option<Protocol>,
+    /// Which worlds: test (the config's `seed`; the reported table) or validation (its
+    /// `validation_seed`: the same scenarios, other worlds).
+    #[arg(long, value_enum, default_value_t = Split::Test)]
+    pub split: Split,
+    /// Planner config (TOML) instead of a protocol's embedded one (not together with
+    /// --protocol). The run is labelled with the protocol whose settings the file has, or
+    /// "custom".
     #[arg(long, value_name = "FILE")]
     pub planner_config: Option<PathBuf>,
-    /// How the search evaluates new leaves, overriding the planner config: rollout | value.
+    /// How the search evaluates new leaves, overriding the protocol or the planner config:
+    /// rollout | value (a change makes the run's protocol "custom").
     #[arg(long, value_enum)]
     pub leaf: Option<crate::mcts::Leaf>,
     /// No progress bars.
@@ -110,7 +126,7 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
                 .map_err(|err| anyhow::anyhow!(BadInput(format!("{file}: environment {:?}: {err:#}", e.id))))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut planner_cfg = load_planner_config(&args.planner_config)?;
+    let mut planner_cfg = load_planner_config(args.protocol, &args.planner_config, Protocol::Paper)?;
     if let Some(leaf) = args.leaf {
         planner_cfg.search.leaf = leaf;
     }
@@ -119,6 +135,9 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         config_toml,
         worlds: config.worlds,
         rows: config.rows.iter().map(|r| r.id.clone()).collect(),
+        protocol: Protocol::name_of(&planner_cfg.search).into(),
+        split: args.split,
+        seed: config.seed_of(args.split),
         search: planner_cfg.search.clone(),
         engine_fnv: format!(
             "{:016x}",
@@ -137,14 +156,14 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         generators,
     };
     println!(
-        "eval: {} environments x {} rows x {} worlds{}; {} trees{} x {} iterations",
+        "eval: {} environments x {} rows x {} worlds{}; protocol {}, {} split (seed {})",
         setup.config.envs.len(),
         setup.config.rows.len(),
         setup.config.worlds,
         shard.map_or(String::new(), |s| format!(" (shard {}/{})", s.index, s.count)),
-        planner_cfg.search.trees,
-        crate::mcts::trees_note(&planner_cfg.search),
-        planner_cfg.search.iterations
+        setup.header.protocol,
+        setup.header.split.name(),
+        setup.header.seed
     );
     let (run, mut timing) = with_threads(args.threads, || evaluate(&setup, &planner_cfg, !args.quiet))??;
     timing.total_s = start.elapsed().as_secs_f64();

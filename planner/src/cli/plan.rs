@@ -8,7 +8,7 @@ use tamp_engine::{AutoReset, WorldBatch};
 
 use crate::cli::BadInput;
 use crate::cli::world_args::WorldArgs;
-use crate::config::PlannerConfig;
+use crate::config::{PlannerConfig, Protocol};
 use crate::episode::{EpisodeObserver, PlanStep, run_observed_episode};
 use crate::mcts::Planner;
 use crate::mcts::prior::{Manual, PriorSource, Softmax, Uniform};
@@ -93,7 +93,12 @@ pub struct PlanArgs {
     /// Also print every root option's visits and mean value at each planning step.
     #[arg(long)]
     pub verbose: bool,
-    /// Planner config (TOML); default: the embedded configs/planner.toml.
+    /// Search protocol: paper (the default, embedded configs/planner.toml) | tuned (embedded
+    /// configs/planner-tuned.toml). Not together with --planner-config.
+    #[arg(long, value_enum, conflicts_with = "planner_config")]
+    pub protocol: Option<Protocol>,
+    /// Planner config (TOML) instead of a protocol's embedded one. The search flags
+    /// (--iterations, --trees, --leaf) override either.
     #[arg(long, value_name = "FILE")]
     pub planner_config: Option<PathBuf>,
     #[command(flatten)]
@@ -140,11 +145,14 @@ pub fn build_options(
     Ok((options, prior))
 }
 
-pub fn load_planner_config(path: &Option<PathBuf>) -> anyhow::Result<PlannerConfig> {
-    match path {
-        Some(p) => PlannerConfig::from_file(p).map_err(|e| BadInput(e.to_string()).into()),
-        None => Ok(PlannerConfig::default()),
-    }
+/// The planner config of a command: `--planner-config FILE` if given, else `--protocol`'s
+/// embedded config, else `default`'s. A file's error is bad input.
+pub fn load_planner_config(
+    protocol: Option<Protocol>,
+    path: &Option<PathBuf>,
+    default: Protocol,
+) -> anyhow::Result<PlannerConfig> {
+    PlannerConfig::load(protocol, path.as_deref(), default).map_err(|e| BadInput(e.to_string()).into())
 }
 
 /// Collects the search trees and records the episode.
@@ -195,7 +203,7 @@ impl EpisodeObserver for Watch {
 pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     let engine = args.world_args.engine()?;
     let generator = args.world_args.generator(&args.scenario)?;
-    let mut cfg = load_planner_config(&args.planner_config)?;
+    let mut cfg = load_planner_config(args.protocol, &args.planner_config, Protocol::Paper)?;
     args.search.apply(&mut cfg)?;
     cfg.search.seed = args.seed;
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
@@ -204,10 +212,11 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     let formulas = options.register(&mut world)?;
     let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
     println!(
-        "plan: scenario {} seed {} world {}; {} x {} iterations, prior {:?}, options {} ({})",
+        "plan: scenario {} seed {} world {}; protocol {}, {} x {} iterations, prior {:?}, options {} ({})",
         args.scenario,
         args.seed,
         args.world,
+        Protocol::name_of(&cfg.search),
         crate::mcts::trees_label(planner.trees()),
         cfg.search.iterations,
         args.search.prior,

@@ -1,7 +1,9 @@
 //! `tamp eval`: the paper's Table 1 (SPEC section 11) from one command.
 //!
 //! Every (environment, row) drives the same seeded worlds: world i of environment E is
-//! `reset_world(0, i, 0)` of a one-world batch of E's scenario seeded with the config's seed.
+//! `reset_world(0, i, 0)` of a one-world batch of E's scenario seeded with the split's seed
+//! (`seed` for the test split, `validation_seed` for the validation split). The search runs
+//! under one protocol for every row (`config::Protocol`: the paper's, or our tuned one).
 //! Worlds run in parallel (rayon; each worker owns its batch and planner), and every world's
 //! outcome depends only on (config, world index), so the output files are identical for any
 //! thread count and any sharding (`--shard I/N` + `tamp eval merge`). Wall times go to
@@ -26,12 +28,13 @@ use tamp_engine::{EngineConfig, Generator};
 use crate::cli::BadInput;
 use crate::cli::plan::build_options;
 use crate::mcts::SearchConfig;
-pub use config::{EnvSpec, EvalConfig, RowPolicy, RowSpec};
+pub use config::{EnvSpec, EvalConfig, RowPolicy, RowSpec, Split};
 use run::{Driver, Worker};
 pub use stats::{RowStats, fnv1a, row_stats};
 
-/// The format tag of the run files.
-pub const FORMAT: &str = "tamp-eval-1";
+/// The format tag of the run files (2: protocol, split and seed in the header; failures
+/// exclude timeouts).
+pub const FORMAT: &str = "tamp-eval-2";
 
 /// One world's outcome (the JSON record of `worlds.json` and the shard files).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,7 +45,8 @@ pub struct WorldOutcome {
     pub world: u64,
     /// The batch seed the world was generated with.
     pub seed: u64,
-    /// Termination reason: goal, collision, violation, off_road, timeout.
+    /// Termination reason: goal, collision, violation, off_road, timeout (the time limit;
+    /// not a failure).
     pub reason: String,
     pub ticks: u32,
     /// Episode (simulated) time, s.
@@ -90,6 +94,13 @@ pub struct RunHeader {
     pub worlds: u64,
     /// Row ids evaluated (after `--rows`), in table order.
     pub rows: Vec<String>,
+    /// The search protocol: "paper", "tuned" (`crate::config::Protocol`), or "custom" where
+    /// the search settings are neither's (a `--planner-config` file or `--leaf`).
+    pub protocol: String,
+    /// Which worlds: the test or the validation split.
+    pub split: Split,
+    /// The split's batch seed (the config's `seed` or `validation_seed`).
+    pub seed: u64,
     pub search: SearchConfig,
     /// FNV-1a of the engine and scenario config texts.
     pub engine_fnv: String,
@@ -224,7 +235,8 @@ pub fn evaluate(
             let Ok(driver) = driver else { continue };
             let row_start = Instant::now();
             // Fails here (bad input, before any world runs) rather than inside the workers.
-            Worker::new(&setup.engine, generator.clone(), cfg.seed, driver)?;
+            let seed = setup.header.seed;
+            Worker::new(&setup.engine, generator.clone(), seed, driver)?;
             let bar = if progress {
                 ProgressBar::new(worlds.len() as u64)
             } else {
@@ -242,7 +254,7 @@ pub fn evaluate(
                 .par_iter()
                 .map_init(
                     || {
-                        Worker::new(&setup.engine, generator.clone(), cfg.seed, driver)
+                        Worker::new(&setup.engine, generator.clone(), seed, driver)
                             .expect("the same worker was built above")
                     },
                     |worker, &i| {
@@ -340,7 +352,38 @@ pub fn write_outputs(
         write(&out.join("table1.csv"), &report::csv(config, &rows))?;
         write(&out.join("timing.json"), &json(timing)?)?;
     }
-    Ok(report::console(config, &rows))
+    Ok(report::console(config, &run.header, &rows))
+}
+
+/// The fields in which two run headers differ, for merge's message.
+fn header_differences(a: &RunHeader, b: &RunHeader) -> Vec<String> {
+    let mut out = Vec::new();
+    if a.protocol != b.protocol {
+        out.push(format!("protocol ({} vs {})", a.protocol, b.protocol));
+    }
+    if a.split != b.split || a.seed != b.seed {
+        out.push(format!(
+            "split ({} seed {} vs {} seed {})",
+            a.split.name(),
+            a.seed,
+            b.split.name(),
+            b.seed
+        ));
+    }
+    for (name, differs) in [
+        ("format", a.format != b.format),
+        ("eval config", a.config_toml != b.config_toml),
+        ("worlds", a.worlds != b.worlds),
+        ("rows", a.rows != b.rows),
+        ("search config", a.search != b.search),
+        ("engine config", a.engine_fnv != b.engine_fnv),
+        ("scenarios config", a.scenarios_fnv != b.scenarios_fnv),
+    ] {
+        if differs {
+            out.push(name.into());
+        }
+    }
+    out
 }
 
 /// Reads the shard files in `inputs` (directories holding `shard-*-of-*.json`, or the files
@@ -373,7 +416,17 @@ pub fn merge(inputs: &[PathBuf]) -> anyhow::Result<(EvalConfig, RunFile, Timing)
     let mut first: Option<(PathBuf, RunFile)> = None;
     for f in files {
         let text = std::fs::read_to_string(&f).map_err(|e| BadInput(format!("{}: {e}", f.display())))?;
-        let run: RunFile = serde_json::from_str(&text)
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| BadInput(format!("{}: not a tamp eval shard file: {e}", f.display())))?;
+        let format = value["header"]["format"].as_str().unwrap_or("");
+        if format != FORMAT {
+            return Err(BadInput(format!(
+                "{}: format {format:?}, expected {FORMAT:?} (written by another version of tamp eval; run that shard again)",
+                f.display()
+            ))
+            .into());
+        }
+        let run: RunFile = serde_json::from_value(value)
             .map_err(|e| BadInput(format!("{}: not a tamp eval shard file: {e}", f.display())))?;
         let shard = run.header.shard.ok_or_else(|| {
             BadInput(format!(
@@ -385,10 +438,15 @@ pub fn merge(inputs: &[PathBuf]) -> anyhow::Result<(EvalConfig, RunFile, Timing)
             let mut h = run.header.clone();
             h.shard = r0.header.shard;
             if h != r0.header || run.availability != r0.availability {
+                let mut what = header_differences(&r0.header, &h);
+                if run.availability != r0.availability {
+                    what.push("row availability".into());
+                }
                 return Err(BadInput(format!(
-                    "{} and {}: the shards are of different evaluations (config, options, rows or row availability differ)",
+                    "{} and {}: the shards are of different evaluations ({} differ)",
                     f0.display(),
-                    f.display()
+                    f.display(),
+                    what.join(", ")
                 ))
                 .into());
             }

@@ -3,7 +3,8 @@
 use std::fmt::Write;
 
 use super::run::{TRAPPED_AHEAD_M, TRAPPED_ALONGSIDE_M};
-use super::{EvalConfig, RowStats, RunFile};
+use super::{EvalConfig, RowStats, RunFile, RunHeader};
+use crate::mcts::{Leaf, RolloutPick, Score, SearchConfig};
 
 type Rows = [(usize, usize, Result<RowStats, String>)];
 
@@ -14,6 +15,78 @@ fn f1(x: f64) -> String {
         "-".into()
     }
 }
+
+/// The search settings in words, e.g. "one tree, 100 iterations, 10 s horizon, rollouts
+/// sampled from the row's prior, no subtree reuse, no early stop, a new tree every 1 s".
+pub fn search_words(s: &SearchConfig) -> String {
+    let trees = if s.trees == 1 {
+        "one tree".to_string()
+    } else {
+        format!("{} root-parallel trees", s.trees)
+    };
+    let mut parts = vec![match s.leaf {
+        Leaf::Rollout => trees,
+        Leaf::Value => {
+            format!("value leaves where the prior has a Q-function (one tree), rollouts in {trees} elsewhere")
+        }
+    }];
+    parts.push(format!("{} iterations", s.iterations));
+    parts.push(format!("{} s horizon", s.horizon));
+    parts.push(
+        match s.rollout {
+            RolloutPick::Sample => "rollouts sampled from the row's prior",
+            RolloutPick::Greedy => "rollouts taking the prior's most likely option",
+        }
+        .to_string(),
+    );
+    if s.score == Score::Alphazero {
+        parts.push("AlphaZero's score".into());
+    }
+    parts.push(
+        if s.reuse_tree {
+            "subtree reuse"
+        } else {
+            "no subtree reuse"
+        }
+        .into(),
+    );
+    parts.push(
+        if s.stop_when_decided {
+            "early stop"
+        } else {
+            "no early stop"
+        }
+        .into(),
+    );
+    parts.push(if s.reuse_tree {
+        format!("replanning every {} s", s.replan_every)
+    } else {
+        format!("a new tree every {} s", s.replan_every)
+    });
+    parts.join(", ")
+}
+
+/// The table's title line: the protocol, its search settings, the split and its seed, e.g.
+/// "Table 1, paper protocol (SPEC 10): one tree, 100 iterations, ...; test split, seed 0".
+pub fn title(h: &RunHeader) -> String {
+    let what = match h.protocol.as_str() {
+        "paper" => "Table 1, paper protocol (SPEC 10)".to_string(),
+        "tuned" => "Beyond the paper (tuned protocol)".to_string(),
+        other => {
+            format!("Beyond the paper ({other} search settings: neither the paper's nor the tuned protocol)")
+        }
+    };
+    format!(
+        "{what}: {}; {} split, seed {}",
+        search_words(&h.search),
+        h.split.name(),
+        h.seed
+    )
+}
+
+/// The meaning of the count columns, under the tables.
+const COLUMNS_NOTE: &str = "fail = coll + viol + off-road (SPEC 11); tout = runs that reached the time \
+                            limit (time.max_time) without another end: not failures";
 
 fn paper(config: &EvalConfig, e: usize, r: usize) -> Option<[f64; 5]> {
     config.rows[r].paper.get(&config.envs[e].id).copied()
@@ -32,27 +105,29 @@ fn paper_cells(p: Option<[f64; 5]>) -> [String; 5] {
     }
 }
 
-fn ours_cells(s: &Result<RowStats, String>) -> [String; 6] {
+fn ours_cells(s: &Result<RowStats, String>) -> [String; 7] {
     match s {
         Ok(s) => [
             s.worlds.to_string(),
             s.violations.to_string(),
             s.collisions.to_string(),
             s.failures.to_string(),
+            s.timeouts.to_string(),
             format!("{} [{}, {}]", f1(s.mean_reward), f1(s.ci_low), f1(s.ci_high)),
             f1(s.std_reward),
         ],
         Err(why) => {
-            let mut c: [String; 6] = std::array::from_fn(|_| "-".to_string());
-            c[4] = format!("not available: {why}");
+            let mut c: [String; 7] = std::array::from_fn(|_| "-".to_string());
+            c[5] = format!("not available: {why}");
             c
         }
     }
 }
 
-/// The console table: ours and the paper's side by side, then the failure breakdown.
-pub fn console(config: &EvalConfig, rows: &Rows) -> String {
-    let mut lines: Vec<[String; 14]> = vec![
+/// The console table: the title line, ours and the paper's side by side, then the failure
+/// breakdown.
+pub fn console(config: &EvalConfig, header: &RunHeader, rows: &Rows) -> String {
+    let mut lines: Vec<[String; 15]> = vec![
         [
             "env",
             "low / high",
@@ -60,6 +135,7 @@ pub fn console(config: &EvalConfig, rows: &Rows) -> String {
             "viol",
             "coll",
             "fail",
+            "tout",
             "avg reward [95% CI]",
             "std",
             "|",
@@ -83,6 +159,7 @@ pub fn console(config: &EvalConfig, rows: &Rows) -> String {
             o[3].clone(),
             o[4].clone(),
             o[5].clone(),
+            o[6].clone(),
             "|".to_string(),
             p[0].clone(),
             p[1].clone(),
@@ -91,7 +168,7 @@ pub fn console(config: &EvalConfig, rows: &Rows) -> String {
             p[4].clone(),
         ]);
     }
-    let mut widths = [0usize; 14];
+    let mut widths = [0usize; 15];
     for l in &lines {
         for (w, c) in widths.iter_mut().zip(l) {
             // An unavailable row's long message does not widen the column.
@@ -100,7 +177,8 @@ pub fn console(config: &EvalConfig, rows: &Rows) -> String {
             }
         }
     }
-    let mut out = String::new();
+    let mut out = title(header);
+    out.push('\n');
     for l in &lines {
         let mut s = String::new();
         for (i, (c, w)) in l.iter().zip(widths).enumerate() {
@@ -117,22 +195,25 @@ pub fn console(config: &EvalConfig, rows: &Rows) -> String {
         out += s.trim_end();
         out.push('\n');
     }
-    out += "\nfailures by cause (trapped: collisions with the ego trapped, see docs/eval.md)\n";
+    let _ = writeln!(out, "{COLUMNS_NOTE}");
+    out += "\nfailures by cause (total failures = collision + violation + off_road; timeouts are not \
+            failures; trapped: collisions with the ego trapped, see docs/eval.md)\n";
     let _ = writeln!(
         out,
-        "{:<20} {:<22} {:>9} {:>9} {:>8} {:>7} {:>7}",
-        "env", "low / high", "collision", "violation", "off_road", "timeout", "trapped"
+        "{:<20} {:<22} {:>9} {:>9} {:>8} {:>14} {:>7} {:>7}",
+        "env", "low / high", "collision", "violation", "off_road", "total failures", "timeout", "trapped"
     );
     for (e, r, s) in rows {
         if let Ok(s) = s {
             let _ = writeln!(
                 out,
-                "{:<20} {:<22} {:>9} {:>9} {:>8} {:>7} {:>7}",
+                "{:<20} {:<22} {:>9} {:>9} {:>8} {:>14} {:>7} {:>7}",
                 config.envs[*e].label,
                 config.rows[*r].label,
                 s.collisions,
                 s.violations,
                 s.off_road,
+                s.failures,
                 s.timeouts,
                 s.trapped
             );
@@ -143,24 +224,26 @@ pub fn console(config: &EvalConfig, rows: &Rows) -> String {
 
 /// `table1.md`.
 pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
-    let mut out = String::from("# Table 1: evaluation\n\n");
+    let h = &run.header;
+    let heading = match h.protocol.as_str() {
+        "paper" => "Table 1, paper protocol",
+        _ => "Beyond the paper",
+    };
+    let mut out = format!("# {heading}\n\n{}\n\n", title(h));
     let _ = writeln!(
         out,
-        "{} worlds per environment, seed {}; search: {} trees{} x {} iterations to {} s, replanning every {} s. \
-         Mean reward with a percentile-bootstrap 95% interval ({} resamples, seed {}); std is the sample \
-         standard deviation. Paper: Paxton et al. (IROS 2017), Table 1.\n",
-        run.header.worlds,
-        config.seed,
-        run.header.search.trees,
-        crate::mcts::trees_note(&run.header.search),
-        run.header.search.iterations,
-        run.header.search.horizon,
-        run.header.search.replan_every,
+        "{} worlds per environment ({} split, seed {}); protocol {}. {COLUMNS_NOTE}. Mean reward with a \
+         percentile-bootstrap 95% interval ({} resamples, seed {}); std is the sample standard deviation. \
+         Paper: Paxton et al. (IROS 2017), Table 1 (one tree of 100 iterations with rollouts).\n",
+        h.worlds,
+        h.split.name(),
+        h.seed,
+        h.protocol,
         config.bootstrap_resamples,
         config.bootstrap_seed
     );
-    out += "| env | low / high | n | viol | coll | fail | avg reward [95% CI] | std | paper viol | paper coll | paper fail | paper avg | paper std |\n";
-    out += "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    out += "| env | low / high | n | viol | coll | fail | tout | avg reward [95% CI] | std | paper viol | paper coll | paper fail | paper avg | paper std |\n";
+    out += "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
     for (e, r, s) in rows {
         let o = ours_cells(s);
         let p = paper_cells(paper(config, *e, *r));
@@ -178,9 +261,9 @@ pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
         out,
         "Trapped: a collision where, at the colliding tick, the stopped car is 0-{TRAPPED_AHEAD_M} m ahead of the \
          ego (centre to centre) and a moving car in the other lane is within {TRAPPED_ALONGSIDE_M} m of the ego \
-         along the road.\n"
+         along the road. Total failures = collision + violation + off_road; a timeout is not a failure.\n"
     );
-    out += "| env | low / high | collision | violation | off_road | timeout | total | trapped collisions |\n";
+    out += "| env | low / high | collision | violation | off_road | total failures | timeout (not a failure) | trapped (of the collisions) |\n";
     out += "|---|---|---:|---:|---:|---:|---:|---:|\n";
     for (e, r, s) in rows {
         if let Ok(s) = s {
@@ -192,8 +275,8 @@ pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
                 s.collisions,
                 s.violations,
                 s.off_road,
-                s.timeouts,
                 s.failures,
+                s.timeouts,
                 s.trapped
             );
         }

@@ -9,6 +9,7 @@ use tamp_engine::{AutoReset, WorldBatch};
 use crate::cli::BadInput;
 use crate::cli::plan::{SearchArgs, build_options, load_planner_config};
 use crate::cli::world_args::{WorldArgs, with_threads};
+use crate::config::Protocol;
 use crate::mcts::Planner;
 
 #[derive(Args, Debug)]
@@ -18,8 +19,12 @@ pub struct PlanBenchArgs {
     pub searches: usize,
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Planner config (TOML); default: the embedded configs/planner.toml. The search flags
-    /// override it.
+    /// Search protocol: tuned (the default here, embedded configs/planner-tuned.toml) | paper
+    /// (embedded configs/planner.toml). Not together with --planner-config.
+    #[arg(long, value_enum, conflicts_with = "planner_config")]
+    pub protocol: Option<Protocol>,
+    /// Planner config (TOML) instead of a protocol's embedded one. The search flags override
+    /// either.
     #[arg(long, value_name = "FILE")]
     pub planner_config: Option<PathBuf>,
     #[command(flatten)]
@@ -34,13 +39,17 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     }
     let engine = args.world.engine()?;
     let generator = args.world.generator("stopped-car")?;
-    let mut cfg = load_planner_config(&args.planner_config)?;
+    // The tuned protocol by default: what this benchmark measured before the paper's
+    // protocol became the default of `tamp eval` and `tamp plan` (its figures in the README
+    // stay comparable); `--protocol paper` times the paper's search.
+    let mut cfg = load_planner_config(args.protocol, &args.planner_config, Protocol::Tuned)?;
     args.search.apply(&mut cfg)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
     println!(
-        "bench plan: {} searches of {} x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
+        "bench plan: {} searches, protocol {}, {} x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
+        Protocol::name_of(&cfg.search),
         crate::mcts::trees_label(crate::mcts::searched_trees(&cfg.search, prior.as_ref())),
         cfg.search.iterations,
         cfg.search.horizon,
