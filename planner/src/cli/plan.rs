@@ -13,8 +13,9 @@ use crate::episode::{EpisodeObserver, PlanStep, run_observed_episode};
 use crate::mcts::Planner;
 use crate::mcts::prior::{Manual, PriorSource, Softmax, Uniform};
 use crate::options::OptionSet;
-use crate::options::learned::{learned_set, load_policy, policy_path, pretrained_dir};
+use crate::options::learned::{load_policy, option_set, policy_path, pretrained_dir};
 use crate::options::simple::simple_set;
+use crate::options::training::Control;
 use crate::record::{Recorder, TreeRecord};
 
 /// The high-level prior P(s, o).
@@ -28,8 +29,14 @@ pub enum PriorKind {
 /// The low-level option set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum LowLevel {
+    /// The eight learned options, pure DDPG actors (the paper's).
     Learned,
+    /// The paper's hand-coded Simple set.
     Simple,
+    /// Ablation: the eight options as residual actors over their hand-coded laws.
+    Residual,
+    /// Ablation: the eight options' hand-coded laws alone, no actor.
+    BaseLaws,
 }
 
 /// The search settings a command may override, and the option set and prior it plans with.
@@ -111,11 +118,14 @@ pub fn build_options(
     prior: PriorKind,
     cfg: &PlannerConfig,
 ) -> anyhow::Result<(OptionSet, Arc<dyn PriorSource>)> {
+    let learned = |control: Control, flag: &str| {
+        option_set(&pretrained_dir(), control).map_err(|e| BadInput(format!("--low-level {flag}: {e:#}")))
+    };
     let options = match low {
         LowLevel::Simple => simple_set(),
-        LowLevel::Learned => {
-            learned_set(&pretrained_dir()).map_err(|e| BadInput(format!("--low-level learned: {e:#}")))?
-        }
+        LowLevel::Learned => learned(Control::Pure, "learned")?,
+        LowLevel::Residual => learned(Control::Residual, "residual")?,
+        LowLevel::BaseLaws => learned(Control::BaseLaw, "base-laws")?,
     };
     let prior: Arc<dyn PriorSource> = match prior {
         PriorKind::Manual => Arc::new(Manual {
@@ -124,13 +134,9 @@ pub fn build_options(
         }),
         PriorKind::Uniform => Arc::new(Uniform),
         PriorKind::Learned => {
-            // The DQN trained over this very option set (high_level = learned options,
-            // high_level_simple = the Simple set), from configs/pretrained/.
-            let stem = if options.name == "learned" {
-                "high_level"
-            } else {
-                "high_level_simple"
-            };
+            // The DQN trained over this very option set (high_level = the learned options,
+            // high_level_simple = the Simple set, ...), from configs/pretrained/.
+            let stem = crate::train::high_level_stem(&options.name);
             let path = policy_path(&pretrained_dir(), stem);
             let q =
                 load_policy(&path, options.len()).map_err(|e| BadInput(format!("--prior learned: {e:#}")))?;

@@ -12,10 +12,11 @@ use serde::{Deserialize, Serialize};
 use crate::cli::BadInput;
 use crate::cli::world_args::WorldArgs;
 use crate::options::learned::pretrained_dir;
+use crate::options::training::Control;
 use crate::train::manifest::{self, ship_dir};
 use crate::train::{
-    JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_levels, eval_options, rates_table,
-    train_end_to_end_job, train_high_level_job, train_option_job,
+    HIGH_LEVEL_SETS, JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_levels, eval_options, rates_table,
+    set_control, train_end_to_end_job, train_high_level_job, train_option_job,
 };
 
 #[derive(Args, Debug)]
@@ -55,6 +56,10 @@ enum TrainCommand {
     /// One option (Default, Follow, Pass, Stop, Wait, Left, Right, Finish).
     Option {
         name: String,
+        /// How its actor makes the control: pure (the paper's) or residual (over the
+        /// option's hand-coded law; file residual_<name>.safetensors).
+        #[arg(long, value_enum, default_value = "pure")]
+        control: Control,
         /// Copy the policy to configs/pretrained/ and replace its entry in manifest.toml, whose
         /// [config] becomes --config's text. The shipped high levels were trained over the old
         /// option: retrain them too (`train high-level --ship`).
@@ -65,7 +70,8 @@ enum TrainCommand {
     },
     /// The high-level DQN over an option set, on the full task.
     HighLevel {
-        /// Option set: learned or simple.
+        /// Option set: learned (the pure options), simple, residual or base (the hand-coded
+        /// laws alone).
         #[arg(long, default_value = "learned")]
         set: String,
         /// Where the option policies are (default: the output directory; with --ship,
@@ -166,7 +172,7 @@ fn git_commit() -> String {
 
 #[derive(Clone, Debug)]
 enum Job {
-    Option(String),
+    Option(String, Control),
     HighLevel(String),
     EndToEnd(usize),
 }
@@ -186,17 +192,22 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     if let Some(h) = e2e.first() {
         queue.push_back(Job::EndToEnd(*h));
     }
-    queue.extend(tc.options.iter().map(|o| Job::Option(o.clone())));
+    for &control in &tc.option_controls {
+        queue.extend(tc.options.iter().map(|o| Job::Option(o.clone(), control)));
+    }
     for h in e2e.iter().skip(1) {
         queue.push_back(Job::EndToEnd(*h));
     }
     for s in &tc.high_level_sets {
         queue.push_back(Job::HighLevel(s.clone()));
     }
+    // A high level over learned options waits for every option of its control.
+    let controls = [Control::Pure, Control::Residual];
+    let slot = |c: Control| controls.iter().position(|&x| x == c).unwrap_or(0);
     let n_options = tc.options.len();
     let queue = Mutex::new(queue);
-    let options_done = AtomicUsize::new(0);
-    let options_failed = AtomicUsize::new(0);
+    let options_done = [AtomicUsize::new(0), AtomicUsize::new(0)];
+    let options_failed = [AtomicUsize::new(0), AtomicUsize::new(0)];
     let results: Mutex<Vec<(usize, anyhow::Result<JobSummary>)>> = Mutex::new(Vec::new());
     let multi = indicatif::MultiProgress::new();
     let start = Instant::now();
@@ -215,23 +226,24 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
                         break;
                     };
                     let r = match &job {
-                        Job::Option(name) => {
-                            let r = train_option_job(&engine, &tc, name, &out, Some(&multi));
+                        Job::Option(name, control) => {
+                            let r = train_option_job(&engine, &tc, name, *control, &out, Some(&multi));
                             if r.is_err() {
-                                options_failed.fetch_add(1, Ordering::SeqCst);
+                                options_failed[slot(*control)].fetch_add(1, Ordering::SeqCst);
                             }
-                            options_done.fetch_add(1, Ordering::SeqCst);
+                            options_done[slot(*control)].fetch_add(1, Ordering::SeqCst);
                             r
                         }
                         Job::HighLevel(set) => {
-                            if set == "learned" {
-                                while options_done.load(Ordering::SeqCst) < n_options {
+                            let trained = set_control(set).filter(|c| *c != Control::BaseLaw);
+                            if let Some(c) = trained {
+                                while options_done[slot(c)].load(Ordering::SeqCst) < n_options {
                                     std::thread::sleep(std::time::Duration::from_millis(200));
                                 }
                             }
-                            if set == "learned" && options_failed.load(Ordering::SeqCst) > 0 {
+                            if trained.is_some_and(|c| options_failed[slot(c)].load(Ordering::SeqCst) > 0) {
                                 Err(anyhow::anyhow!(
-                                    "high level over the learned options: an option failed to train"
+                                    "high level over the {set} options: an option failed to train"
                                 ))
                             } else {
                                 train_high_level_job(&engine, &tc, set, &out, &out, Some(&multi))
@@ -331,7 +343,12 @@ fn ship_alone(common: &Common, out: &Path, job: &JobSummary) -> anyhow::Result<(
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     match args.command {
         TrainCommand::All { common, ship } => run_all(common, ship),
-        TrainCommand::Option { name, ship, common } => {
+        TrainCommand::Option {
+            name,
+            control,
+            ship,
+            common,
+        } => {
             let (tc, _) = load_config(&common)?;
             if crate::options::learned::spec_by_name(&name).is_none() {
                 return Err(BadInput(format!(
@@ -340,7 +357,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 .into());
             }
             let engine = common.world.engine()?;
-            let s = train_option_job(&engine, &tc, &name, &tc.out_dir, None)?;
+            if control == Control::BaseLaw {
+                return Err(BadInput("--control base-law has nothing to train".into()).into());
+            }
+            let s = train_option_job(&engine, &tc, &name, control, &tc.out_dir, None)?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;
@@ -354,8 +374,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             common,
         } => {
             let (tc, _) = load_config(&common)?;
-            if set != "learned" && set != "simple" {
-                return Err(BadInput(format!("unknown --set `{set}` (learned, simple)")).into());
+            if !HIGH_LEVEL_SETS.contains(&set.as_str()) {
+                return Err(
+                    BadInput(format!("unknown --set `{set}` ({})", HIGH_LEVEL_SETS.join(", "))).into(),
+                );
             }
             let engine = common.world.engine()?;
             let default = if ship { ship_dir() } else { tc.out_dir.clone() };

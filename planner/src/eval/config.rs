@@ -257,7 +257,10 @@ impl RawConfig {
                         .as_deref()
                         .ok_or_else(|| bad(key("low"), "required for kind \"search\"".into()))?;
                     let low = value_enum::<LowLevel>(low).ok_or_else(|| {
-                        bad(key("low"), format!("unknown low level {low:?} (simple, learned)"))
+                        bad(
+                            key("low"),
+                            format!("unknown low level {low:?} (learned, simple, residual, base-laws)"),
+                        )
                     })?;
                     let prior = r
                         .prior
@@ -327,7 +330,7 @@ mod tests {
     fn embedded_config_parses_with_every_row() {
         let c = EvalConfig::default();
         assert_eq!(c.envs.len(), 2);
-        assert_eq!(c.rows.len(), 9);
+        assert_eq!(c.rows.len(), 11);
         assert_eq!(c.rows[0].paper["stopped-car"], [0.0, 19.0, 19.0, 27.2, 142.1]);
     }
 

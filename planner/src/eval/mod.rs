@@ -54,8 +54,33 @@ pub struct WorldOutcome {
     pub reward: f32,
     /// For collisions: whether the ego was trapped (see `run::trapped`); null otherwise.
     pub trapped: Option<bool>,
+    /// The world at reset and, for collisions, what was hit (for reading failures world by
+    /// world, `docs/eval.md`).
+    pub start: WorldStart,
+    /// For collisions: the kind of the vehicle nearest the ego at the colliding tick
+    /// ("stopped car" or "traffic"); null otherwise.
+    pub hit: Option<String>,
+    /// For violations: which formula was rejected ("rule 0", "rule 1": `[rules] global` of
+    /// the engine config, in order; "option": the running option's phi_o); null otherwise.
+    pub violated: Option<String>,
     /// The executed option of each planning step (empty for rows without search).
     pub options: Vec<String>,
+}
+
+/// What a world looks like at reset (`worlds.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorldStart {
+    /// The ego's footprint-centre x, m, its speed, m/s, and its lane (0: right).
+    pub ego_x: f32,
+    pub ego_v: f32,
+    pub ego_lane: u8,
+    /// The stopped car's centre x, m, if the world has one.
+    pub stopped_car_x: Option<f32>,
+    /// Moving vehicles: on the main road in the ego's lane, in its other lane, and on the
+    /// cross road.
+    pub traffic_same_lane: u32,
+    pub traffic_other_lane: u32,
+    pub traffic_cross: u32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -13,8 +13,8 @@ use crate::mcts::SearchConfig;
 use crate::mcts::prior::PriorSource;
 use crate::options::OptionSet;
 
-use super::WorldOutcome;
 use super::policy::EndToEndPolicy;
+use super::{WorldOutcome, WorldStart};
 
 /// A row's policy, ready to run.
 #[derive(Clone)]
@@ -75,6 +75,7 @@ impl Worker {
         let start = Instant::now();
         let world = &mut self.world;
         world.reset_world(0, index, 0);
+        let start_state = world_start(world);
         let mut options = Vec::new();
         let mut reward = 0.0f32;
         match driver {
@@ -106,7 +107,10 @@ impl Worker {
             }
         }
         let status = world.status(0);
-        let trapped = (status.reason == Reason::Collision).then(|| trapped(world));
+        let collided = status.reason == Reason::Collision;
+        let trapped = collided.then(|| trapped(world));
+        let hit = if collided { nearest_kind(world) } else { None };
+        let violated = (status.reason == Reason::Violation).then(|| rejected_formula(world));
         let outcome = WorldOutcome {
             env: env.to_string(),
             row: row.to_string(),
@@ -117,6 +121,9 @@ impl Worker {
             time_s: status.tick as f32 * world.config().time.dt,
             reward,
             trapped,
+            start: start_state,
+            hit,
+            violated,
             options,
         };
         (outcome, start.elapsed().as_secs_f64() * 1e3)
@@ -153,4 +160,53 @@ pub fn trapped(world: &WorldBatch) -> bool {
                         && (t.cx - ego.cx).abs() <= TRAPPED_ALONGSIDE_M
                 })
         })
+}
+
+/// World 0 of `world` as it is at reset.
+fn world_start(world: &WorldBatch) -> WorldStart {
+    let ego = world.vehicle(0, 0).expect("every world has an ego");
+    let mut start = WorldStart {
+        ego_x: ego.cx,
+        ego_v: ego.v,
+        ego_lane: ego.lane,
+        stopped_car_x: None,
+        traffic_same_lane: 0,
+        traffic_other_lane: 0,
+        traffic_cross: 0,
+    };
+    for v in world.vehicles(0).filter(|v| v.slot != 0) {
+        match (v.kind, v.road) {
+            (Kind::Parked, _) => start.stopped_car_x = Some(v.cx),
+            (_, Road::Cross) => start.traffic_cross += 1,
+            (_, Road::Main) if v.lane == ego.lane => start.traffic_same_lane += 1,
+            _ => start.traffic_other_lane += 1,
+        }
+    }
+    start
+}
+
+/// The kind of the vehicle whose centre is nearest the ego's (at a collision: the one hit).
+fn nearest_kind(world: &WorldBatch) -> Option<String> {
+    let ego = world.vehicle(0, 0)?;
+    world
+        .vehicles(0)
+        .filter(|v| v.slot != 0)
+        .min_by(|a, b| {
+            let d = |v: &tamp_engine::world::VehicleView| (v.cx - ego.cx).hypot(v.cy - ego.cy);
+            d(a).total_cmp(&d(b))
+        })
+        .map(|v| match v.kind {
+            Kind::Parked => "stopped car".to_string(),
+            _ => "traffic".to_string(),
+        })
+}
+
+/// Which monitor of world 0 rejected: "rule i" (a global rule) or "option" (phi_o).
+fn rejected_formula(world: &WorldBatch) -> String {
+    let states = world.monitor_states(0);
+    let rules = world.rules();
+    if let Some(i) = (0..rules.global.len()).find(|&i| rules.global[i].is_reject(states[i])) {
+        return format!("rule {i}");
+    }
+    "option".to_string()
 }

@@ -109,6 +109,17 @@ mod tests {
             time_s: 1.0,
             reward,
             trapped: (reason == "collision").then_some(world.is_multiple_of(2)),
+            start: crate::eval::WorldStart {
+                ego_x: 5.0,
+                ego_v: 8.0,
+                ego_lane: 0,
+                stopped_car_x: None,
+                traffic_same_lane: 0,
+                traffic_other_lane: 0,
+                traffic_cross: 0,
+            },
+            hit: (reason == "collision").then(|| "traffic".to_string()),
+            violated: (reason == "violation").then(|| "rule 0".to_string()),
             options: vec![],
         }
     }

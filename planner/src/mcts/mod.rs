@@ -44,15 +44,6 @@ pub fn trees_label(trees: usize) -> String {
     }
 }
 
-/// How reports qualify `cfg.trees` (see [`searched_trees`]).
-pub fn trees_note(cfg: &SearchConfig) -> &'static str {
-    if cfg.leaf == Leaf::Value {
-        " (one where the learned prior values the leaves)"
-    } else {
-        ""
-    }
-}
-
 /// A reusable planner: its groups (one batch of `LANES` worlds each) and trees are allocated
 /// once and reused by every search.
 pub struct Planner {

@@ -55,17 +55,18 @@ impl OptionSpec for DefaultOption {
         None
     }
 
-    // 3. Initiation: anywhere on the road (it is the "Manual" prior's favourite).
-    fn can_start(&self, _obs: &EgoObs) -> bool {
-        true
+    // 3. Initiation: anywhere on the road (it is the "Manual" prior's favourite) except where
+    //    its goal already holds: stopped in the stop region it would end after one tick, and
+    //    a search offered it there crept through the region one tick per replanning
+    //    (ARCHITECTURE.md, departures). Wait is the option for that state.
+    fn can_start(&self, obs: &EgoObs) -> bool {
+        !stopped_in_region(obs)
     }
 
     // 4. Goal: stopped in the stop region (the world pays its +200 stop bonus on that tick,
     //    so no extra goal reward).
     fn goal(&self, obs: &EgoObs) -> bool {
-        obs.ego.holds(Predicate::InStopRegion)
-            && obs.ego.holds(Predicate::HasStoppedInStopRegion)
-            && obs.option_ticks > 0
+        stopped_in_region(obs) && obs.option_ticks > 0
     }
     fn goal_reward(&self) -> f32 {
         0.0
@@ -86,6 +87,10 @@ impl OptionSpec for DefaultOption {
     fn base_control(&self, obs: &EgoObs) -> [f32; 2] {
         drive_in_lane(obs)
     }
+}
+
+fn stopped_in_region(obs: &EgoObs) -> bool {
+    obs.ego.holds(Predicate::InStopRegion) && obs.ego.holds(Predicate::HasStoppedInStopRegion)
 }
 
 /// Default's training worlds: the ego placed as in the test environments (SPEC 3: x in

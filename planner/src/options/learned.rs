@@ -15,7 +15,8 @@ use tamp_learners::Mlp;
 
 use super::default::DefaultOption;
 use super::training::{
-    OptionSpec, accelerate, add_traffic, compose, drive_in_lane, ego, follow_law, steer_to_lane, stop_law,
+    Control, Controlled, OptionSpec, accelerate, add_traffic, compose, drive_in_lane, ego, follow_law,
+    steer_to_lane, stop_law,
 };
 use super::{DrivingOption, EgoObs, OptionSet};
 
@@ -534,18 +535,71 @@ pub fn load_policy(path: &Path, out_dim: usize) -> anyhow::Result<Mlp> {
     Ok(mlp)
 }
 
-/// The learned option set, actors loaded from `dir/<name>.safetensors`.
-pub fn learned_set(dir: &Path) -> anyhow::Result<OptionSet> {
+/// The eight specs under `control`, in `all_specs` order.
+pub fn specs(control: Control) -> Vec<Arc<dyn OptionSpec>> {
+    all_specs()
+        .into_iter()
+        .map(|spec| Arc::new(Controlled { spec, control }) as Arc<dyn OptionSpec>)
+        .collect()
+}
+
+/// The name of the option set of each control (also its learned prior's file stem suffix).
+pub fn set_name(control: Control) -> &'static str {
+    match control {
+        Control::Pure => "learned",
+        Control::Residual => "residual",
+        Control::BaseLaw => "base",
+    }
+}
+
+/// A spec's hand-coded base law alone, as an option (`Control::BaseLaw`: no actor).
+pub struct BaseLawOption {
+    pub spec: Arc<dyn OptionSpec>,
+}
+
+impl DrivingOption for BaseLawOption {
+    fn name(&self) -> &str {
+        self.spec.name()
+    }
+    fn letter(&self) -> char {
+        self.spec.letter()
+    }
+    fn formula(&self) -> Option<&str> {
+        self.spec.formula()
+    }
+    fn can_start(&self, obs: &EgoObs) -> bool {
+        self.spec.can_start(obs)
+    }
+    fn act(&self, obs: &EgoObs) -> [f32; 2] {
+        compose(self.spec.as_ref(), obs, [0.0, 0.0])
+    }
+    fn goal(&self, obs: &EgoObs) -> bool {
+        self.spec.goal(obs)
+    }
+}
+
+/// The eight options under `control`; actors (pure, residual) from
+/// `dir/<Control::stem>.safetensors`.
+pub fn option_set(dir: &Path, control: Control) -> anyhow::Result<OptionSet> {
     let mut options: Vec<Arc<dyn DrivingOption>> = Vec::new();
-    for spec in all_specs() {
-        let actor = load_policy(&policy_path(dir, spec.name()), 2)?;
+    for spec in specs(control) {
+        if control == Control::BaseLaw {
+            options.push(Arc::new(BaseLawOption { spec }));
+            continue;
+        }
+        let actor = load_policy(&policy_path(dir, &control.stem(spec.name())), 2)?;
         options.push(Arc::new(LearnedOption { spec, actor }));
     }
     Ok(OptionSet {
-        name: "learned".into(),
+        name: set_name(control).into(),
         options,
         default: 0,
     })
+}
+
+/// The learned option set of the paper (pure DDPG actors), from `dir/<name>.safetensors`.
+pub fn learned_set(dir: &Path) -> anyhow::Result<OptionSet> {
+    option_set(dir, Control::Pure)
 }
 
 /// The shipped policies: `$TAMP_PRETRAINED` if set, else this source tree's

@@ -72,17 +72,105 @@ pub trait OptionSpec: Send + Sync {
     fn survive_is_success(&self) -> bool {
         false
     }
-    /// The hand-coded base law the learned actor corrects (residual policy learning): the
-    /// control is `clamp(base + residual_scale * actor(features))`. **[ours]**: with the
-    /// paper's budgets on two CPU cores, pure DDPG from scratch did not reach the goals in
-    /// time; a zero base and scale 1 is the paper's pure-actor setting (the end-to-end
-    /// baselines use it).
+    /// The hand-coded base law an actor corrects under `Control::Residual` (residual policy
+    /// learning, **[ours]**, an ablation): the control is `clamp(base + residual_scale *
+    /// actor(features))`. A zero base and scale 1 is the paper's pure actor, which
+    /// `Controlled` with `Control::Pure` (the default) applies to every option.
     fn base_control(&self, _obs: &EgoObs) -> [f32; 2] {
         [0.0, 0.0]
     }
     /// Scale of the actor's output around the base law.
     fn residual_scale(&self) -> f32 {
         0.5
+    }
+}
+
+/// How a learned option turns its actor's output into a control.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Control {
+    /// control = actor(features), the tanh output mapped to the bounds: the paper's DDPG
+    /// options (SPEC 6, 9), and the default.
+    Pure,
+    /// control = clamp(base law + residual_scale * actor(features)): residual policy learning
+    /// over the spec's hand-coded law **[ours]**, an ablation ("Residual / Learned").
+    Residual,
+    /// control = the hand-coded base law alone, no actor: an ablation ("Base laws / Learned").
+    BaseLaw,
+}
+
+impl Control {
+    /// The policy file stem of option `name` under this control ("default",
+    /// "residual_default"); `BaseLaw` has no policy file.
+    pub fn stem(self, name: &str) -> String {
+        let name = name.to_ascii_lowercase();
+        match self {
+            Control::Pure | Control::BaseLaw => name,
+            Control::Residual => format!("residual_{name}"),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Control::Pure => "pure",
+            Control::Residual => "residual",
+            Control::BaseLaw => "base-law",
+        }
+    }
+}
+
+/// A spec under a `Control`: everything is the spec's own but how the control is composed.
+pub struct Controlled {
+    pub spec: Arc<dyn OptionSpec>,
+    pub control: Control,
+}
+
+impl OptionSpec for Controlled {
+    fn name(&self) -> &'static str {
+        self.spec.name()
+    }
+    fn letter(&self) -> char {
+        self.spec.letter()
+    }
+    fn formula(&self) -> Option<&'static str> {
+        self.spec.formula()
+    }
+    fn can_start(&self, obs: &EgoObs) -> bool {
+        self.spec.can_start(obs)
+    }
+    fn goal(&self, obs: &EgoObs) -> bool {
+        self.spec.goal(obs)
+    }
+    fn generator(&self) -> Arc<dyn Generator> {
+        self.spec.generator()
+    }
+    fn goal_reward(&self) -> f32 {
+        self.spec.goal_reward()
+    }
+    fn failed(&self, obs: &EgoObs, start_x: f32) -> bool {
+        self.spec.failed(obs, start_x)
+    }
+    fn fail_penalty(&self) -> f32 {
+        self.spec.fail_penalty()
+    }
+    fn max_ticks(&self) -> u32 {
+        self.spec.max_ticks()
+    }
+    fn survive_is_success(&self) -> bool {
+        self.spec.survive_is_success()
+    }
+    fn base_control(&self, obs: &EgoObs) -> [f32; 2] {
+        match self.control {
+            Control::Pure => [0.0, 0.0],
+            Control::Residual | Control::BaseLaw => self.spec.base_control(obs),
+        }
+    }
+    fn residual_scale(&self) -> f32 {
+        match self.control {
+            Control::Pure => 1.0,
+            Control::Residual => self.spec.residual_scale(),
+            Control::BaseLaw => 0.0,
+        }
     }
 }
 

@@ -309,11 +309,7 @@ mod tests {
             .expect("[config] text");
         let tc = crate::train::TrainConfig::from_toml(config, "manifest [config]").unwrap();
         for set in &tc.high_level_sets {
-            let stem = if set == "learned" {
-                "high_level"
-            } else {
-                "high_level_simple"
-            };
+            let stem = crate::train::high_level_stem(set);
             let b = parts
                 .policies
                 .iter()

@@ -22,8 +22,9 @@ use tamp_learners::{
 };
 
 use crate::mcts::road::allowed_options;
-use crate::options::learned::{all_specs, learned_set, load_policy, policy_path, spec_by_name};
+use crate::options::learned::{all_specs, load_policy, option_set, policy_path, spec_by_name, specs};
 use crate::options::simple::simple_set;
+use crate::options::training::{Control, Controlled};
 use crate::options::training::{OptionSpec, Outcome};
 use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
 use env::{HighLevelEnv, OptionEnv, WholeTask};
@@ -50,11 +51,16 @@ pub struct TrainConfig {
     pub option_ticks: u32,
     /// Options to train (names; all eight by default).
     pub options: Vec<String>,
+    /// How the options' actors make their controls: each control trains every option of
+    /// `options` ("pure": the paper's actors, the default; "residual": the ablation over the
+    /// hand-coded laws, files `residual_<name>.safetensors`).
+    pub option_controls: Vec<Control>,
     /// DDPG for the options.
     pub option_ddpg: DdpgConfig,
     /// Double DQN for the high level.
     pub high_level_dqn: DqnConfig,
-    /// Option sets the high level is trained over: "learned" and/or "simple".
+    /// Option sets the high level is trained over: "learned" (the pure options), "simple",
+    /// "residual" (the residual options), "base" (the hand-coded laws alone).
     pub high_level_sets: Vec<String>,
     /// Hidden widths of the end-to-end baselines (one policy each).
     pub end_to_end_hidden: Vec<usize>,
@@ -71,6 +77,7 @@ impl Default for TrainConfig {
             eval_worlds: 1000,
             option_ticks: 10,
             options: all_specs().iter().map(|s| s.name().to_string()).collect(),
+            option_controls: vec![Control::Pure],
             option_ddpg: DdpgConfig::default(),
             high_level_dqn: DqnConfig::default(),
             high_level_sets: vec!["learned".into()],
@@ -101,9 +108,26 @@ impl TrainConfig {
             }
         }
         for s in &c.high_level_sets {
-            if s != "learned" && s != "simple" {
-                anyhow::bail!("{what}: unknown high_level_sets entry `{s}` (learned, simple)");
+            if !HIGH_LEVEL_SETS.contains(&s.as_str()) {
+                anyhow::bail!(
+                    "{what}: unknown high_level_sets entry `{s}` ({})",
+                    HIGH_LEVEL_SETS.join(", ")
+                );
             }
+            if let Some(control) = set_control(s)
+                && control != Control::BaseLaw
+                && !c.option_controls.contains(&control)
+            {
+                anyhow::bail!(
+                    "{what}: high_level_sets has `{s}` but option_controls lacks `{}` (its options)",
+                    control.name()
+                );
+            }
+        }
+        if c.option_controls.contains(&Control::BaseLaw) {
+            anyhow::bail!(
+                "{what}: option_controls: `base-law` has nothing to train (it is a high_level_sets entry, `base`)"
+            );
         }
         Ok(c)
     }
@@ -333,13 +357,37 @@ pub fn full_task_generator() -> Arc<TrafficScenario> {
     Arc::new(TrafficScenario::new(sc))
 }
 
+/// The option sets a high level can be trained over.
+pub const HIGH_LEVEL_SETS: [&str; 4] = ["learned", "simple", "residual", "base"];
+
+/// The control of a learned option set (None for the Simple set).
+pub fn set_control(which: &str) -> Option<Control> {
+    match which {
+        "learned" => Some(Control::Pure),
+        "residual" => Some(Control::Residual),
+        "base" => Some(Control::BaseLaw),
+        _ => None,
+    }
+}
+
+/// The policy file stem of the high level over option set `which`.
+pub fn high_level_stem(which: &str) -> &'static str {
+    match which {
+        "learned" => "high_level",
+        "simple" => "high_level_simple",
+        "residual" => "high_level_residual",
+        _ => "high_level_base",
+    }
+}
+
 /// The option set a high-level policy is over, with its policy file stem.
 pub fn high_level_set(which: &str, policies: &Path) -> anyhow::Result<(OptionSet, &'static str)> {
-    match which {
-        "learned" => Ok((learned_set(policies)?, "high_level")),
-        "simple" => Ok((simple_set(), "high_level_simple")),
-        other => anyhow::bail!("unknown option set `{other}` (learned, simple)"),
-    }
+    let set = match (which, set_control(which)) {
+        ("simple", _) => simple_set(),
+        (_, Some(control)) => option_set(policies, control)?,
+        (other, None) => anyhow::bail!("unknown option set `{other}` ({})", HIGH_LEVEL_SETS.join(", ")),
+    };
+    Ok((set, high_level_stem(which)))
 }
 
 /// Trains the high-level double DQN over `set` on the full task; the option policies are read
@@ -514,17 +562,17 @@ pub fn eval_high_levels(
     n: usize,
 ) -> anyhow::Result<Vec<(String, Rates)>> {
     let mut rows = Vec::new();
-    for which in ["learned", "simple"] {
-        let (set, stem) = high_level_set(which, dir)?;
-        let qpath = policy_path(dir, stem);
+    for which in HIGH_LEVEL_SETS {
+        let qpath = policy_path(dir, high_level_stem(which));
         if !qpath.is_file() {
             continue;
         }
+        let (set, _) = high_level_set(which, dir)?;
         let q = load_policy(&qpath, set.len())?;
         let label = if which == "learned" {
-            "HighLevel"
+            "HighLevel".to_string()
         } else {
-            "HighLevel simple"
+            format!("HighLevel {which}")
         };
         rows.push((
             format!("{label} greedy"),
@@ -590,16 +638,18 @@ pub fn end_to_end_control(hidden: usize) -> anyhow::Result<ControlFn> {
     }))
 }
 
-/// Trains option `name` per the config.
+/// Trains option `name` under `control` per the config.
 pub fn train_option_job(
     engine: &EngineConfig,
     tc: &TrainConfig,
     name: &str,
+    control: Control,
     out_dir: &Path,
     multi: Option<&indicatif::MultiProgress>,
 ) -> anyhow::Result<JobSummary> {
     let spec = spec_by_name(name).ok_or_else(|| anyhow::anyhow!("unknown option `{name}`"))?;
-    let stem = spec.name().to_ascii_lowercase();
+    let stem = control.stem(spec.name());
+    let spec: Arc<dyn OptionSpec> = Arc::new(Controlled { spec, control });
     train_ddpg_job(
         engine,
         spec,
@@ -612,13 +662,23 @@ pub fn train_option_job(
     )
 }
 
-/// Evaluates every option policy found in `dir` on `n` held-out worlds of its own generator.
+/// Evaluates every option policy in `dir` on `n` held-out worlds of its own generator: the
+/// pure options (all eight required), then those of the residual ablation if present.
 pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Result<Vec<(String, Rates)>> {
     let mut rows = Vec::new();
-    for spec in all_specs() {
-        let actor = load_policy(&policy_path(dir, spec.name()), 2)?;
-        let name = spec.name().to_string();
-        rows.push((name, eval_option(engine, spec, &actor, n)?));
+    for control in [Control::Pure, Control::Residual] {
+        for spec in specs(control) {
+            let path = policy_path(dir, &control.stem(spec.name()));
+            if control == Control::Residual && !path.is_file() {
+                continue;
+            }
+            let actor = load_policy(&path, 2)?;
+            let name = match control {
+                Control::Pure => spec.name().to_string(),
+                _ => format!("{} {}", spec.name(), control.name()),
+            };
+            rows.push((name, eval_option(engine, spec, &actor, n)?));
+        }
     }
     Ok(rows)
 }
