@@ -3,8 +3,10 @@
 
 use std::path::PathBuf;
 
-use tamp::options::learned::{learned_set, load_policy, policy_path, pretrained_dir};
+use tamp::options::EgoObs;
+use tamp::options::learned::{learned_set, load_policy, option_set, policy_path, pretrained_dir};
 use tamp::options::simple::simple_set;
+use tamp::options::training::{Control, Controlled, OptionSpec};
 use tamp::train::env::HighLevelEnv;
 use tamp::train::{PAPER_TOML, TrainConfig, full_task_generator, train_option_job};
 use tamp_engine::{EngineConfig, FEATURES};
@@ -31,9 +33,9 @@ fn tiny_config(seed: u64) -> TrainConfig {
 fn option_training_is_bitwise_reproducible() {
     let engine = EngineConfig::default();
     let (a, b, c) = (temp("a"), temp("b"), temp("c"));
-    let sa = train_option_job(&engine, &tiny_config(3), "Left", &a, None).unwrap();
-    let sb = train_option_job(&engine, &tiny_config(3), "Left", &b, None).unwrap();
-    train_option_job(&engine, &tiny_config(4), "Left", &c, None).unwrap();
+    let sa = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &a, None).unwrap();
+    let sb = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &b, None).unwrap();
+    train_option_job(&engine, &tiny_config(4), "Left", Control::Pure, &c, None).unwrap();
     let read = |d: &PathBuf| std::fs::read(policy_path(d, "left")).unwrap();
     assert_eq!(
         read(&a),
@@ -116,4 +118,67 @@ fn shipped_policies_load() {
     for h in [32, 256] {
         tamp::train::end_to_end_policy(h).unwrap();
     }
+    // The ablation rows' options and priors ship too.
+    assert_eq!(option_set(&dir, Control::Residual).unwrap().len(), 8);
+    for stem in ["high_level_simple", "high_level_residual", "high_level_base"] {
+        load_policy(
+            &policy_path(&dir, stem),
+            if stem == "high_level_simple" { 6 } else { 8 },
+        )
+        .unwrap();
+    }
+}
+
+/// The pure option set (`--low-level pure`, the Pure / Learned row) is the paper's: what a
+/// shipped pure option does is its actor's output and nothing else (no hand-coded law), on
+/// states where the laws act.
+#[test]
+fn shipped_pure_options_have_no_base_law() {
+    let dir = pretrained_dir();
+    if !dir.join("manifest.toml").is_file() {
+        eprintln!("no shipped policies in {}", dir.display());
+        return;
+    }
+    let set = learned_set(&dir).unwrap();
+    let engine = EngineConfig::default();
+    let mut checked = 0;
+    for spec in tamp::options::learned::all_specs() {
+        let stem = spec.name().to_ascii_lowercase();
+        let actor = load_policy(&policy_path(&dir, &stem), 2).unwrap();
+        let pure = Controlled {
+            spec: spec.clone(),
+            control: Control::Pure,
+        };
+        let option = set.options.iter().find(|o| o.name() == spec.name()).unwrap();
+        let mut batch = tamp_engine::WorldBatch::new(
+            &engine,
+            spec.generator(),
+            16,
+            11,
+            tamp_engine::AutoReset::Disabled,
+        )
+        .unwrap();
+        for w in 0..16 {
+            batch.begin_option(w, None);
+            let obs = EgoObs::of(&batch, w);
+            assert_eq!(pure.base_control(&obs), [0.0, 0.0]);
+            assert_eq!(pure.residual_scale(), 1.0);
+            let mut u = [0.0f32; 2];
+            actor.forward(obs.features, &mut u);
+            let p = obs.params;
+            let want = [
+                u[0].clamp(p.accel_min, p.accel_max),
+                u[1].clamp(-p.psi_dot_max, p.psi_dot_max),
+            ];
+            assert_eq!(option.act(&obs), want, "{} world {w}", spec.name());
+            // The hand-coded law would have acted differently somewhere (the test can fail).
+            if spec.base_control(&obs) != [0.0, 0.0] {
+                checked += 1;
+            }
+        }
+    }
+    assert!(
+        checked > 0,
+        "no state where a base law acts: the check above proves nothing"
+    );
 }

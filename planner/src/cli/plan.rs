@@ -29,12 +29,15 @@ pub enum PriorKind {
 /// The low-level option set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum LowLevel {
-    /// The eight learned options, pure DDPG actors (the paper's).
-    Learned,
+    /// The learned options of the Table 1 "Learned" rows: DDPG actors as residuals over the
+    /// options' hand-coded laws (ARCHITECTURE.md, departures: pure DDPG fell short for Pass
+    /// and Wait). `learned` names the same set.
+    #[value(alias = "learned")]
+    Residual,
+    /// The paper's pure DDPG actors, control = actor(features) (the Pure / Learned row).
+    Pure,
     /// The paper's hand-coded Simple set.
     Simple,
-    /// Ablation: the eight options as residual actors over their hand-coded laws.
-    Residual,
     /// Ablation: the eight options' hand-coded laws alone, no actor.
     BaseLaws,
 }
@@ -53,7 +56,7 @@ pub struct SearchArgs {
     pub leaf: Option<crate::mcts::Leaf>,
     #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
     pub prior: PriorKind,
-    #[arg(long, value_enum, default_value_t = LowLevel::Learned)]
+    #[arg(long, value_enum, default_value_t = LowLevel::Residual)]
     pub low_level: LowLevel,
 }
 
@@ -123,8 +126,8 @@ pub fn build_options(
     };
     let options = match low {
         LowLevel::Simple => simple_set(),
-        LowLevel::Learned => learned(Control::Pure, "learned")?,
         LowLevel::Residual => learned(Control::Residual, "residual")?,
+        LowLevel::Pure => learned(Control::Pure, "pure")?,
         LowLevel::BaseLaws => learned(Control::BaseLaw, "base-laws")?,
     };
     let prior: Arc<dyn PriorSource> = match prior {

@@ -96,6 +96,13 @@ enum TrainCommand {
         #[command(flatten)]
         common: Common,
     },
+    /// Ship a finished `train all` run: copy its policies to configs/pretrained/ and write the
+    /// manifest from its summary.json (what `train all --ship` does at the end of the run).
+    Ship {
+        /// The run's output directory (holds summary.json).
+        #[arg(value_name = "RUN_DIR")]
+        run: PathBuf,
+    },
     /// Success / violation / collision rates of every option on held-out worlds of its own
     /// generator, and the learned high level (greedy, no search) against Uniform on the full task.
     Eval {
@@ -401,6 +408,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 ship_alone(&common, &tc.out_dir, &s)?;
             }
             Ok(())
+        }
+        TrainCommand::Ship { run } => {
+            let path = run.join("summary.json");
+            let text =
+                std::fs::read_to_string(&path).map_err(|e| BadInput(format!("{}: {e}", path.display())))?;
+            let summary: Summary = serde_json::from_str(&text)
+                .map_err(|e| BadInput(format!("{}: not a `train all` summary: {e}", path.display())))?;
+            ship_to_pretrained(&run, &summary)
         }
         TrainCommand::Eval {
             policies,

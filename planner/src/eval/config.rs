@@ -259,7 +259,9 @@ impl RawConfig {
                     let low = value_enum::<LowLevel>(low).ok_or_else(|| {
                         bad(
                             key("low"),
-                            format!("unknown low level {low:?} (learned, simple, residual, base-laws)"),
+                            format!(
+                                "unknown low level {low:?} (residual or learned, pure, simple, base-laws)"
+                            ),
                         )
                     })?;
                     let prior = r

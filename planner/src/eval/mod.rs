@@ -65,6 +65,8 @@ pub struct WorldOutcome {
     pub violated: Option<String>,
     /// The executed option of each planning step (empty for rows without search).
     pub options: Vec<String>,
+    /// The same as one letter each (`DrivingOption::letter`).
+    pub option_letters: String,
 }
 
 /// What a world looks like at reset (`worlds.json`).

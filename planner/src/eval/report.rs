@@ -281,6 +281,69 @@ pub fn markdown(config: &EvalConfig, run: &RunFile, rows: &Rows) -> String {
             );
         }
     }
+    out += &failure_list(config, run);
+    out
+}
+
+/// Rows with at most this many failures in an environment get them listed world by world.
+pub const LISTED_FAILURES: usize = 12;
+
+/// `table1.md`'s "Failures, world by world": for every (env, row) with 1 to
+/// `LISTED_FAILURES` failures, each failing world's start, end and executed options.
+fn failure_list(config: &EvalConfig, run: &RunFile) -> String {
+    let mut out = format!(
+        "\n## Failures, world by world\n\nEvery failure of each row with at most {LISTED_FAILURES} in an environment: \
+         the world at reset (ego centre x, m, speed, m/s, lane; the stopped car's centre x; moving cars in the \
+         ego's lane / the other lane / on the cross road), how and when it ended, and the options executed \
+         (one letter each, the options' letters). Rule 0 is the stop rule, rule 1 the priority rule \
+         (`[rules] global` in configs/engine.toml).\n\n"
+    );
+    for env in &config.envs {
+        for row in &config.rows {
+            let failed: Vec<&super::WorldOutcome> = run
+                .outcomes
+                .iter()
+                .filter(|o| o.env == env.id && o.row == row.id)
+                .filter(|o| matches!(o.reason.as_str(), "collision" | "violation" | "off_road"))
+                .collect();
+            if failed.is_empty() || failed.len() > LISTED_FAILURES {
+                continue;
+            }
+            let _ = writeln!(out, "**{} / {}**\n", env.label, row.label);
+            for o in failed {
+                let st = &o.start;
+                let car = st.stopped_car_x.map_or("none".to_string(), |x| format!("{x:.1}"));
+                let why = match o.reason.as_str() {
+                    "collision" => format!(
+                        "collision with {}{}",
+                        o.hit.as_deref().unwrap_or("?"),
+                        if o.trapped == Some(true) { " (trapped)" } else { "" }
+                    ),
+                    "violation" => format!("violation of {}", o.violated.as_deref().unwrap_or("?")),
+                    r => r.to_string(),
+                };
+                let letters = &o.option_letters;
+                let _ = writeln!(
+                    out,
+                    "- world {}: ego x {:.1}, v {:.1}, lane {}; stopped car {car}; traffic {}/{}/{}. {why} at {:.1} s{}",
+                    o.world,
+                    st.ego_x,
+                    st.ego_v,
+                    st.ego_lane,
+                    st.traffic_same_lane,
+                    st.traffic_other_lane,
+                    st.traffic_cross,
+                    o.time_s,
+                    if letters.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; options {letters}")
+                    }
+                );
+            }
+            out.push('\n');
+        }
+    }
     out
 }
 

@@ -77,6 +77,7 @@ impl Worker {
         world.reset_world(0, index, 0);
         let start_state = world_start(world);
         let mut options = Vec::new();
+        let mut letters = String::new();
         let mut reward = 0.0f32;
         match driver {
             Driver::ManualPolicy => {
@@ -104,6 +105,13 @@ impl Worker {
                 let result = run_planned_episode(world, 0, planner, formulas, &mut |_, _, _| {});
                 reward = result.reward;
                 options = result.options(planner).into_iter().map(str::to_string).collect();
+                letters = options
+                    .iter()
+                    .map(|n| {
+                        let set = &planner.options.options;
+                        set.iter().find(|o| o.name() == n).map_or('?', |o| o.letter())
+                    })
+                    .collect();
             }
         }
         let status = world.status(0);
@@ -125,6 +133,7 @@ impl Worker {
             hit,
             violated,
             options,
+            option_letters: letters,
         };
         (outcome, start.elapsed().as_secs_f64() * 1e3)
     }

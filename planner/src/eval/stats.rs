@@ -121,6 +121,7 @@ mod tests {
             hit: (reason == "collision").then(|| "traffic".to_string()),
             violated: (reason == "violation").then(|| "rule 0".to_string()),
             options: vec![],
+            option_letters: String::new(),
         }
     }
 
