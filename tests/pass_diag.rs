@@ -227,10 +227,11 @@ fn pass_diagnosis() {
     let cfg = EngineConfig::default();
     let n = 1000;
     let dir = pretrained_dir();
-    let actor = load_policy(&policy_path(&dir, "pass"), 2).unwrap();
+    // The shipped residual Pass (the Learned rows'): the raw spec's law plus its actor.
+    let actor = load_policy(&policy_path(&dir, "residual_pass"), 2).unwrap();
     let shipped = LearnedOption {
         spec: Arc::new(Pass),
-        actor,
+        actor: Some(actor),
     };
     for (label, worlds_gen) in generators() {
         let rows = run(&cfg, n, &worlds_gen, &|b, w| shipped.act(&EgoObs::of(b, w)));

@@ -481,10 +481,11 @@ pub fn spec_by_name(name: &str) -> Option<Arc<dyn OptionSpec>> {
         .find(|s| s.name().eq_ignore_ascii_case(name))
 }
 
-/// A learned option: its spec and its DDPG actor (features -> `[a, psi_dot]`).
+/// A learned option: its spec and its DDPG actor (features -> `[a, psi_dot]`); without an
+/// actor (`Control::BaseLaw`) the actor's output is zero, so the spec's law drives alone.
 pub struct LearnedOption {
     pub spec: Arc<dyn OptionSpec>,
-    pub actor: Mlp,
+    pub actor: Option<Mlp>,
 }
 
 impl DrivingOption for LearnedOption {
@@ -502,7 +503,9 @@ impl DrivingOption for LearnedOption {
     }
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
         let mut u = [0.0f32; 2];
-        self.actor.forward(obs.features, &mut u);
+        if let Some(actor) = &self.actor {
+            actor.forward(obs.features, &mut u);
+        }
         compose(self.spec.as_ref(), obs, u)
     }
     fn goal(&self, obs: &EgoObs) -> bool {
@@ -552,42 +555,15 @@ pub fn set_name(control: Control) -> &'static str {
     }
 }
 
-/// A spec's hand-coded base law alone, as an option (`Control::BaseLaw`: no actor).
-pub struct BaseLawOption {
-    pub spec: Arc<dyn OptionSpec>,
-}
-
-impl DrivingOption for BaseLawOption {
-    fn name(&self) -> &str {
-        self.spec.name()
-    }
-    fn letter(&self) -> char {
-        self.spec.letter()
-    }
-    fn formula(&self) -> Option<&str> {
-        self.spec.formula()
-    }
-    fn can_start(&self, obs: &EgoObs) -> bool {
-        self.spec.can_start(obs)
-    }
-    fn act(&self, obs: &EgoObs) -> [f32; 2] {
-        compose(self.spec.as_ref(), obs, [0.0, 0.0])
-    }
-    fn goal(&self, obs: &EgoObs) -> bool {
-        self.spec.goal(obs)
-    }
-}
-
 /// The eight options under `control`; actors (pure, residual) from
 /// `dir/<Control::stem>.safetensors`.
 pub fn option_set(dir: &Path, control: Control) -> anyhow::Result<OptionSet> {
     let mut options: Vec<Arc<dyn DrivingOption>> = Vec::new();
     for spec in specs(control) {
-        if control == Control::BaseLaw {
-            options.push(Arc::new(BaseLawOption { spec }));
-            continue;
-        }
-        let actor = load_policy(&policy_path(dir, &control.stem(spec.name())), 2)?;
+        let actor = match control {
+            Control::BaseLaw => None,
+            _ => Some(load_policy(&policy_path(dir, &control.stem(spec.name())), 2)?),
+        };
         options.push(Arc::new(LearnedOption { spec, actor }));
     }
     Ok(OptionSet {
