@@ -90,7 +90,9 @@ fn record_library_with(path: &Path, mode: WriterMode) -> (Vec<Snapshot>, usize) 
         .expect("info");
     let mut states = Vec::new();
     let mut plans = 0;
-    for t in 0..400u32 {
+    // Up to the 60 s limit (600 ticks): the manual ego may stop behind the stopped car and
+    // wait there until the time limit ends the episode.
+    for t in 0..=b.config().max_ticks() + 1 {
         if t > 0 {
             b.step(None);
         }
