@@ -112,6 +112,21 @@ fn threads_and_shards_give_identical_files() {
             "{o}"
         );
         assert_eq!(o["seed"], 0, "the test split's seed");
+        // The world at reset (SPEC 3: the ego in the first 20 m, below the limit on the
+        // curve) and, per end, what a reader needs to explain it.
+        let x = o["start"]["ego_x"].as_f64().unwrap();
+        let v = o["start"]["ego_v"].as_f64().unwrap();
+        assert!((0.0..=20.0).contains(&x) && v > 6.0 && v < 11.2, "{o}");
+        let stopped = o["start"]["stopped_car_x"].as_f64();
+        assert_eq!(stopped.is_some(), o["env"] == "stopped-car", "{o}");
+        assert_eq!(o["hit"].is_null(), reason != "collision", "{o}");
+        assert_eq!(o["violated"].is_null(), reason != "violation", "{o}");
+        let letters = o["option_letters"].as_str().unwrap();
+        assert_eq!(
+            letters.chars().count(),
+            o["options"].as_array().unwrap().len(),
+            "{o}"
+        );
     }
     failures_match_reasons(&one);
     let timing = std::fs::read_to_string(one.join("timing.json")).unwrap();
