@@ -66,6 +66,27 @@ fn configs_parse_and_reject_unknown_keys() {
     assert!(TrainConfig::from_toml("bogus = 1", "t").is_err());
     assert!(TrainConfig::from_toml("options = [\"Fly\"]", "t").is_err());
     assert!(TrainConfig::from_toml("jobs = 0", "t").is_err());
+    // Per-option training rewards: a known policy stem, known weights, sane values.
+    assert_eq!(paper.option_reward["wait"].w_speed, Some(0.00578));
+    let e = format!(
+        "{:#}",
+        TrainConfig::from_toml("[option_reward.fly]\nw_speed = 1.0", "t").unwrap_err()
+    );
+    assert!(e.contains("option_reward.fly"), "{e}");
+    let e = format!(
+        "{:#}",
+        TrainConfig::from_toml("[option_reward.wait]\nw_speed = -1.0", "t").unwrap_err()
+    );
+    assert!(e.contains("option_reward.wait") && e.contains("-1"), "{e}");
+    assert!(TrainConfig::from_toml("[option_reward.wait]\nw_sped = 1.0", "t").is_err());
+    let engine = EngineConfig::default();
+    let tuned = paper.option_reward["wait"].apply(&engine);
+    assert_eq!(tuned.reward.w_speed, 0.00578);
+    assert_eq!(tuned.reward.w_overspeed, 0.01);
+    assert_eq!(
+        tuned.reward.w_heading, engine.reward.w_heading,
+        "other weights are the engine's"
+    );
 }
 
 #[test]

@@ -9,6 +9,7 @@
 pub mod env;
 pub mod manifest;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -57,6 +58,10 @@ pub struct TrainConfig {
     pub option_controls: Vec<Control>,
     /// DDPG for the options.
     pub option_ddpg: DdpgConfig,
+    /// Reward weights of one option's training worlds, by policy file stem (`wait`: the pure
+    /// Wait; `residual_wait`: the residual one), over the engine config's `[reward]`. Training
+    /// only: the planner and Table 1 judge every option with the engine's own reward.
+    pub option_reward: BTreeMap<String, RewardWeights>,
     /// Double DQN for the high level.
     pub high_level_dqn: DqnConfig,
     /// Option sets the high level is trained over: "learned" (the pure options), "simple",
@@ -79,6 +84,7 @@ impl Default for TrainConfig {
             options: all_specs().iter().map(|s| s.name().to_string()).collect(),
             option_controls: vec![Control::Pure],
             option_ddpg: DdpgConfig::default(),
+            option_reward: BTreeMap::new(),
             high_level_dqn: DqnConfig::default(),
             high_level_sets: vec!["learned".into()],
             end_to_end_hidden: vec![32, 256],
@@ -124,6 +130,20 @@ impl TrainConfig {
                 );
             }
         }
+        for (stem, w) in &c.option_reward {
+            let known = c
+                .options
+                .iter()
+                .flat_map(|o| c.option_controls.iter().map(move |k| k.stem(o)))
+                .any(|s| &s == stem);
+            if !known {
+                anyhow::bail!(
+                    "{what}: [option_reward.{stem}]: not the policy stem of an option this config trains (e.g. `wait`, `residual_wait`)"
+                );
+            }
+            w.validate()
+                .map_err(|e| anyhow::anyhow!("{what}: [option_reward.{stem}] {e}"))?;
+        }
         if c.option_controls.contains(&Control::BaseLaw) {
             anyhow::bail!(
                 "{what}: option_controls: `base-law` has nothing to train (it is a high_level_sets entry, `base`)"
@@ -135,6 +155,73 @@ impl TrainConfig {
     pub fn from_file(path: &Path) -> anyhow::Result<TrainConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         Self::from_toml(&text, &path.display().to_string())
+    }
+}
+
+/// Reward weights that replace the engine's (`[reward]`, SPEC 7) in one option's training
+/// worlds; a missing key keeps the engine's value.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardWeights {
+    pub w_lateral: Option<f32>,
+    pub w_heading: Option<f32>,
+    pub w_speed: Option<f32>,
+    pub w_overspeed: Option<f32>,
+    pub w_accel: Option<f32>,
+    pub w_jerk: Option<f32>,
+    pub w_steer_rate: Option<f32>,
+    pub w_steer_accel: Option<f32>,
+    pub w_lateral_accel: Option<f32>,
+}
+
+impl RewardWeights {
+    fn fields(&self) -> [Option<f32>; 9] {
+        [
+            self.w_lateral,
+            self.w_heading,
+            self.w_speed,
+            self.w_overspeed,
+            self.w_accel,
+            self.w_jerk,
+            self.w_steer_rate,
+            self.w_steer_accel,
+            self.w_lateral_accel,
+        ]
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        match self
+            .fields()
+            .into_iter()
+            .flatten()
+            .find(|w| !(w.is_finite() && *w >= 0.0))
+        {
+            Some(w) => Err(format!("a weight must be finite and >= 0, got {w}")),
+            None => Ok(()),
+        }
+    }
+
+    /// `engine` with these weights in its `[reward]`.
+    pub fn apply(&self, engine: &EngineConfig) -> EngineConfig {
+        let mut e = engine.clone();
+        let r = &mut e.reward;
+        let slots = [
+            &mut r.w_lateral,
+            &mut r.w_heading,
+            &mut r.w_speed,
+            &mut r.w_overspeed,
+            &mut r.w_accel,
+            &mut r.w_jerk,
+            &mut r.w_steer_rate,
+            &mut r.w_steer_accel,
+            &mut r.w_lateral_accel,
+        ];
+        for (slot, w) in slots.into_iter().zip(self.fields()) {
+            if let Some(w) = w {
+                *slot = w;
+            }
+        }
+        e
     }
 }
 
@@ -650,8 +737,12 @@ pub fn train_option_job(
     let spec = spec_by_name(name).ok_or_else(|| anyhow::anyhow!("unknown option `{name}`"))?;
     let stem = control.stem(spec.name());
     let spec: Arc<dyn OptionSpec> = Arc::new(Controlled { spec, control });
+    let engine = match tc.option_reward.get(&stem) {
+        Some(w) => w.apply(engine),
+        None => engine.clone(),
+    };
     train_ddpg_job(
-        engine,
+        &engine,
         spec,
         &tc.option_ddpg,
         &stem,
