@@ -30,8 +30,8 @@ pub enum PriorKind {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum LowLevel {
     /// The learned options of the Table 1 "Learned" rows: DDPG actors as residuals over the
-    /// options' hand-coded laws (ARCHITECTURE.md, departures: pure DDPG fell short for Pass
-    /// and Wait). `learned` names the same set.
+    /// options' hand-coded laws (ARCHITECTURE.md, departures: pure DDPG fell short for
+    /// Pass). `learned` names the same set.
     #[value(alias = "learned")]
     Residual,
     /// The paper's pure DDPG actors, control = actor(features) (the Pure / Learned row).

@@ -90,10 +90,11 @@ pub trait OptionSpec: Send + Sync {
 #[serde(rename_all = "kebab-case")]
 pub enum Control {
     /// control = actor(features), the tanh output mapped to the bounds: the paper's DDPG
-    /// options (SPEC 6, 9), and the default.
+    /// options (SPEC 6, 9), the default of training (the Pure / Learned row).
     Pure,
     /// control = clamp(base law + residual_scale * actor(features)): residual policy learning
-    /// over the spec's hand-coded law **[ours]**, an ablation ("Residual / Learned").
+    /// over the spec's hand-coded law **[ours]**: the Learned rows of Table 1, a departure
+    /// (ARCHITECTURE.md: pure DDPG fell short for Pass).
     Residual,
     /// control = the hand-coded base law alone, no actor: an ablation ("Base laws / Learned").
     BaseLaw,
