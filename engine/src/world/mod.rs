@@ -44,6 +44,20 @@ pub enum Reason {
 }
 
 impl Reason {
+    pub const ALL: [Reason; 6] = [
+        Reason::Running,
+        Reason::Goal,
+        Reason::Collision,
+        Reason::Violation,
+        Reason::OffRoad,
+        Reason::Timeout,
+    ];
+
+    /// The reason whose `name()` is `name`.
+    pub fn from_name(name: &str) -> Option<Reason> {
+        Reason::ALL.into_iter().find(|r| r.name() == name)
+    }
+
     pub fn from_u8(x: u8) -> Reason {
         match x {
             1 => Reason::Goal,

@@ -85,6 +85,14 @@ pub struct WorldStart {
     pub traffic_cross: u32,
 }
 
+impl WorldOutcome {
+    /// A failure in the paper's sense (SPEC 11, `Reason::is_failure`): a collision, a
+    /// violation or leaving the road; a timeout is not one.
+    pub fn is_failure(&self) -> bool {
+        tamp_engine::Reason::from_name(&self.reason).is_some_and(|r| r.is_failure())
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Shard {
     pub index: u64,

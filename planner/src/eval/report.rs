@@ -304,7 +304,7 @@ fn failure_list(config: &EvalConfig, run: &RunFile) -> String {
                 .outcomes
                 .iter()
                 .filter(|o| o.env == env.id && o.row == row.id)
-                .filter(|o| matches!(o.reason.as_str(), "collision" | "violation" | "off_road"))
+                .filter(|o| o.is_failure())
                 .collect();
             if failed.is_empty() || failed.len() > LISTED_FAILURES {
                 continue;

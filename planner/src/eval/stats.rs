@@ -150,6 +150,8 @@ mod tests {
         assert_eq!((s.collisions, s.violations, s.off_road), (2, 1, 1));
         assert_eq!(s.failures, s.collisions + s.violations + s.off_road);
         assert_eq!(s.failures, 4, "a timeout is not a failure");
+        // The per-world predicate (the failure lists of table1.md) agrees with the counts.
+        assert_eq!(o.iter().filter(|x| x.is_failure()).count(), s.failures);
         assert_eq!(s.goals + s.failures + s.timeouts, s.worlds);
         // Trapped counts collisions only (worlds 2 and 6 collided, both even).
         assert_eq!(s.trapped, 2);

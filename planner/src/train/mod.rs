@@ -23,7 +23,9 @@ use tamp_learners::{
 };
 
 use crate::mcts::road::allowed_options;
-use crate::options::learned::{all_specs, load_policy, option_set, policy_path, spec_by_name, specs};
+use crate::options::learned::{
+    all_specs, load_policy, option_set, policy_path, set_name, spec_by_name, specs,
+};
 use crate::options::simple::simple_set;
 use crate::options::training::{Control, Controlled};
 use crate::options::training::{OptionSpec, Outcome};
@@ -449,12 +451,9 @@ pub const HIGH_LEVEL_SETS: [&str; 4] = ["learned", "simple", "residual", "base"]
 
 /// The control of a learned option set (None for the Simple set).
 pub fn set_control(which: &str) -> Option<Control> {
-    match which {
-        "learned" => Some(Control::Pure),
-        "residual" => Some(Control::Residual),
-        "base" => Some(Control::BaseLaw),
-        _ => None,
-    }
+    [Control::Pure, Control::Residual, Control::BaseLaw]
+        .into_iter()
+        .find(|&c| set_name(c) == which)
 }
 
 /// The policy file stem of the high level over option set `which`.
