@@ -60,7 +60,10 @@ fn old_base(obs: &EgoObs) -> [f32; 2] {
 fn generators() -> [(&'static str, Arc<dyn Generator>); 2] {
     [
         ("paper worlds (any traffic)", Arc::new(PaperPassWorlds)),
-        ("Pass's worlds (passing lane clear)", Pass.generator()),
+        (
+            "Pass's worlds (passing lane clear)",
+            Pass.residual_generator().unwrap(),
+        ),
     ]
 }
 
@@ -379,7 +382,14 @@ fn pass_worlds_keep_the_passing_lane_clear_and_the_base_law_survives_them() {
     use tamp::options::learned::PASS_CLEAR_BEYOND;
     let cfg = EngineConfig::default();
     let n = 1000;
-    let batch = WorldBatch::new(&cfg, Pass.generator(), n, EVAL_SEED, AutoReset::Disabled).unwrap();
+    let batch = WorldBatch::new(
+        &cfg,
+        Pass.residual_generator().unwrap(),
+        n,
+        EVAL_SEED,
+        AutoReset::Disabled,
+    )
+    .unwrap();
     for w in 0..n {
         let e = batch.vehicle(w, 0).unwrap();
         let parked: Vec<_> = batch.vehicles(w).filter(|v| v.kind == Kind::Parked).collect();
@@ -402,7 +412,7 @@ fn pass_worlds_keep_the_passing_lane_clear_and_the_base_law_survives_them() {
             );
         }
     }
-    let rows = run(&cfg, n, &Pass.generator(), &|b, w| {
+    let rows = run(&cfg, n, &Pass.residual_generator().unwrap(), &|b, w| {
         compose(&Pass, &EgoObs::of(b, w), [0.0, 0.0])
     });
     let ok = rows.iter().filter(|r| r.reason == Reason::Running).count();

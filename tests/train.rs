@@ -8,7 +8,7 @@ use tamp::options::learned::{learned_set, load_policy, option_set, policy_path, 
 use tamp::options::simple::simple_set;
 use tamp::options::training::{Control, Controlled, OptionSpec};
 use tamp::train::env::HighLevelEnv;
-use tamp::train::{PAPER_TOML, TrainConfig, full_task_generator, train_option_job};
+use tamp::train::{PAPER_TOML, TrainConfig, full_task_generator, job_seed, train_option_job};
 use tamp_engine::{EngineConfig, FEATURES};
 use tamp_learners::{Actions, StepOut, VecEnv};
 
@@ -86,6 +86,37 @@ fn configs_parse_and_reject_unknown_keys() {
     assert_eq!(
         tuned.reward.w_heading, engine.reward.w_heading,
         "other weights are the engine's"
+    );
+    // Per-job seeds: a known policy stem replaces the base seed for that job only.
+    assert_eq!(paper.seeds["pass"], 0);
+    assert_eq!(paper.job_seed("stop"), job_seed(2, "stop"));
+    assert_eq!(paper.job_seed("finish"), job_seed(paper.seed, "finish"));
+    assert_eq!(paper.job_seed("high_level"), job_seed(2, "high_level"));
+    assert_ne!(paper.job_seed("stop"), job_seed(paper.seed, "stop"));
+    let e = format!(
+        "{:#}",
+        TrainConfig::from_toml(
+            "[seeds]
+fly = 1",
+            "t"
+        )
+        .unwrap_err()
+    );
+    assert!(e.contains("[seeds] fly"), "{e}");
+    TrainConfig::from_toml(
+        "[seeds]
+end_to_end_256 = 3
+high_level = 1",
+        "t",
+    )
+    .unwrap();
+    assert!(
+        TrainConfig::from_toml(
+            "[seeds]
+high_level_simple = 1",
+            "t"
+        )
+        .is_err()
     );
 }
 
@@ -202,4 +233,22 @@ fn shipped_pure_options_have_no_base_law() {
         checked > 0,
         "no state where a base law acts: the check above proves nothing"
     );
+}
+
+/// The headline's Learned rows plan with the paper's pure options (the set the test above
+/// checks), and the residual set is a row of its own, labelled as the ablation it is.
+#[test]
+fn table1_learned_rows_use_the_pure_options() {
+    use tamp::cli::plan::LowLevel;
+    use tamp::eval::config::{DEFAULT_EVAL_TOML, EvalConfig, RowPolicy};
+    let cfg = EvalConfig::parse(DEFAULT_EVAL_TOML, "configs/eval/table1.toml").unwrap();
+    let low = |label: &str| match cfg.rows.iter().find(|r| r.label == label).map(|r| r.policy) {
+        Some(RowPolicy::Search { low, .. }) => low,
+        other => panic!("row {label}: {other:?}"),
+    };
+    for label in ["Learned / Manual", "Learned / Uniform", "Learned / Learned"] {
+        assert_eq!(low(label), LowLevel::Pure, "{label}");
+    }
+    assert_eq!(low("Residual / Learned"), LowLevel::Residual);
+    assert_eq!(low("Base laws / Learned"), LowLevel::BaseLaws);
 }

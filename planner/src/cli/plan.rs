@@ -29,13 +29,13 @@ pub enum PriorKind {
 /// The low-level option set.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum LowLevel {
-    /// The learned options of the Table 1 "Learned" rows: DDPG actors as residuals over the
-    /// options' hand-coded laws (ARCHITECTURE.md, departures: pure DDPG fell short for
-    /// Pass). `learned` names the same set.
+    /// The paper's learned options, the Table 1 "Learned" rows: pure DDPG actors, control =
+    /// actor(features). `learned` names the same set.
     #[value(alias = "learned")]
-    Residual,
-    /// The paper's pure DDPG actors, control = actor(features) (the Pure / Learned row).
     Pure,
+    /// Ablation [ours]: DDPG actors as residuals over the options' hand-coded laws (the
+    /// Residual / Learned row).
+    Residual,
     /// The paper's hand-coded Simple set.
     Simple,
     /// Ablation: the eight options' hand-coded laws alone, no actor.
@@ -56,7 +56,7 @@ pub struct SearchArgs {
     pub leaf: Option<crate::mcts::Leaf>,
     #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
     pub prior: PriorKind,
-    #[arg(long, value_enum, default_value_t = LowLevel::Residual)]
+    #[arg(long, value_enum, default_value_t = LowLevel::Pure)]
     pub low_level: LowLevel,
 }
 

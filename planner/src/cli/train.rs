@@ -36,7 +36,7 @@ struct Common {
     /// Override the training budget (environment steps) of the job(s).
     #[arg(long)]
     steps: Option<u64>,
-    /// Override the base seed.
+    /// Override the base seed (and every `[seeds]` entry of the config).
     #[arg(long)]
     seed: Option<u64>,
     #[command(flatten)]
@@ -132,6 +132,7 @@ fn load_config(c: &Common) -> anyhow::Result<(TrainConfig, String)> {
     }
     if let Some(s) = c.seed {
         tc.seed = s;
+        tc.seeds.clear();
     }
     if let Some(s) = c.steps {
         tc.option_ddpg.total_steps = s;
@@ -167,14 +168,24 @@ struct Summary {
     jobs: Vec<JobSummary>,
 }
 
+/// HEAD's commit, with "-dirty" when tracked files differ from it (then the commit alone
+/// does not reproduce the run).
 fn git_commit() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match git(&["rev-parse", "HEAD"]) {
+        Some(head) => match git(&["status", "--porcelain", "--untracked-files=no"]) {
+            Some(changes) if !changes.is_empty() => format!("{head}-dirty"),
+            _ => head,
+        },
+        None => "unknown".into(),
+    }
 }
 
 #[derive(Clone, Debug)]

@@ -60,7 +60,7 @@ impl OptionSpec for Follow {
     }
 }
 
-/// Pass: get past the (stopped) car ahead; may change lanes.
+/// Pass: drive on with a car immediately ahead; unlike Follow, it may change lanes.
 pub struct Pass;
 
 impl OptionSpec for Pass {
@@ -73,8 +73,16 @@ impl OptionSpec for Pass {
     fn can_start(&self, obs: &EgoObs) -> bool {
         lane_change_zone(obs)
     }
+    /// The paper's: "Follow and Pass options on scenarios where another car is immediately
+    /// ahead of the agent", Follow's worlds. (A stopped car ahead, `residual_generator`, gave
+    /// the pure actor 0.0% over every setting tried: docs/options.md, "Pass".)
     fn generator(&self) -> Arc<dyn Generator> {
-        Arc::new(LeaderWorlds { parked: true })
+        Arc::new(LeaderWorlds { parked: false })
+    }
+    /// The residual Pass and its base law **[ours]**: the stopped car 15-37 m ahead that
+    /// `pass_law` was written for.
+    fn residual_generator(&self) -> Option<Arc<dyn Generator>> {
+        Some(Arc::new(LeaderWorlds { parked: true }))
     }
     fn base_control(&self, obs: &EgoObs) -> [f32; 2] {
         pass_law(obs)

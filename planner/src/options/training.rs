@@ -51,6 +51,12 @@ pub trait OptionSpec: Send + Sync {
     }
     /// Training worlds: where the option starts when it is trained and evaluated.
     fn generator(&self) -> Arc<dyn Generator>;
+    /// Training worlds of the residual and base-law controls where they are not
+    /// `generator`'s (Pass: the stopped car its hand-coded law was written for, **[ours]**);
+    /// `None`: the same worlds under every control.
+    fn residual_generator(&self) -> Option<Arc<dyn Generator>> {
+        None
+    }
     /// Reward added on the tick the goal is reached (on top of the world's own reward, which
     /// already pays the +200 stop and exit bonuses).
     fn goal_reward(&self) -> f32 {
@@ -143,7 +149,13 @@ impl OptionSpec for Controlled {
         self.spec.goal(obs)
     }
     fn generator(&self) -> Arc<dyn Generator> {
-        self.spec.generator()
+        match self.control {
+            Control::Pure => self.spec.generator(),
+            Control::Residual | Control::BaseLaw => self
+                .spec
+                .residual_generator()
+                .unwrap_or_else(|| self.spec.generator()),
+        }
     }
     fn goal_reward(&self) -> f32 {
         self.spec.goal_reward()

@@ -316,10 +316,7 @@ mod tests {
                 .find(|b| block_name(b) == Some(stem))
                 .unwrap_or_else(|| panic!("no {stem} in the manifest"));
             assert_eq!(field(b, "steps"), Some(tc.high_level_dqn.total_steps.to_string()));
-            assert_eq!(
-                field(b, "seed"),
-                Some(crate::train::job_seed(tc.seed, stem).to_string())
-            );
+            assert_eq!(field(b, "seed"), Some(tc.job_seed(stem).to_string()));
         }
     }
 }

@@ -64,6 +64,10 @@ pub struct TrainConfig {
     /// Wait; `residual_wait`: the residual one), over the engine config's `[reward]`. Training
     /// only: the planner and Table 1 judge every option with the engine's own reward.
     pub option_reward: BTreeMap<String, RewardWeights>,
+    /// Base seed of one job, by its policy file stem (`pass`, `high_level`, ...), in place of
+    /// `seed`: the seed chosen over several on the policy's own held-out worlds
+    /// (docs/options.md). `--seed` on the command line replaces these too.
+    pub seeds: BTreeMap<String, u64>,
     /// Double DQN for the high level.
     pub high_level_dqn: DqnConfig,
     /// Option sets the high level is trained over: "learned" (the pure options), "simple",
@@ -87,6 +91,7 @@ impl Default for TrainConfig {
             option_controls: vec![Control::Pure],
             option_ddpg: DdpgConfig::default(),
             option_reward: BTreeMap::new(),
+            seeds: BTreeMap::new(),
             high_level_dqn: DqnConfig::default(),
             high_level_sets: vec!["learned".into()],
             end_to_end_hidden: vec![32, 256],
@@ -132,13 +137,19 @@ impl TrainConfig {
                 );
             }
         }
-        for (stem, w) in &c.option_reward {
-            let known = c
-                .options
+        let known = |stem: &str| {
+            c.options
                 .iter()
                 .flat_map(|o| c.option_controls.iter().map(move |k| k.stem(o)))
-                .any(|s| &s == stem);
-            if !known {
+                .any(|s| s == stem)
+        };
+        if let Some(stem) = c.seeds.keys().find(|s| !known(s) && !c.trains_stem(s)) {
+            anyhow::bail!(
+                "{what}: [seeds] {stem}: not the file stem of a policy this config trains (e.g. `pass`, `residual_pass`, `high_level`, `end_to_end_32`)"
+            );
+        }
+        for (stem, w) in &c.option_reward {
+            if !known(stem) {
                 anyhow::bail!(
                     "{what}: [option_reward.{stem}]: not the policy stem of an option this config trains (e.g. `wait`, `residual_wait`)"
                 );
@@ -152,6 +163,17 @@ impl TrainConfig {
             );
         }
         Ok(c)
+    }
+
+    /// Whether `stem` is a high level or end-to-end policy this config trains.
+    fn trains_stem(&self, stem: &str) -> bool {
+        self.high_level_sets.iter().any(|s| high_level_stem(s) == stem)
+            || self.end_to_end_hidden.iter().any(|&h| end_to_end_stem(h) == stem)
+    }
+
+    /// The seed of the job that trains policy `stem` (`[seeds]`, else the base seed).
+    pub fn job_seed(&self, stem: &str) -> u64 {
+        job_seed(self.seeds.get(stem).copied().unwrap_or(self.seed), stem)
     }
 
     pub fn from_file(path: &Path) -> anyhow::Result<TrainConfig> {
@@ -488,7 +510,7 @@ pub fn train_high_level_job(
 ) -> anyhow::Result<JobSummary> {
     let start = Instant::now();
     let (set, stem) = high_level_set(which, policies)?;
-    let seed = job_seed(tc.seed, stem);
+    let seed = tc.job_seed(stem);
     let cfg = &tc.high_level_dqn;
     let mut env = HighLevelEnv::new(
         engine,
@@ -696,7 +718,7 @@ pub fn train_end_to_end_job(
         spec,
         &cfg,
         &stem,
-        job_seed(tc.seed, &stem),
+        tc.job_seed(&stem),
         tc.eval_worlds,
         out_dir,
         multi,
@@ -745,7 +767,7 @@ pub fn train_option_job(
         spec,
         &tc.option_ddpg,
         &stem,
-        job_seed(tc.seed, &stem),
+        tc.job_seed(&stem),
         tc.eval_worlds,
         out_dir,
         multi,
