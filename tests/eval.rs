@@ -446,3 +446,46 @@ fn bench_plan_takes_a_planner_config() {
         "{o}"
     );
 }
+
+/// A world of an evaluation replays with `tamp plan`: the same world and the same tree seed
+/// give the same episode (its end, length and reward), so a failure in worlds.json can be
+/// studied, recorded and drawn on its own.
+#[test]
+fn plan_replays_an_eval_world() {
+    let out = dir("replay");
+    eval_worlds(&out, "3", &["--split", "validation"]);
+    let json = worlds_json(&out);
+    let mut replayed = 0;
+    for o in json["outcomes"].as_array().unwrap() {
+        if o["row"] != "simple-manual" {
+            continue;
+        }
+        let (env, world) = (o["env"].as_str().unwrap(), o["world"].as_u64().unwrap());
+        let seed = o["seed"].as_u64().unwrap();
+        let stdout = ok(tamp(&[
+            "plan",
+            "--scenario",
+            env,
+            "--seed",
+            &seed.to_string(),
+            "--world",
+            &world.to_string(),
+            "--low-level",
+            "simple",
+            "--prior",
+            "manual",
+        ]));
+        let want = format!(
+            "outcome {} after {:.1} s, reward {:.1},",
+            o["reason"].as_str().unwrap(),
+            o["time_s"].as_f64().unwrap(),
+            o["reward"].as_f64().unwrap()
+        );
+        assert!(
+            line_starting(&stdout, "outcome ").starts_with(&want),
+            "{env} world {world}: eval says {want:?}, plan printed\n{stdout}"
+        );
+        replayed += 1;
+    }
+    assert_eq!(replayed, 6, "3 worlds x 2 environments");
+}

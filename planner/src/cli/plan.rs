@@ -214,7 +214,9 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     let generator = args.world_args.generator(&args.scenario)?;
     let mut cfg = load_planner_config(args.protocol, &args.planner_config, Protocol::Paper)?;
     args.search.apply(&mut cfg)?;
-    cfg.search.seed = args.seed;
+    // The tree seed `tamp eval` gives this world, so that an episode of its worlds.json
+    // replays here.
+    cfg.search.seed = crate::eval::run::search_seed(cfg.search.seed, args.world);
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
     let mut world = WorldBatch::new(&engine, generator, 1, args.seed, AutoReset::Disabled)?;
     world.reset_world(0, args.world, 0);
