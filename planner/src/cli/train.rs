@@ -196,6 +196,8 @@ enum Job {
 }
 
 fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
+    // The code that runs is the code at the start (the tree may change while it trains).
+    let commit = git_commit();
     let (tc, config_name) = load_config(&common)?;
     let engine = common.world.engine()?;
     let out = tc.out_dir.clone();
@@ -300,7 +302,7 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
         config: config_name,
         config_text,
         seed: tc.seed,
-        commit: git_commit(),
+        commit,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         seconds,
         jobs: rows,
