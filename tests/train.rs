@@ -88,8 +88,8 @@ fn configs_parse_and_reject_unknown_keys() {
         "other weights are the engine's"
     );
     // Per-job seeds: a known policy stem replaces the base seed for that job only.
-    assert_eq!(paper.seeds["pass"], 0);
-    assert_eq!(paper.job_seed("stop"), job_seed(2, "stop"));
+    assert_eq!(paper.seeds["pass"], 1);
+    assert_eq!(paper.job_seed("stop"), job_seed(1, "stop"));
     assert_eq!(paper.job_seed("finish"), job_seed(paper.seed, "finish"));
     assert_eq!(paper.job_seed("high_level"), job_seed(2, "high_level"));
     assert_ne!(paper.job_seed("stop"), job_seed(paper.seed, "stop"));
@@ -197,10 +197,7 @@ fn shipped_pure_options_have_no_base_law() {
     for spec in tamp::options::learned::all_specs() {
         let stem = spec.name().to_ascii_lowercase();
         let actor = load_policy(&policy_path(&dir, &stem), 2).unwrap();
-        let pure = Controlled {
-            spec: spec.clone(),
-            control: Control::Pure,
-        };
+        let pure = Controlled::new(spec.clone(), Control::Pure);
         let option = set.options.iter().find(|o| o.name() == spec.name()).unwrap();
         let mut batch = tamp_engine::WorldBatch::new(
             &engine,

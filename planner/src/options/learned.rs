@@ -550,7 +550,7 @@ pub fn load_policy(path: &Path, out_dim: usize) -> anyhow::Result<Mlp> {
 pub fn specs(control: Control) -> Vec<Arc<dyn OptionSpec>> {
     all_specs()
         .into_iter()
-        .map(|spec| Arc::new(Controlled { spec, control }) as Arc<dyn OptionSpec>)
+        .map(|spec| Arc::new(Controlled::new(spec, control)) as Arc<dyn OptionSpec>)
         .collect()
 }
 

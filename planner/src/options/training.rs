@@ -126,10 +126,22 @@ impl Control {
     }
 }
 
-/// A spec under a `Control`: everything is the spec's own but how the control is composed.
+/// A spec under a `Control`: everything is the spec's own but how the control is composed
+/// and, for training, how far its worlds' starts spread (`StartSpread`, none by default).
 pub struct Controlled {
     pub spec: Arc<dyn OptionSpec>,
     pub control: Control,
+    pub spread: StartSpread,
+}
+
+impl Controlled {
+    pub fn new(spec: Arc<dyn OptionSpec>, control: Control) -> Controlled {
+        Controlled {
+            spec,
+            control,
+            spread: StartSpread::default(),
+        }
+    }
 }
 
 impl OptionSpec for Controlled {
@@ -149,12 +161,20 @@ impl OptionSpec for Controlled {
         self.spec.goal(obs)
     }
     fn generator(&self) -> Arc<dyn Generator> {
-        match self.control {
+        let worlds = match self.control {
             Control::Pure => self.spec.generator(),
             Control::Residual | Control::BaseLaw => self
                 .spec
                 .residual_generator()
                 .unwrap_or_else(|| self.spec.generator()),
+        };
+        if self.spread.is_none() {
+            worlds
+        } else {
+            Arc::new(SpreadWorlds {
+                inner: worlds,
+                spread: self.spread,
+            })
         }
     }
     fn goal_reward(&self) -> f32 {
@@ -309,4 +329,55 @@ pub fn add_traffic(
 /// The ego on the main road at `s` in `lane` at speed `v`.
 pub fn ego(lane: u8, s: f32, v: f32) -> VehicleSpec {
     VehicleSpec::new(Kind::Ego, Road::Main, lane, s, v)
+}
+
+/// How far an option's training starts spread around the lane centre **[ours]**: the ego
+/// starts `lateral` m at most to either side of its lane centre, heading up to `heading` rad
+/// off the road direction (uniform), so the option learns from the off-centre states it
+/// meets after another option (docs/options.md, "Start spread").
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartSpread {
+    /// m
+    pub lateral: f32,
+    /// rad
+    pub heading: f32,
+}
+
+impl StartSpread {
+    pub fn is_none(&self) -> bool {
+        self.lateral == 0.0 && self.heading == 0.0
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = |x: f32, max: f32| x.is_finite() && (0.0..=max).contains(&x);
+        if !ok(self.lateral, 1.5) || !ok(self.heading, 0.5) {
+            return Err(format!(
+                "lateral must be in [0, 1.5] m and heading in [0, 0.5] rad, got {} and {}",
+                self.lateral, self.heading
+            ));
+        }
+        Ok(())
+    }
+}
+
+struct SpreadWorlds {
+    inner: Arc<dyn Generator>,
+    spread: StartSpread,
+}
+
+impl Generator for SpreadWorlds {
+    fn generate(&self, cfg: &EngineConfig, layout: &Layout, rng: &mut Rng, out: &mut WorldSpec) {
+        self.inner.generate(cfg, layout, rng, out);
+        let (l, h) = (self.spread.lateral, self.spread.heading);
+        // Both draws always happen, so a world's other vehicles never depend on the spread.
+        let (dy, dth) = (rng.range_f32(-l, l), rng.range_f32(-h, h));
+        if let Some(&ego) = out.ego() {
+            out.set_ego(VehicleSpec {
+                lat_offset: ego.lat_offset + dy,
+                heading_offset: ego.heading_offset + dth,
+                ..ego
+            });
+        }
+    }
 }

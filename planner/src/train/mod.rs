@@ -27,7 +27,7 @@ use crate::options::learned::{
     all_specs, load_policy, option_set, policy_path, set_name, spec_by_name, specs,
 };
 use crate::options::simple::simple_set;
-use crate::options::training::{Control, Controlled};
+use crate::options::training::{Control, Controlled, StartSpread};
 use crate::options::training::{OptionSpec, Outcome};
 use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
 use env::{HighLevelEnv, OptionEnv, WholeTask};
@@ -68,6 +68,11 @@ pub struct TrainConfig {
     /// `seed`: the seed chosen over several on the policy's own held-out worlds
     /// (docs/options.md). `--seed` on the command line replaces these too.
     pub seeds: BTreeMap<String, u64>,
+    /// Spread of the options' training starts around the lane centre (`StartSpread`,
+    /// **[ours]**; none by default), for the options of `spread_controls`.
+    pub start_spread: StartSpread,
+    /// The controls whose options train from spread starts.
+    pub spread_controls: Vec<Control>,
     /// Double DQN for the high level.
     pub high_level_dqn: DqnConfig,
     /// Option sets the high level is trained over: "learned" (the pure options), "simple",
@@ -92,6 +97,8 @@ impl Default for TrainConfig {
             option_ddpg: DdpgConfig::default(),
             option_reward: BTreeMap::new(),
             seeds: BTreeMap::new(),
+            start_spread: StartSpread::default(),
+            spread_controls: vec![Control::Pure],
             high_level_dqn: DqnConfig::default(),
             high_level_sets: vec!["learned".into()],
             end_to_end_hidden: vec![32, 256],
@@ -157,6 +164,9 @@ impl TrainConfig {
             w.validate()
                 .map_err(|e| anyhow::anyhow!("{what}: [option_reward.{stem}] {e}"))?;
         }
+        c.start_spread
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{what}: [start_spread] {e}"))?;
         if c.option_controls.contains(&Control::BaseLaw) {
             anyhow::bail!(
                 "{what}: option_controls: `base-law` has nothing to train (it is a high_level_sets entry, `base`)"
@@ -355,11 +365,13 @@ fn write_curve(out_dir: &Path, stem: &str, curve: &[CurveRow]) -> anyhow::Result
 }
 
 /// Trains a DDPG actor on `spec`'s training worlds, exports it to `out_dir/<stem>.safetensors`
-/// with its curve in `out_dir/curves/<stem>.csv`, and evaluates it on held-out worlds.
+/// with its curve in `out_dir/curves/<stem>.csv`, and evaluates it on held-out worlds of
+/// `held_out`'s generator (the option's own worlds, without a training start spread).
 #[allow(clippy::too_many_arguments)]
 pub fn train_ddpg_job(
     engine: &EngineConfig,
     spec: Arc<dyn OptionSpec>,
+    held_out: Arc<dyn OptionSpec>,
     ddpg_cfg: &DdpgConfig,
     stem: &str,
     seed: u64,
@@ -390,7 +402,7 @@ pub fn train_ddpg_job(
     .map_err(|e| anyhow::anyhow!("{e}"))?;
     canonicalize_safetensors(&path)?;
     let seconds = start.elapsed().as_secs_f64();
-    let rates = eval_option(engine, spec, &ddpg.actor_mlp(), eval_worlds)?;
+    let rates = eval_option(engine, held_out, &ddpg.actor_mlp(), eval_worlds)?;
     Ok(JobSummary {
         name: stem.to_string(),
         file: format!("{}.safetensors", stem.to_ascii_lowercase()),
@@ -715,6 +727,7 @@ pub fn train_end_to_end_job(
     });
     train_ddpg_job(
         engine,
+        spec.clone(),
         spec,
         &cfg,
         &stem,
@@ -757,7 +770,12 @@ pub fn train_option_job(
 ) -> anyhow::Result<JobSummary> {
     let spec = spec_by_name(name).ok_or_else(|| anyhow::anyhow!("unknown option `{name}`"))?;
     let stem = control.stem(spec.name());
-    let spec: Arc<dyn OptionSpec> = Arc::new(Controlled { spec, control });
+    let held_out: Arc<dyn OptionSpec> = Arc::new(Controlled::new(spec.clone(), control));
+    let mut spec = Controlled::new(spec, control);
+    if tc.spread_controls.contains(&control) {
+        spec.spread = tc.start_spread;
+    }
+    let spec: Arc<dyn OptionSpec> = Arc::new(spec);
     let engine = match tc.option_reward.get(&stem) {
         Some(w) => w.apply(engine),
         None => engine.clone(),
@@ -765,6 +783,7 @@ pub fn train_option_job(
     train_ddpg_job(
         &engine,
         spec,
+        held_out,
         &tc.option_ddpg,
         &stem,
         tc.job_seed(&stem),
