@@ -7,6 +7,7 @@ use tamp::options::EgoObs;
 use tamp::options::learned::{learned_set, load_policy, option_set, policy_path, pretrained_dir};
 use tamp::options::simple::simple_set;
 use tamp::options::training::{Control, Controlled, OptionSpec};
+use tamp::progress::Silent;
 use tamp::train::env::HighLevelEnv;
 use tamp::train::{PAPER_TOML, TrainConfig, full_task_generator, job_seed, train_option_job};
 use tamp_engine::{EngineConfig, FEATURES};
@@ -33,9 +34,9 @@ fn tiny_config(seed: u64) -> TrainConfig {
 fn option_training_is_bitwise_reproducible() {
     let engine = EngineConfig::default();
     let (a, b, c) = (temp("a"), temp("b"), temp("c"));
-    let sa = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &a, None).unwrap();
-    let sb = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &b, None).unwrap();
-    train_option_job(&engine, &tiny_config(4), "Left", Control::Pure, &c, None).unwrap();
+    let sa = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &a, &Silent).unwrap();
+    let sb = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &b, &Silent).unwrap();
+    train_option_job(&engine, &tiny_config(4), "Left", Control::Pure, &c, &Silent).unwrap();
     let read = |d: &PathBuf| std::fs::read(policy_path(d, "left")).unwrap();
     assert_eq!(
         read(&a),
@@ -236,8 +237,8 @@ fn shipped_pure_options_have_no_base_law() {
 /// checks), and the residual set is a row of its own, labelled as the ablation it is.
 #[test]
 fn table1_learned_rows_use_the_pure_options() {
-    use tamp::cli::plan::LowLevel;
     use tamp::eval::config::{DEFAULT_EVAL_TOML, EvalConfig, RowPolicy};
+    use tamp::setup::LowLevel;
     let cfg = EvalConfig::parse(DEFAULT_EVAL_TOML, "configs/eval/table1.toml").unwrap();
     let low = |label: &str| match cfg.rows.iter().find(|r| r.label == label).map(|r| r.policy) {
         Some(RowPolicy::Search { low, .. }) => low,

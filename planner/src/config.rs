@@ -6,6 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use tamp_engine::config::{ConfigError, parse_toml, read_toml};
 
+use crate::choice::{Choice, Named};
 use crate::mcts::SearchConfig;
 
 /// The paper's protocol (the default): one tree, 100 iterations, rollouts, a new tree every
@@ -17,7 +18,7 @@ pub const TUNED_PLANNER_TOML: &str = include_str!("../../configs/planner-tuned.t
 pub const TUNED_PLANNER_FILE: &str = "configs/planner-tuned.toml (embedded)";
 
 /// A shipped search protocol.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Protocol {
     /// The paper's (SPEC 10, `configs/planner.toml`): one tree, 100 iterations to 10 s,
@@ -28,12 +29,26 @@ pub enum Protocol {
     Tuned,
 }
 
+impl Named for Protocol {
+    const CHOICES: &'static [Choice<Self>] = &[
+        Choice {
+            name: "paper",
+            aliases: &[],
+            help: "the paper's (SPEC 10, configs/planner.toml): one tree, 100 iterations to 10 s, rollouts sampling the prior, a new tree every second",
+            value: Protocol::Paper,
+        },
+        Choice {
+            name: "tuned",
+            aliases: &[],
+            help: "ours (configs/planner-tuned.toml): value leaves where the prior has a Q-function, 8 root-parallel trees elsewhere, subtree reuse, early stop",
+            value: Protocol::Tuned,
+        },
+    ];
+}
+
 impl Protocol {
     pub fn name(self) -> &'static str {
-        match self {
-            Protocol::Paper => "paper",
-            Protocol::Tuned => "tuned",
-        }
+        Named::name(self)
     }
 
     /// The protocol's embedded config.

@@ -1,5 +1,6 @@
 //! tamp: the planner library (MCTS over options), the option library, episodes with
-//! replanning, and the `tamp` command line.
+//! replanning, evaluation, training and recording. The `tamp` command line (`main.rs`,
+//! `cli/`) is a thin layer over it.
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map.
 
@@ -7,11 +8,14 @@
 // index loops say that more plainly than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
-pub mod cli;
+pub mod cancel;
+pub mod choice;
 pub mod config;
 pub mod episode;
 pub mod eval;
 pub mod mcts;
 pub mod options;
+pub mod progress;
 pub mod record;
+pub mod setup;
 pub mod train;

@@ -7,11 +7,12 @@ use clap::{Args, Subcommand};
 use tamp_engine::config::{DEFAULT_ENGINE_TOML, DEFAULT_SCENARIOS_TOML};
 
 use crate::cli::BadInput;
+use crate::cli::choice::choice;
 use crate::cli::plan::load_planner_config;
 use crate::cli::world_args::{WorldArgs, with_threads};
-use crate::config::Protocol;
-use crate::eval::config::{DEFAULT_EVAL_FILE, DEFAULT_EVAL_TOML};
-use crate::eval::{
+use tamp::config::Protocol;
+use tamp::eval::config::{DEFAULT_EVAL_FILE, DEFAULT_EVAL_TOML};
+use tamp::eval::{
     EvalConfig, EvalSetup, FORMAT, RunHeader, Shard, Split, evaluate, fnv1a, merge, select, write_outputs,
 };
 
@@ -66,11 +67,11 @@ pub struct RunArgs {
     /// embedded configs/planner-tuned.toml): value leaves where the prior has a Q-function,
     /// 8 root-parallel trees elsewhere, subtree reuse, early stop. Not together with
     /// --planner-config (an error).
-    #[arg(long, value_enum, conflicts_with = "planner_config")]
+    #[arg(long, value_parser = choice::<Protocol>(), conflicts_with = "planner_config")]
     pub protocol: Option<Protocol>,
     /// Which worlds: test (the config's `seed`; the reported table) or validation (its
     /// `validation_seed`: the same scenarios, other worlds).
-    #[arg(long, value_enum, default_value_t = Split::Test)]
+    #[arg(long, value_parser = choice::<Split>(), default_value = "test")]
     pub split: Split,
     /// Planner config (TOML) instead of a protocol's embedded one (not together with
     /// --protocol). The run is labelled with the protocol whose settings the file has, or
@@ -79,8 +80,8 @@ pub struct RunArgs {
     pub planner_config: Option<PathBuf>,
     /// How the search evaluates new leaves, overriding the protocol or the planner config:
     /// rollout | value (a change makes the run's protocol "custom").
-    #[arg(long, value_enum)]
-    pub leaf: Option<crate::mcts::Leaf>,
+    #[arg(long, value_parser = choice::<tamp::mcts::Leaf>())]
+    pub leaf: Option<tamp::mcts::Leaf>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -165,7 +166,13 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         setup.header.split.name(),
         setup.header.seed
     );
-    let (run, mut timing) = with_threads(args.threads, || evaluate(&setup, &planner_cfg, !args.quiet))??;
+    let progress: Box<dyn tamp::progress::Progress> = if args.quiet {
+        Box::new(tamp::progress::Silent)
+    } else {
+        Box::new(crate::cli::progress::Bars::worlds())
+    };
+    let (run, mut timing) =
+        with_threads(args.threads, || evaluate(&setup, &planner_cfg, progress.as_ref()))??;
     timing.total_s = start.elapsed().as_secs_f64();
     let table = write_outputs(&setup.config, &run, &timing, &args.out)?;
     print!("{table}");

@@ -5,12 +5,15 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bench;
+pub mod choice;
 mod eval;
 mod export;
 mod ltl;
 pub mod plan;
 mod plot;
+mod progress;
 mod render;
+mod signals;
 mod sim;
 mod train;
 mod world_args;
@@ -79,9 +82,7 @@ pub fn main() -> ExitCode {
 }
 
 /// Errors caused by the user's input exit with 2; everything else with 1.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
+pub use tamp::setup::BadInput;
 
 fn exit_code_of(e: &anyhow::Error) -> u8 {
     if e.chain().any(|c| c.is::<BadInput>()) {

@@ -1,46 +1,19 @@
 //! `tamp plan`: drive one episode with MCTS over options, replanning every second.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use tamp_engine::{AutoReset, WorldBatch};
 
 use crate::cli::BadInput;
+use crate::cli::choice::choice;
 use crate::cli::world_args::WorldArgs;
-use crate::config::{PlannerConfig, Protocol};
-use crate::episode::{EpisodeObserver, PlanStep, run_observed_episode};
-use crate::mcts::Planner;
-use crate::mcts::prior::{Manual, PriorSource, Softmax, Uniform};
-use crate::options::OptionSet;
-use crate::options::learned::{load_policy, option_set, policy_path, pretrained_dir};
-use crate::options::simple::simple_set;
-use crate::options::training::Control;
-use crate::record::{Recorder, TreeRecord};
-
-/// The high-level prior P(s, o).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum PriorKind {
-    Learned,
-    Manual,
-    Uniform,
-}
-
-/// The low-level option set.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum LowLevel {
-    /// The paper's learned options, the Table 1 "Learned" rows: pure DDPG actors, control =
-    /// actor(features). `learned` names the same set.
-    #[value(alias = "learned")]
-    Pure,
-    /// Ablation [ours]: DDPG actors as residuals over the options' hand-coded laws (the
-    /// Residual / Learned row).
-    Residual,
-    /// The paper's hand-coded Simple set.
-    Simple,
-    /// Ablation: the eight options' hand-coded laws alone, no actor.
-    BaseLaws,
-}
+use tamp::config::{PlannerConfig, Protocol};
+use tamp::episode::{EpisodeObserver, PlanStep, run_observed_episode};
+use tamp::mcts::Leaf;
+use tamp::mcts::Planner;
+use tamp::record::{Recorder, TreeRecord};
+pub use tamp::setup::{LowLevel, PriorKind, build_options};
 
 /// The search settings a command may override, and the option set and prior it plans with.
 #[derive(Args, Debug, Clone)]
@@ -52,11 +25,13 @@ pub struct SearchArgs {
     #[arg(long)]
     pub trees: Option<usize>,
     /// How new leaves are evaluated (default: configs/planner.toml): rollout | value.
-    #[arg(long, value_enum)]
-    pub leaf: Option<crate::mcts::Leaf>,
-    #[arg(long, value_enum, default_value_t = PriorKind::Learned)]
+    #[arg(long, value_parser = choice::<Leaf>())]
+    pub leaf: Option<Leaf>,
+    /// The high-level prior.
+    #[arg(long, value_parser = choice::<PriorKind>(), default_value = "learned")]
     pub prior: PriorKind,
-    #[arg(long, value_enum, default_value_t = LowLevel::Pure)]
+    /// The low-level option set.
+    #[arg(long, value_parser = choice::<LowLevel>(), default_value = "pure")]
     pub low_level: LowLevel,
 }
 
@@ -105,7 +80,7 @@ pub struct PlanArgs {
     pub verbose: bool,
     /// Search protocol: paper (the default, embedded configs/planner.toml) | tuned (embedded
     /// configs/planner-tuned.toml). Not together with --planner-config.
-    #[arg(long, value_enum, conflicts_with = "planner_config")]
+    #[arg(long, value_parser = choice::<Protocol>(), conflicts_with = "planner_config")]
     pub protocol: Option<Protocol>,
     /// Planner config (TOML) instead of a protocol's embedded one. The search flags
     /// (--iterations, --trees, --leaf) override either.
@@ -113,45 +88,6 @@ pub struct PlanArgs {
     pub planner_config: Option<PathBuf>,
     #[command(flatten)]
     pub world_args: WorldArgs,
-}
-
-/// The option set and prior for a (low level, prior) row.
-pub fn build_options(
-    low: LowLevel,
-    prior: PriorKind,
-    cfg: &PlannerConfig,
-) -> anyhow::Result<(OptionSet, Arc<dyn PriorSource>)> {
-    let learned = |control: Control, flag: &str| {
-        option_set(&pretrained_dir(), control).map_err(|e| BadInput(format!("--low-level {flag}: {e:#}")))
-    };
-    let options = match low {
-        LowLevel::Simple => simple_set(),
-        LowLevel::Residual => learned(Control::Residual, "residual")?,
-        LowLevel::Pure => learned(Control::Pure, "pure")?,
-        LowLevel::BaseLaws => learned(Control::BaseLaw, "base-laws")?,
-    };
-    let prior: Arc<dyn PriorSource> = match prior {
-        PriorKind::Manual => Arc::new(Manual {
-            default: options.default,
-            default_weight: cfg.search.manual_default_weight,
-        }),
-        PriorKind::Uniform => Arc::new(Uniform),
-        PriorKind::Learned => {
-            // The DQN trained over this very option set (high_level = the learned options,
-            // high_level_simple = the Simple set, ...), from configs/pretrained/.
-            let stem = crate::train::high_level_stem(&options.name);
-            let path = policy_path(&pretrained_dir(), stem);
-            let q =
-                load_policy(&path, options.len()).map_err(|e| BadInput(format!("--prior learned: {e:#}")))?;
-            let n = options.len();
-            Arc::new(Softmax {
-                q: move |f: &[f32], out: &mut [f32]| q.forward(f, &mut out[..n]),
-                temperature: cfg.search.prior_temperature,
-                name: format!("learned ({stem})"),
-            })
-        }
-    };
-    Ok((options, prior))
 }
 
 /// The planner config of a command: `--planner-config FILE` if given, else `--protocol`'s
@@ -182,7 +118,7 @@ impl EpisodeObserver for Watch {
             return;
         }
         let tree = planner.tree(step.result.path_tree);
-        let record = crate::mcts::export::tree_record(tree, &planner.options);
+        let record = tamp::mcts::export::tree_record(tree, &planner.options);
         self.path = record
             .chosen_path
             .iter()
@@ -216,7 +152,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     args.search.apply(&mut cfg)?;
     // The tree seed `tamp eval` gives this world, so that an episode of its worlds.json
     // replays here.
-    cfg.search.seed = crate::eval::run::search_seed(cfg.search.seed, args.world);
+    cfg.search.seed = tamp::eval::run::search_seed(cfg.search.seed, args.world);
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
     let mut world = WorldBatch::new(&engine, generator, 1, args.seed, AutoReset::Disabled)?;
     world.reset_world(0, args.world, 0);
@@ -228,7 +164,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         args.seed,
         args.world,
         Protocol::name_of(&cfg.search),
-        crate::mcts::trees_label(planner.trees()),
+        tamp::mcts::trees_label(planner.trees()),
         cfg.search.iterations,
         args.search.prior,
         planner.options.name,
@@ -251,8 +187,8 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     }
     let recorder = match &args.record {
         Some(path) => {
-            crate::record::install_interrupt_handler();
-            let mut r = crate::record::Recorder::create(path, &world)
+            crate::cli::signals::cancel_on_signal();
+            let mut r = tamp::record::Recorder::create(path, &world)
                 .map_err(|e| BadInput(format!("--record {}: {e}", path.display())))?;
             r.record_info(&[
                 ("command", "plan"),
@@ -299,7 +235,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             .into());
         };
         let text = if t.extension().and_then(|e| e.to_str()) == Some("dot") {
-            crate::mcts::export::to_dot(tree, &planner.options)
+            tamp::mcts::export::to_dot(tree, &planner.options)
         } else {
             serde_json::to_string_pretty(tree)?
         };

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Subcommand};
 
 use crate::cli::BadInput;
-use crate::record::draw::{self, BLACK_, Rgba};
+use tamp::record::draw::{self, BLACK_, Rgba};
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {
@@ -207,13 +207,13 @@ fn curves(args: CurvesArgs) -> anyhow::Result<()> {
                 let ybot = fmt_num(y0);
                 c.text(
                     &ytop,
-                    (l - 6.0 - crate::record::font::width(&ytop) as f32, t),
+                    (l - 6.0 - tamp::record::font::width(&ytop) as f32, t),
                     1.0,
                     BLACK_,
                 )?;
                 c.text(
                     &ybot,
-                    (l - 6.0 - crate::record::font::width(&ybot) as f32, b - 7.0),
+                    (l - 6.0 - tamp::record::font::width(&ybot) as f32, b - 7.0),
                     1.0,
                     BLACK_,
                 )?;
@@ -221,7 +221,7 @@ fn curves(args: CurvesArgs) -> anyhow::Result<()> {
                 let xr = fmt_num(x1);
                 c.text(
                     &xr,
-                    (r - crate::record::font::width(&xr) as f32, b + 6.0),
+                    (r - tamp::record::font::width(&xr) as f32, b + 6.0),
                     1.0,
                     BLACK_,
                 )?;

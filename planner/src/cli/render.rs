@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::cli::BadInput;
-use crate::record::draw::{self, BLACK_, Canvas, Rgba, WHITE_};
-use crate::record::read::LayoutInfo;
-use crate::record::{Recording, TreeRecord, scene};
+use tamp::record::draw::{self, BLACK_, Canvas, Rgba, WHITE_};
+use tamp::record::read::LayoutInfo;
+use tamp::record::{Recording, TreeRecord, scene};
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
@@ -69,7 +69,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 return Err(BadInput(format!(
                     "{}: no {} messages to draw",
                     args.file.display(),
-                    crate::record::topics::VEHICLE_STATES
+                    tamp::record::topics::VEHICLE_STATES
                 ))
                 .into());
             }
@@ -283,7 +283,7 @@ fn render_episode(args: &RenderArgs, rec: &Recording) -> anyhow::Result<()> {
         ] {
             c.rect((x, y), (x + 14.0, y + 14.0), col)?;
             c.text(name, (x + 20.0, y), 2.0, BLACK_)?;
-            x += 20.0 + crate::record::font::width(name) as f32 * 2.0 + 24.0;
+            x += 20.0 + tamp::record::font::width(name) as f32 * 2.0 + 24.0;
         }
         let note = format!("footprints every {:.1} s, labels in s", args.every);
         c.text(&note, (x, y + 3.0), 1.0, BLACK_)?;
@@ -475,7 +475,7 @@ fn render_tree(args: &RenderArgs, step: usize, time_s: f64, tree: &TreeRecord) -
             c.circle((lx + 7.0, y + 7.0), 7.0, col)?;
             c.ring((lx + 7.0, y + 7.0), 7.0, Rgba(0.25, 0.25, 0.25, 1.0), 1)?;
             c.text(name, (lx + 20.0, y), 2.0, BLACK_)?;
-            lx += 20.0 + crate::record::font::width(name) as f32 * 2.0 + 20.0;
+            lx += 20.0 + tamp::record::font::width(name) as f32 * 2.0 + 20.0;
         }
         c.polyline(&[(lx, y + 7.0), (lx + 24.0, y + 7.0)], blue, 3)?;
         c.text("chosen", (lx + 30.0, y), 2.0, BLACK_)?;

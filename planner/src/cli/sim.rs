@@ -8,7 +8,7 @@ use tamp_engine::{AutoReset, Reason, WorldBatch};
 
 use crate::cli::BadInput;
 use crate::cli::world_args::{WorldArgs, with_threads};
-use crate::record::{self, Recorder};
+use tamp::record::Recorder;
 
 #[derive(Args, Debug)]
 pub struct SimArgs {
@@ -52,12 +52,15 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     let generator = args.world.generator(&args.scenario)?;
     let max_ticks = cfg.max_ticks();
     let mut interrupted = false;
+    let cancel = args
+        .record
+        .as_ref()
+        .map(|_| crate::cli::signals::cancel_on_signal());
     let batch = with_threads(args.threads, || -> anyhow::Result<WorldBatch> {
         let mut batch = WorldBatch::new(&cfg, generator, args.worlds, args.seed, AutoReset::Disabled)?;
         // Nothing of the recorder exists (or runs) unless --record was given.
         let mut rec = match &args.record {
             Some(path) => {
-                record::install_interrupt_handler();
                 let mut rec = Recorder::create(path, &batch).map_err(|e| BadInput(e.to_string()))?;
                 let (seed, world) = (args.seed.to_string(), args.record_world.to_string());
                 rec.record_info(&[
@@ -80,7 +83,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             bar.inc(1);
             if let Some(rec) = rec.as_mut() {
                 rec.record_tick(&batch, args.record_world, None, None)?;
-                if record::interrupted() {
+                if cancel.as_ref().is_some_and(|c| c.is_cancelled()) {
                     interrupted = true;
                     break;
                 }

@@ -10,11 +10,12 @@ use clap::{Args, Subcommand};
 use serde::{Deserialize, Serialize};
 
 use crate::cli::BadInput;
+use crate::cli::progress::Bars;
 use crate::cli::world_args::WorldArgs;
-use crate::options::learned::pretrained_dir;
-use crate::options::training::Control;
-use crate::train::manifest::{self, ship_dir};
-use crate::train::{
+use tamp::options::learned::pretrained_dir;
+use tamp::options::training::Control;
+use tamp::train::manifest::{self, ship_dir};
+use tamp::train::{
     HIGH_LEVEL_SETS, JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_levels, eval_options, rates_table,
     set_control, train_end_to_end_job, train_high_level_job, train_option_job,
 };
@@ -58,7 +59,7 @@ enum TrainCommand {
         name: String,
         /// How its actor makes the control: pure (the paper's) or residual (over the
         /// option's hand-coded law; file residual_<name>.safetensors).
-        #[arg(long, value_enum, default_value = "pure")]
+        #[arg(long, value_parser = crate::cli::choice::choice::<Control>(), default_value = "pure")]
         control: Control,
         /// Copy the policy to configs/pretrained/ and replace its entry in manifest.toml, whose
         /// [config] becomes --config's text. The shipped high levels were trained over the old
@@ -229,7 +230,7 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     let options_done = [AtomicUsize::new(0), AtomicUsize::new(0)];
     let options_failed = [AtomicUsize::new(0), AtomicUsize::new(0)];
     let results: Mutex<Vec<(usize, anyhow::Result<JobSummary>)>> = Mutex::new(Vec::new());
-    let multi = indicatif::MultiProgress::new();
+    let multi = crate::cli::progress::Bars::steps(Some(indicatif::MultiProgress::new()));
     let start = Instant::now();
     let order: Vec<Job> = queue.lock().expect("queue").iter().cloned().collect();
     let index_of = |j: &Job| {
@@ -247,7 +248,7 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
                     };
                     let r = match &job {
                         Job::Option(name, control) => {
-                            let r = train_option_job(&engine, &tc, name, *control, &out, Some(&multi));
+                            let r = train_option_job(&engine, &tc, name, *control, &out, &multi);
                             if r.is_err() {
                                 options_failed[slot(*control)].fetch_add(1, Ordering::SeqCst);
                             }
@@ -266,10 +267,10 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
                                     "high level over the {set} options: an option failed to train"
                                 ))
                             } else {
-                                train_high_level_job(&engine, &tc, set, &out, &out, Some(&multi))
+                                train_high_level_job(&engine, &tc, set, &out, &out, &multi)
                             }
                         }
-                        Job::EndToEnd(h) => train_end_to_end_job(&engine, &tc, *h, &out, Some(&multi)),
+                        Job::EndToEnd(h) => train_end_to_end_job(&engine, &tc, *h, &out, &multi),
                     };
                     results.lock().expect("results").push((index_of(&job), r));
                 }
@@ -370,7 +371,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             common,
         } => {
             let (tc, _) = load_config(&common)?;
-            if crate::options::learned::spec_by_name(&name).is_none() {
+            if tamp::options::learned::spec_by_name(&name).is_none() {
                 return Err(BadInput(format!(
                     "unknown option `{name}` (Default, Follow, Pass, Stop, Wait, Left, Right, Finish)"
                 ))
@@ -380,7 +381,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             if control == Control::BaseLaw {
                 return Err(BadInput("--control base-law has nothing to train".into()).into());
             }
-            let s = train_option_job(&engine, &tc, &name, control, &tc.out_dir, None)?;
+            let s = train_option_job(&engine, &tc, &name, control, &tc.out_dir, &Bars::steps(None))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;
@@ -402,7 +403,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let engine = common.world.engine()?;
             let default = if ship { ship_dir() } else { tc.out_dir.clone() };
             let policies = policies.unwrap_or(default);
-            let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, None)?;
+            let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, &Bars::steps(None))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;
@@ -415,7 +416,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 return Err(BadInput("--hidden must be at least 1".into()).into());
             }
             let engine = common.world.engine()?;
-            let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, None)?;
+            let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, &Bars::steps(None))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;

@@ -3,10 +3,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
 
-use crate::cli::plan::{LowLevel, PriorKind};
+use crate::choice::{Choice, Named};
+use crate::setup::{LowLevel, PriorKind};
 
 pub const DEFAULT_EVAL_TOML: &str = include_str!("../../../configs/eval/table1.toml");
 pub const DEFAULT_EVAL_FILE: &str = "configs/eval/table1.toml (embedded)";
@@ -65,21 +65,11 @@ pub enum RowPolicy {
 }
 
 fn ser_low<S: serde::Serializer>(v: &LowLevel, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_str(
-        v.to_possible_value()
-            .map(|p| p.get_name().to_string())
-            .unwrap_or_default()
-            .as_str(),
-    )
+    s.serialize_str(v.name())
 }
 
 fn ser_prior<S: serde::Serializer>(v: &PriorKind, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_str(
-        v.to_possible_value()
-            .map(|p| p.get_name().to_string())
-            .unwrap_or_default()
-            .as_str(),
-    )
+    s.serialize_str(v.name())
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -101,7 +91,7 @@ pub struct RowSpec {
 /// Which worlds an evaluation drives: the same scenarios seeded with `seed` (test, the
 /// reported table) or `validation_seed` (validation, for choosing settings without looking
 /// at the test worlds).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
     Test,
@@ -110,11 +100,25 @@ pub enum Split {
 
 impl Split {
     pub fn name(self) -> &'static str {
-        match self {
-            Split::Test => "test",
-            Split::Validation => "validation",
-        }
+        Named::name(self)
     }
+}
+
+impl Named for Split {
+    const CHOICES: &'static [Choice<Self>] = &[
+        Choice {
+            name: "test",
+            aliases: &[],
+            help: "the config's `seed`: the reported table",
+            value: Split::Test,
+        },
+        Choice {
+            name: "validation",
+            aliases: &[],
+            help: "its `validation_seed`: the same scenarios, other worlds",
+            value: Split::Validation,
+        },
+    ];
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -167,10 +171,6 @@ impl Default for EvalConfig {
         EvalConfig::parse(DEFAULT_EVAL_TOML, DEFAULT_EVAL_FILE)
             .expect("the embedded eval config is valid (tested)")
     }
-}
-
-fn value_enum<T: ValueEnum>(s: &str) -> Option<T> {
-    T::from_str(s, true).ok()
 }
 
 fn is_id(s: &str) -> bool {
@@ -256,11 +256,12 @@ impl RawConfig {
                         .low
                         .as_deref()
                         .ok_or_else(|| bad(key("low"), "required for kind \"search\"".into()))?;
-                    let low = value_enum::<LowLevel>(low).ok_or_else(|| {
+                    let low = LowLevel::from_name(low).ok_or_else(|| {
                         bad(
                             key("low"),
                             format!(
-                                "unknown low level {low:?} (residual or learned, pure, simple, base-laws)"
+                                "unknown low level {low:?} ({}; learned = pure)",
+                                LowLevel::names()
                             ),
                         )
                     })?;
@@ -268,10 +269,10 @@ impl RawConfig {
                         .prior
                         .as_deref()
                         .ok_or_else(|| bad(key("prior"), "required for kind \"search\"".into()))?;
-                    let prior = value_enum::<PriorKind>(prior).ok_or_else(|| {
+                    let prior = PriorKind::from_name(prior).ok_or_else(|| {
                         bad(
                             key("prior"),
-                            format!("unknown prior {prior:?} (manual, uniform, learned)"),
+                            format!("unknown prior {prior:?} ({})", PriorKind::names()),
                         )
                     })?;
                     RowPolicy::Search { low, prior }

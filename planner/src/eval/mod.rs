@@ -20,14 +20,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tamp_engine::{EngineConfig, Generator};
 
-use crate::cli::BadInput;
-use crate::cli::plan::build_options;
 use crate::mcts::SearchConfig;
+use crate::setup::{BadInput, build_options};
 pub use config::{EnvSpec, EvalConfig, RowPolicy, RowSpec, Split};
 use run::{Driver, Worker};
 pub use stats::{RowStats, fnv1a, row_stats};
@@ -235,7 +233,7 @@ pub fn driver(
 pub fn evaluate(
     setup: &EvalSetup,
     planner_cfg: &crate::config::PlannerConfig,
-    progress: bool,
+    progress: &dyn crate::progress::Progress,
 ) -> anyhow::Result<(RunFile, Timing)> {
     let start = Instant::now();
     let cfg = &setup.config;
@@ -272,19 +270,10 @@ pub fn evaluate(
             // Fails here (bad input, before any world runs) rather than inside the workers.
             let seed = setup.header.seed;
             Worker::new(&setup.engine, generator.clone(), seed, driver)?;
-            let bar = if progress {
-                ProgressBar::new(worlds.len() as u64)
-            } else {
-                ProgressBar::hidden()
-            };
-            bar.set_style(
-                ProgressStyle::with_template(
-                    "{prefix} [{bar:30}] {pos}/{len} worlds {elapsed_precise} (eta {eta})",
-                )
-                .expect("a valid progress template")
-                .progress_chars("=> "),
+            let bar = progress.task(
+                &format!("{:<width$}", format!("{} | {}", env.label, row.label)),
+                worlds.len() as u64,
             );
-            bar.set_prefix(format!("{:<width$}", format!("{} | {}", env.label, row.label)));
             let results: Vec<(WorldOutcome, f64)> = worlds
                 .par_iter()
                 .map_init(

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use tamp_engine::rng::Rng;
 
 use super::tree::{NONE, NodeId, Terminal, Tree};
+use crate::choice::{Choice, Named};
 use crate::options::MAX_OPTIONS;
 use tamp_engine::LANES;
 
@@ -38,7 +39,7 @@ pub enum RolloutPick {
 }
 
 /// How a new leaf is evaluated.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Leaf {
     /// Roll out with the high-level policy to the horizon or the end of the branch (the paper).
@@ -46,6 +47,23 @@ pub enum Leaf {
     /// The high-level Q-function's max_o Q(s, o) (AlphaZero-style); falls back to rollouts
     /// where the prior has no Q-function.
     Value,
+}
+
+impl Named for Leaf {
+    const CHOICES: &'static [Choice<Self>] = &[
+        Choice {
+            name: "rollout",
+            aliases: &[],
+            help: "roll out with the high-level policy to the horizon or the end of the branch (the paper)",
+            value: Leaf::Rollout,
+        },
+        Choice {
+            name: "value",
+            aliases: &[],
+            help: "the high-level Q-function's max_o Q(s, o) (AlphaZero-style); rollouts where the prior has no Q-function",
+            value: Leaf::Value,
+        },
+    ];
 }
 
 /// Every search parameter; see `configs/planner.toml` for the defaults and their sources.

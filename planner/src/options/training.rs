@@ -18,6 +18,7 @@ use tamp_engine::scenario::feasible_gap;
 use tamp_engine::{Generator, Kind, VehicleSpec, WorldSpec};
 
 use super::EgoObs;
+use crate::choice::{Choice, Named};
 
 /// How a training episode of an option ended (also the columns of `tamp train eval`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -92,15 +93,14 @@ pub trait OptionSpec: Send + Sync {
 }
 
 /// How a learned option turns its actor's output into a control.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Control {
     /// control = actor(features), the tanh output mapped to the bounds: the paper's DDPG
-    /// options (SPEC 6, 9), the default of training (the Pure / Learned row).
+    /// options (SPEC 6, 9), the Learned rows of Table 1, the default of training.
     Pure,
     /// control = clamp(base law + residual_scale * actor(features)): residual policy learning
-    /// over the spec's hand-coded law **[ours]**: the Learned rows of Table 1, a departure
-    /// (ARCHITECTURE.md: pure DDPG fell short for Pass).
+    /// over the spec's hand-coded law **[ours]**: the Residual / Learned ablation row.
     Residual,
     /// control = the hand-coded base law alone, no actor: an ablation ("Base laws / Learned").
     BaseLaw,
@@ -118,12 +118,31 @@ impl Control {
     }
 
     pub fn name(self) -> &'static str {
-        match self {
-            Control::Pure => "pure",
-            Control::Residual => "residual",
-            Control::BaseLaw => "base-law",
-        }
+        Named::name(self)
     }
+}
+
+impl Named for Control {
+    const CHOICES: &'static [Choice<Self>] = &[
+        Choice {
+            name: "pure",
+            aliases: &[],
+            help: "control = actor(features), the tanh output mapped to the bounds: the paper's DDPG options (SPEC 6, 9), the Learned rows of Table 1",
+            value: Control::Pure,
+        },
+        Choice {
+            name: "residual",
+            aliases: &[],
+            help: "control = clamp(base law + residual_scale * actor(features)) [ours]: the Residual / Learned ablation row (files residual_<name>.safetensors)",
+            value: Control::Residual,
+        },
+        Choice {
+            name: "base-law",
+            aliases: &[],
+            help: "control = the hand-coded base law alone, no actor: the Base laws / Learned ablation row",
+            value: Control::BaseLaw,
+        },
+    ];
 }
 
 /// A spec under a `Control`: everything is the spec's own but how the control is composed

@@ -39,8 +39,8 @@
 //! killed process leaves a file readable up to the last closed chunk (the schemas and channels,
 //! uncompressed, and the first chunk, with the layout and road, are written as soon as the
 //! writer thread has them); `finish` (or dropping the recorder, as a panic does) writes the
-//! index and footer. Long loops that record should call `install_interrupt_handler` once and
-//! stop when `interrupted()` says so, then `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a kill
+//! index and footer. Long loops that record should stop when their `tamp::cancel::Cancel` flag
+//! (set by the command line's signal handler) says so, then `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a kill
 //! in a `tamp plan`, where 2 s simulated is two searches of wall time.
 //!
 //! The file is written by `writer.rs` (not the `mcap` crate's writer, which the reader and the
@@ -81,8 +81,7 @@ use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock, mpsc};
+use std::sync::{OnceLock, mpsc};
 
 use serde::Serialize;
 use tamp_engine::layout::Layout;
@@ -537,30 +536,6 @@ const BUFFERS: usize = 3;
 /// Jobs the writer thread may lag behind before the recorder waits for it (the batch buffers,
 /// `BUFFERS`, bound the batches in flight; this the metadata and flush orders besides).
 const QUEUE_JOBS: usize = 8;
-
-static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
-
-/// Makes Ctrl-C (and SIGTERM) set a flag instead of killing the process, so a recording loop
-/// can stop and `finish` its file. Idempotent. A second Ctrl-C still ends the process.
-pub fn install_interrupt_handler() {
-    let flag = INTERRUPTED
-        .get_or_init(|| Arc::new(AtomicBool::new(false)))
-        .clone();
-    static INSTALLED: OnceLock<bool> = OnceLock::new();
-    INSTALLED.get_or_init(|| {
-        ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                std::process::exit(130);
-            }
-        })
-        .is_ok()
-    });
-}
-
-/// Whether Ctrl-C was pressed since `install_interrupt_handler`.
-pub fn interrupted() -> bool {
-    INTERRUPTED.get().is_some_and(|f| f.load(Ordering::Relaxed))
-}
 
 fn ns(time_s: f64) -> u64 {
     if time_s.is_finite() && time_s > 0.0 {
@@ -1290,6 +1265,7 @@ mod tests {
 
     use super::*;
     use serde::ser::SerializeMap;
+    use std::sync::Arc;
     use tamp_engine::{AutoReset, EngineConfig, ScenarioSet, TrafficScenario};
 
     /// A predicate mask as `{name: bool}` in `Predicate::ALL` order.

@@ -314,41 +314,24 @@ pub struct JobSummary {
     pub baseline: Option<Rates>,
 }
 
-/// A hook that feeds a progress bar and collects the curve.
-pub struct BarHook {
-    pub bar: indicatif::ProgressBar,
+/// A hook that feeds a progress task and collects the curve.
+pub struct ProgressHook {
+    pub task: Box<dyn crate::progress::Task>,
     pub curve: Vec<CurveRow>,
 }
 
-impl TrainHook for BarHook {
+impl TrainHook for ProgressHook {
     fn on_step(&mut self, p: &Progress) {
         if p.step.is_multiple_of(500) {
-            self.bar.set_position(p.step);
+            self.task.set_position(p.step);
             if let Some(r) = p.recent_return {
-                self.bar.set_message(format!("return {r:8.1}"));
+                self.task.set_message(format!("return {r:8.1}"));
             }
         }
     }
     fn on_log(&mut self, row: &CurveRow) {
         self.curve.push(row.clone());
     }
-}
-
-fn bar_for(name: &str, total: u64, multi: Option<&indicatif::MultiProgress>) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(total);
-    let bar = match multi {
-        Some(m) => m.add(bar),
-        None => bar,
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix:>16} [{bar:30}] {pos:>8}/{len:8} {elapsed:>4} eta {eta:>4} {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.set_prefix(name.to_string());
-    bar
 }
 
 fn bounds(cfg: &EngineConfig) -> (Vec<f32>, Vec<f32>) {
@@ -377,20 +360,20 @@ pub fn train_ddpg_job(
     seed: u64,
     eval_worlds: usize,
     out_dir: &Path,
-    multi: Option<&indicatif::MultiProgress>,
+    progress: &dyn crate::progress::Progress,
 ) -> anyhow::Result<JobSummary> {
     let start = Instant::now();
     let mut env = OptionEnv::new(engine, spec.clone(), ddpg_cfg.num_envs, seed)?;
     let (low, high) = bounds(engine);
     let mut ddpg =
         Ddpg::new(ddpg_cfg.clone(), FEATURES, 2, &low, &high, seed).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut hook = BarHook {
-        bar: bar_for(stem, ddpg_cfg.total_steps, multi),
+    let mut hook = ProgressHook {
+        task: progress.task(stem, ddpg_cfg.total_steps),
         curve: Vec::new(),
     };
     ddpg.train(&mut env, ddpg_cfg.total_steps, &mut hook)
         .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
-    hook.bar.finish();
+    hook.task.finish();
     std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("{}: {e}", out_dir.display()))?;
     write_curve(out_dir, stem, &hook.curve)?;
     let path = policy_path(out_dir, stem);
@@ -518,7 +501,7 @@ pub fn train_high_level_job(
     which: &str,
     policies: &Path,
     out_dir: &Path,
-    multi: Option<&indicatif::MultiProgress>,
+    progress: &dyn crate::progress::Progress,
 ) -> anyhow::Result<JobSummary> {
     let start = Instant::now();
     let (set, stem) = high_level_set(which, policies)?;
@@ -533,13 +516,13 @@ pub fn train_high_level_job(
         tc.option_ticks,
     )?;
     let mut dqn = Dqn::new(cfg.clone(), FEATURES, set.len(), seed).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut hook = BarHook {
-        bar: bar_for(stem, cfg.total_steps, multi),
+    let mut hook = ProgressHook {
+        task: progress.task(stem, cfg.total_steps),
         curve: Vec::new(),
     };
     dqn.train(&mut env, cfg.total_steps, &mut hook)
         .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
-    hook.bar.finish();
+    hook.task.finish();
     std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("{}: {e}", out_dir.display()))?;
     write_curve(out_dir, stem, &hook.curve)?;
     dqn.export_q(
@@ -717,7 +700,7 @@ pub fn train_end_to_end_job(
     tc: &TrainConfig,
     hidden: usize,
     out_dir: &Path,
-    multi: Option<&indicatif::MultiProgress>,
+    progress: &dyn crate::progress::Progress,
 ) -> anyhow::Result<JobSummary> {
     let stem = end_to_end_stem(hidden);
     let mut cfg = tc.end_to_end_ddpg.clone();
@@ -734,7 +717,7 @@ pub fn train_end_to_end_job(
         tc.job_seed(&stem),
         tc.eval_worlds,
         out_dir,
-        multi,
+        progress,
     )
 }
 
@@ -766,7 +749,7 @@ pub fn train_option_job(
     name: &str,
     control: Control,
     out_dir: &Path,
-    multi: Option<&indicatif::MultiProgress>,
+    progress: &dyn crate::progress::Progress,
 ) -> anyhow::Result<JobSummary> {
     let spec = spec_by_name(name).ok_or_else(|| anyhow::anyhow!("unknown option `{name}`"))?;
     let stem = control.stem(spec.name());
@@ -789,7 +772,7 @@ pub fn train_option_job(
         tc.job_seed(&stem),
         tc.eval_worlds,
         out_dir,
-        multi,
+        progress,
     )
 }
 

@@ -9,8 +9,8 @@ use tamp_engine::{AutoReset, WorldBatch};
 use crate::cli::BadInput;
 use crate::cli::plan::{SearchArgs, build_options, load_planner_config};
 use crate::cli::world_args::{WorldArgs, with_threads};
-use crate::config::Protocol;
-use crate::mcts::Planner;
+use tamp::config::Protocol;
+use tamp::mcts::Planner;
 
 #[derive(Args, Debug)]
 pub struct PlanBenchArgs {
@@ -21,7 +21,7 @@ pub struct PlanBenchArgs {
     pub threads: Option<usize>,
     /// Search protocol: tuned (the default here, embedded configs/planner-tuned.toml) | paper
     /// (embedded configs/planner.toml). Not together with --planner-config.
-    #[arg(long, value_enum, conflicts_with = "planner_config")]
+    #[arg(long, value_parser = crate::cli::choice::choice::<Protocol>(), conflicts_with = "planner_config")]
     pub protocol: Option<Protocol>,
     /// Planner config (TOML) instead of a protocol's embedded one. The search flags override
     /// either.
@@ -50,7 +50,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         "bench plan: {} searches, protocol {}, {} x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
         Protocol::name_of(&cfg.search),
-        crate::mcts::trees_label(crate::mcts::searched_trees(&cfg.search, prior.as_ref())),
+        tamp::mcts::trees_label(tamp::mcts::searched_trees(&cfg.search, prior.as_ref())),
         cfg.search.iterations,
         cfg.search.horizon,
         options.name,

@@ -23,7 +23,7 @@ use clap::Args;
 use tamp_engine::{AutoReset, EngineConfig, ScenarioSet, TrafficScenario, WorldBatch};
 
 use crate::cli::BadInput;
-use crate::record::Recorder;
+use tamp::record::Recorder;
 
 #[derive(Args, Debug)]
 pub struct RecordBenchArgs {
@@ -217,7 +217,7 @@ pub fn run(args: RecordBenchArgs) -> anyhow::Result<()> {
     println!(
         "  recording to {}, writer {:?} (TAMP_RECORD_WRITER; the runs inherit it)",
         file.display(),
-        crate::record::WriterMode::from_env()?
+        tamp::record::WriterMode::from_env()?
     );
 
     let cfg = EngineConfig::default();
