@@ -85,12 +85,10 @@ impl TensorMap {
         self.0.insert(name.into(), (shape, data));
     }
 
-    /// Take a tensor, checking its length; the error names `file` and the tensor.
+    /// Take a tensor, checking its length and that every value is finite; the error names
+    /// `file` and the tensor.
     pub fn take(&mut self, name: &str, len: usize, file: &Path) -> Result<Vec<f32>, Error> {
-        let (_, v) = self
-            .0
-            .remove(name)
-            .ok_or_else(|| Error::checkpoint(file, format!("tensor `{name}` is missing")))?;
+        let (_, v) = self.take_any(name, file)?;
         if v.len() != len {
             return Err(Error::checkpoint(
                 file,
@@ -101,6 +99,33 @@ impl TensorMap {
             ));
         }
         Ok(v)
+    }
+
+    /// Take a tensor, checking its shape (as the file's header states it) and that every
+    /// value is finite.
+    pub fn take_shaped(&mut self, name: &str, shape: &[usize], file: &Path) -> Result<Vec<f32>, Error> {
+        let (s, v) = self.take_any(name, file)?;
+        if s != shape {
+            return Err(Error::checkpoint(
+                file,
+                format!("tensor `{name}` has shape {s:?}, expected {shape:?} (network shape mismatch)"),
+            ));
+        }
+        Ok(v)
+    }
+
+    fn take_any(&mut self, name: &str, file: &Path) -> Result<(Vec<usize>, Vec<f32>), Error> {
+        let (s, v) = self
+            .0
+            .remove(name)
+            .ok_or_else(|| Error::checkpoint(file, format!("tensor `{name}` is missing")))?;
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(Error::checkpoint(
+                file,
+                format!("tensor `{name}`: value {i} is {} (not finite)", v[i]),
+            ));
+        }
+        Ok((s, v))
     }
 
     /// Serialise as safetensors with `metadata`.
@@ -188,8 +213,8 @@ pub fn take_mlp(
     let mut layers = Vec::new();
     for (l, w) in widths.windows(2).enumerate() {
         let (i, o) = (w[0], w[1]);
-        let weight = map.take(&format!("{prefix}.{}.weight", 2 * l), i * o, file)?;
-        let bias = map.take(&format!("{prefix}.{}.bias", 2 * l), o, file)?;
+        let weight = map.take_shaped(&format!("{prefix}.{}.weight", 2 * l), &[o, i], file)?;
+        let bias = map.take_shaped(&format!("{prefix}.{}.bias", 2 * l), &[o], file)?;
         layers.push(Layer {
             in_dim: i,
             out_dim: o,
@@ -303,6 +328,12 @@ impl Mlp {
             return Err(Error::checkpoint(
                 path,
                 "action_scale/action_offset length differs from the output width",
+            ));
+        }
+        if scale.iter().chain(&offset).any(|v| !v.is_finite()) {
+            return Err(Error::checkpoint(
+                path,
+                "metadata action_scale/action_offset has a value that is not finite",
             ));
         }
         mlp.out_scale = scale;

@@ -392,6 +392,24 @@ fn export_round_trips_and_reproduces_actions() {
         .unwrap();
     let m = Mlp::from_safetensors(&f).unwrap();
     assert_eq!(m, a.actor_mlp());
+    // A weight that is not finite, and a weight whose header shape is transposed (same count):
+    // clear errors naming the file and the tensor, never a policy that plans with NaN.
+    let edited = |edit: &dyn Fn(&mut tamp_learners::checkpoint::TensorMap)| {
+        let (mut map, md) = tamp_learners::checkpoint::TensorMap::read(&f).unwrap();
+        edit(&mut map);
+        let g = dir.join("edited.safetensors");
+        std::fs::write(&g, map.to_bytes(Some(md)).unwrap()).unwrap();
+        fail(Mlp::from_safetensors(&g)).to_string()
+    };
+    for bad in [f32::NAN, f32::INFINITY] {
+        let e = edited(&|m| m.0.get_mut("actor.2.weight").unwrap().1[1] = bad);
+        assert!(
+            e.contains("edited.safetensors") && e.contains("actor.2.weight") && e.contains("not finite"),
+            "{e}"
+        );
+    }
+    let e = edited(&|m| m.0.get_mut("actor.0.weight").unwrap().0.reverse());
+    assert!(e.contains("actor.0.weight") && e.contains("shape"), "{e}");
     // Garbage file.
     std::fs::write(&f, b"garbage").unwrap();
     let e = fail(Mlp::from_safetensors(&f));
