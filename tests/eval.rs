@@ -489,3 +489,26 @@ fn plan_replays_an_eval_world() {
     }
     assert_eq!(replayed, 6, "3 worlds x 2 environments");
 }
+
+/// An empty `TAMP_PRETRAINED` is unset (the shipped policies), not the current directory.
+#[test]
+fn empty_pretrained_dir_means_the_shipped_policies() {
+    let cwd = dir("empty-pretrained");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tamp"))
+        .args([
+            "plan",
+            "--scenario",
+            "no-stopped-car",
+            "--world",
+            "1",
+            "--iterations",
+            "5",
+        ])
+        .env("TAMP_PRETRAINED", "")
+        .current_dir(&cwd)
+        .output()
+        .unwrap();
+    let stdout = ok(out);
+    line_starting(&stdout, "outcome ");
+}

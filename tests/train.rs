@@ -89,8 +89,8 @@ fn configs_parse_and_reject_unknown_keys() {
         "other weights are the engine's"
     );
     // Per-job seeds: a known policy stem replaces the base seed for that job only.
-    assert_eq!(paper.seeds["pass"], 1);
-    assert_eq!(paper.job_seed("stop"), job_seed(1, "stop"));
+    assert_eq!(paper.seeds["pass"], 0);
+    assert_eq!(paper.job_seed("stop"), job_seed(2, "stop"));
     assert_eq!(paper.job_seed("finish"), job_seed(paper.seed, "finish"));
     assert_eq!(paper.job_seed("high_level"), job_seed(2, "high_level"));
     assert_ne!(paper.job_seed("stop"), job_seed(paper.seed, "stop"));

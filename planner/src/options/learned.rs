@@ -586,11 +586,11 @@ pub fn learned_set(dir: &Path) -> anyhow::Result<OptionSet> {
     option_set(dir, Control::Pure)
 }
 
-/// The shipped policies: `$TAMP_PRETRAINED` if set, else this source tree's
-/// `configs/pretrained`.
+/// The shipped policies: `$TAMP_PRETRAINED` if set and not empty, else this source tree's
+/// `configs/pretrained` (an empty value is unset, not the current directory).
 pub fn pretrained_dir() -> PathBuf {
     match std::env::var_os("TAMP_PRETRAINED") {
-        Some(d) => PathBuf::from(d),
-        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pretrained"),
+        Some(d) if !d.is_empty() => PathBuf::from(d),
+        _ => Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pretrained"),
     }
 }
