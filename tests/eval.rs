@@ -512,3 +512,82 @@ fn empty_pretrained_dir_means_the_shipped_policies() {
     let stdout = ok(out);
     line_starting(&stdout, "outcome ");
 }
+
+/// Sizes past their caps and numbers that are not finite are bad input (exit 2, naming the
+/// flag or the key), checked before any allocation or work: never an abort, a runaway
+/// allocation or a silent NaN.
+#[test]
+fn sizes_and_non_finite_numbers_are_bad_input() {
+    let out = dir("caps");
+    std::fs::create_dir_all(&out).unwrap();
+    let o = out.to_str().unwrap();
+    let plan = |extra: &[&str], needle: &str| {
+        let mut args = vec!["plan", "--scenario", "no-stopped-car"];
+        args.extend_from_slice(extra);
+        bad(&args, needle);
+    };
+    plan(&["--iterations", "4000000000"], "--iterations");
+    plan(&["--trees", "1000000"], "--trees");
+    plan(&["--trees", "4096", "--iterations", "100000"], "tree nodes");
+    bad(
+        &["sim", "--scenario", "no-stopped-car", "--worlds", "99999999"],
+        "--worlds",
+    );
+    bad(
+        &[
+            "sim",
+            "--scenario",
+            "no-stopped-car",
+            "--worlds",
+            "2",
+            "--threads",
+            "10000",
+        ],
+        "--threads",
+    );
+    bad(&["eval", "--worlds", "99999999", "--out", o], "--worlds");
+    // Config files: a file of each kind with one value replaced.
+    let edited = |rel: &str, from: &str, to: &str| {
+        let text = std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        assert!(text.contains(from), "{rel} has no {from:?}");
+        let path = out.join(rel.replace('/', "_"));
+        std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let planner = edited(
+        "configs/planner.toml",
+        "widening_alpha = 0.5",
+        "widening_alpha = nan",
+    );
+    plan(&["--planner-config", &planner], "search.widening_alpha");
+    let engine = edited("configs/engine.toml", "w_speed = 0.0578", "w_speed = nan");
+    bad(
+        &["sim", "--scenario", "no-stopped-car", "--engine-config", &engine],
+        "reward.w_speed",
+    );
+    let engine = edited("configs/engine.toml", "stop_bonus = 200.0", "stop_bonus = inf");
+    bad(
+        &["sim", "--scenario", "no-stopped-car", "--engine-config", &engine],
+        "reward.stop_bonus",
+    );
+    let engine = edited("configs/engine.toml", "min_gap = 6.0", "min_gap = -1.0");
+    bad(
+        &["sim", "--scenario", "no-stopped-car", "--engine-config", &engine],
+        "traffic.min_gap",
+    );
+    for (from, to, key) in [
+        (
+            "total_steps = 1_000_000\nou_sigma",
+            "total_steps = 1_000_000\nactor_lr = nan\nou_sigma",
+            "actor_lr",
+        ),
+        (
+            "total_steps = 1_000_000\nou_sigma",
+            "total_steps = 1_000_000\nreplay_capacity = 100_000_000_000\nou_sigma",
+            "replay_capacity",
+        ),
+    ] {
+        let train = edited("configs/train/paper.toml", from, to);
+        bad(&["train", "option", "Left", "--config", &train, "--out", o], key);
+    }
+}

@@ -221,6 +221,49 @@ impl EngineConfig {
                 return bad(key, &format!("must be a positive finite number, got {value}"));
             }
         }
+        let rw = &self.reward;
+        let t = &self.traffic;
+        let non_negative = [
+            ("reward.w_lateral", rw.w_lateral),
+            ("reward.w_heading", rw.w_heading),
+            ("reward.w_speed", rw.w_speed),
+            ("reward.w_overspeed", rw.w_overspeed),
+            ("reward.w_accel", rw.w_accel),
+            ("reward.w_jerk", rw.w_jerk),
+            ("reward.w_steer_rate", rw.w_steer_rate),
+            ("reward.w_steer_accel", rw.w_steer_accel),
+            ("reward.w_lateral_accel", rw.w_lateral_accel),
+            ("traffic.min_gap", t.min_gap),
+            ("traffic.time_headway", t.time_headway),
+            ("traffic.follow_band", t.follow_band),
+            ("traffic.lateral_gain", t.lateral_gain),
+            ("traffic.heading_gain", t.heading_gain),
+            ("traffic.steer_gain", t.steer_gain),
+        ];
+        for (key, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return bad(key, &format!("must be a finite number >= 0, got {value}"));
+            }
+        }
+        for (key, value) in [
+            ("reward.stop_bonus", rw.stop_bonus),
+            ("reward.exit_bonus", rw.exit_bonus),
+            ("reward.violation_penalty", rw.violation_penalty),
+            ("reward.collision_penalty", rw.collision_penalty),
+            ("reward.off_road_penalty", rw.off_road_penalty),
+            ("vehicle.accel_min", self.vehicle.accel_min),
+            ("vehicle.accel_max", self.vehicle.accel_max),
+            ("vehicle.stop_speed", self.vehicle.stop_speed),
+            ("road.main_end", self.road.main_end),
+            ("road.cross_x", self.road.cross_x),
+            ("road.cross_start", self.road.cross_start),
+            ("road.cross_end", self.road.cross_end),
+            ("vehicle.rear_overhang", self.vehicle.rear_overhang),
+        ] {
+            if !value.is_finite() {
+                return bad(key, &format!("must be a finite number, got {value}"));
+            }
+        }
         if self.vehicle.accel_min >= 0.0 || self.vehicle.accel_max <= 0.0 {
             return bad("vehicle.accel_min", "accel_min must be < 0 < accel_max");
         }

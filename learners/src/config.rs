@@ -38,3 +38,57 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, Error> {
     })?;
     parse_toml(&text, path)
 }
+
+/// Replay capacity at most, transitions (a transition of the driving task is about 0.8 kB).
+pub const MAX_REPLAY: usize = 10_000_000;
+/// Environments collected from at once, and the minibatch, at most.
+pub const MAX_BATCH: usize = 1_000_000;
+/// A hidden layer's width at most.
+pub const MAX_WIDTH: usize = 65_536;
+
+/// The checks DDPG's and DQN's configs share: sizes within their caps (checked before any
+/// allocation), learning rates and Adam's constants finite and in range. `lrs` are
+/// `(key, value)` pairs.
+pub(crate) fn check_shared(
+    lrs: &[(&str, f32)],
+    adam: [f32; 3],
+    batch_size: usize,
+    replay_capacity: usize,
+    num_envs: usize,
+    hidden: &[usize],
+) -> Result<(), String> {
+    let bad = |k: &str, why: String| Err(format!("`{k}` {why}"));
+    if batch_size == 0 || batch_size > MAX_BATCH {
+        return bad(
+            "batch_size",
+            format!("must be in 1..={MAX_BATCH}, got {batch_size}"),
+        );
+    }
+    if replay_capacity == 0 || replay_capacity > MAX_REPLAY {
+        return bad(
+            "replay_capacity",
+            format!("must be in 1..={MAX_REPLAY}, got {replay_capacity}"),
+        );
+    }
+    if num_envs == 0 || num_envs > MAX_BATCH {
+        return bad("num_envs", format!("must be in 1..={MAX_BATCH}, got {num_envs}"));
+    }
+    if let Some(w) = hidden.iter().find(|&&w| w == 0 || w > MAX_WIDTH) {
+        return bad("hidden", format!("widths must be in 1..={MAX_WIDTH}, got {w}"));
+    }
+    for &(k, lr) in lrs {
+        if !(lr.is_finite() && lr > 0.0) {
+            return bad(k, format!("must be a finite number > 0, got {lr}"));
+        }
+    }
+    let [b1, b2, eps] = adam;
+    for (k, b) in [("adam_beta1", b1), ("adam_beta2", b2)] {
+        if !(0.0..1.0).contains(&b) {
+            return bad(k, format!("must be in [0, 1), got {b}"));
+        }
+    }
+    if !(eps.is_finite() && eps > 0.0) {
+        return bad("adam_epsilon", format!("must be a finite number > 0, got {eps}"));
+    }
+    Ok(())
+}

@@ -130,23 +130,29 @@ impl DdpgConfig {
     /// Check value ranges.
     pub fn validate(&self) -> Result<(), String> {
         let bad = |k: &str, why: &str| Err(format!("`{k}` {why}"));
-        if self.batch_size == 0 {
-            return bad("batch_size", "must be positive");
-        }
-        if self.replay_capacity == 0 {
-            return bad("replay_capacity", "must be positive");
-        }
-        if self.num_envs == 0 {
-            return bad("num_envs", "must be positive");
+        crate::config::check_shared(
+            &[("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr)],
+            [self.adam_beta1, self.adam_beta2, self.adam_epsilon],
+            self.batch_size,
+            self.replay_capacity,
+            self.num_envs,
+            &self.hidden,
+        )?;
+        for (k, v) in [
+            ("ou_theta", self.ou_theta),
+            ("ou_dt", self.ou_dt),
+            ("ou_sigma_start", self.ou_sigma_start),
+            ("ou_sigma_end", self.ou_sigma_end),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, "must be a finite number >= 0");
+            }
         }
         if !(0.0..=1.0).contains(&self.tau) {
             return bad("tau", "must be in [0, 1]");
         }
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", "must be in [0, 1]");
-        }
-        if self.hidden.contains(&0) {
-            return bad("hidden", "widths must be positive");
         }
         if !(self.updates_per_step >= 0.0 && self.updates_per_step.is_finite()) {
             return bad("updates_per_step", "must be finite and >= 0");

@@ -29,6 +29,14 @@ pub enum Protocol {
     Tuned,
 }
 
+/// Iterations per tree at most.
+pub const MAX_ITERATIONS: usize = 1_000_000;
+/// Root-parallel trees at most.
+pub const MAX_TREES: usize = 4096;
+/// Tree nodes over all trees at most (trees x (iterations + 1)): each node holds a world
+/// snapshot, so this bounds a search's memory.
+pub const MAX_NODES: usize = 4_000_000;
+
 impl Named for Protocol {
     const CHOICES: &'static [Choice<Self>] = &[
         Choice {
@@ -112,6 +120,26 @@ impl PlannerConfig {
         }
     }
 
+    /// What is wrong with `search`'s sizes, if anything: the caps the config files and the
+    /// command-line flags share (`key: message`).
+    pub fn size_error(search: &SearchConfig) -> Option<(&'static str, String)> {
+        let (i, t) = (search.iterations, search.trees);
+        if i == 0 || i > MAX_ITERATIONS {
+            Some(("iterations", format!("must be in 1..={MAX_ITERATIONS}, got {i}")))
+        } else if t == 0 || t > MAX_TREES {
+            Some(("trees", format!("must be in 1..={MAX_TREES}, got {t}")))
+        } else if t.saturating_mul(i + 1) > MAX_NODES {
+            Some((
+                "trees",
+                format!(
+                    "{t} trees x {i} iterations is more than {MAX_NODES} tree nodes (each holds a world snapshot)"
+                ),
+            ))
+        } else {
+            None
+        }
+    }
+
     fn validated(self, file: &str) -> Result<Self, ConfigError> {
         let s = &self.search;
         let bad = |key: &str, message: &str| {
@@ -121,11 +149,8 @@ impl PlannerConfig {
                 message: message.into(),
             })
         };
-        if s.iterations == 0 || s.iterations > 1_000_000 {
-            return bad("iterations", "must be in 1..=1000000");
-        }
-        if s.trees == 0 || s.trees > 4096 {
-            return bad("trees", "must be in 1..=4096");
+        if let Some((key, message)) = Self::size_error(s) {
+            return bad(key, &message);
         }
         for (key, v) in [
             ("horizon", s.horizon),
@@ -137,17 +162,14 @@ impl PlannerConfig {
                 return bad(key, "must be a positive number");
             }
         }
-        let ok = s.c.is_finite()
-            && s.c >= 0.0
-            && s.widening_c.is_finite()
-            && s.widening_c > 0.0
-            && s.widening_alpha > 0.0
-            && s.widening_alpha <= 1.0;
-        if !ok {
-            return bad(
-                "c",
-                "c >= 0, widening_c > 0 and 0 < widening_alpha <= 1 are required",
-            );
+        if !(s.c.is_finite() && s.c >= 0.0) {
+            return bad("c", "must be a finite number >= 0");
+        }
+        if !(s.widening_c.is_finite() && s.widening_c > 0.0) {
+            return bad("widening_c", "must be a finite number > 0");
+        }
+        if !(s.widening_alpha > 0.0 && s.widening_alpha <= 1.0) {
+            return bad("widening_alpha", "must be in (0, 1]");
         }
         if !(0.0..=1.0).contains(&s.manual_default_weight) {
             return bad("manual_default_weight", "must be in [0, 1]");

@@ -47,8 +47,8 @@ impl SearchArgs {
         if let Some(l) = self.leaf {
             cfg.search.leaf = l;
         }
-        if cfg.search.iterations == 0 || cfg.search.trees == 0 {
-            return Err(BadInput("--iterations and --trees must be at least 1".into()).into());
+        if let Some((key, message)) = PlannerConfig::size_error(&cfg.search) {
+            return Err(BadInput(format!("--{key}: {message}")).into());
         }
         Ok(())
     }

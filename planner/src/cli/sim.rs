@@ -10,6 +10,9 @@ use crate::cli::BadInput;
 use crate::cli::world_args::{WorldArgs, with_threads};
 use tamp::record::Recorder;
 
+/// Worlds one `tamp sim` steps at most (a world's state is a few kB).
+const MAX_SIM_WORLDS: usize = 1_000_000;
+
 #[derive(Args, Debug)]
 pub struct SimArgs {
     /// Scenario name (see configs/scenarios.toml): no-stopped-car, stopped-car, full-task.
@@ -38,8 +41,12 @@ pub struct SimArgs {
 }
 
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
-    if args.worlds == 0 {
-        return Err(BadInput("--worlds must be at least 1".into()).into());
+    if args.worlds == 0 || args.worlds > MAX_SIM_WORLDS {
+        return Err(BadInput(format!(
+            "--worlds must be in 1..={MAX_SIM_WORLDS}, got {}",
+            args.worlds
+        ))
+        .into());
     }
     if args.record.is_some() && args.record_world >= args.worlds {
         return Err(BadInput(format!(

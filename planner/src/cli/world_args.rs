@@ -43,10 +43,15 @@ impl WorldArgs {
     }
 }
 
+/// Worker threads at most (more only costs: a thread per core is the speed).
+pub const MAX_THREADS: usize = 256;
+
 /// Runs `f` on a rayon pool of `threads` workers (all cores when `None`).
 pub fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> anyhow::Result<T> {
     match threads {
-        Some(0) => Err(BadInput("--threads must be at least 1".into()).into()),
+        Some(n) if n == 0 || n > MAX_THREADS => {
+            Err(BadInput(format!("--threads must be in 1..={MAX_THREADS}, got {n}")).into())
+        }
         Some(n) => Ok(rayon::ThreadPoolBuilder::new().num_threads(n).build()?.install(f)),
         None => Ok(f()),
     }

@@ -195,8 +195,11 @@ impl RawConfig {
                 ),
             ));
         }
-        if self.worlds == 0 || self.worlds > 1_000_000 {
-            return Err(bad("worlds".into(), "must be in 1..=1000000".into()));
+        if self.worlds == 0 || self.worlds > crate::eval::MAX_WORLDS {
+            return Err(bad(
+                "worlds".into(),
+                format!("must be in 1..={}", crate::eval::MAX_WORLDS),
+            ));
         }
         if self.bootstrap_resamples == 0 || self.bootstrap_resamples > 1_000_000 {
             return Err(bad("bootstrap_resamples".into(), "must be in 1..=1000000".into()));

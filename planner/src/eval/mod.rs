@@ -176,11 +176,14 @@ pub struct EvalSetup {
     pub generators: Vec<Arc<dyn Generator>>,
 }
 
+/// Worlds per environment at most (the eval config's own cap too).
+pub const MAX_WORLDS: u64 = 1_000_000;
+
 /// Restricts `config` to `rows` (ids, comma-separated lists allowed) and overrides `worlds`.
 pub fn select(config: &mut EvalConfig, rows: &[String], worlds: Option<u64>) -> Result<(), BadInput> {
     if let Some(w) = worlds {
-        if w == 0 {
-            return Err(BadInput("--worlds must be at least 1".into()));
+        if w == 0 || w > MAX_WORLDS {
+            return Err(BadInput(format!("--worlds must be in 1..={MAX_WORLDS}, got {w}")));
         }
         config.worlds = w;
     }
