@@ -591,3 +591,25 @@ fn sizes_and_non_finite_numbers_are_bad_input() {
         bad(&["train", "option", "Left", "--config", &train, "--out", o], key);
     }
 }
+
+/// `tamp ... | head`: a reader that closes the pipe early ends the process without a panic.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_is_not_a_panic() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tamp"))
+        .args(["sim", "--scenario", "stopped-car", "--worlds", "3000"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.contains("world"), "{first}");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -53,6 +53,13 @@ enum Command {
 
 /// Exit codes: 0 success, 1 runtime failure, 2 bad input (arguments, configs, formulas, files).
 pub fn main() -> ExitCode {
+    // A closed pipe (`tamp sim ... | head`) ends the process quietly, as it does any Unix
+    // filter, instead of a panic at the next print.
+    #[cfg(unix)]
+    // SAFETY: called first thing on the main thread, before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
