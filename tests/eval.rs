@@ -613,3 +613,38 @@ fn a_closed_pipe_is_not_a_panic() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// `--out` is checked before any work: an earlier run's results there are kept unless
+/// `--force`, and a directory that cannot be made fails at once.
+#[test]
+fn out_is_checked_before_the_run() {
+    let out = dir("occupied");
+    eval_worlds(&out, "1", &[]);
+    let before = std::fs::read(out.join("worlds.json")).unwrap();
+    let o = out.to_str().unwrap();
+    bad(
+        &["eval", "--worlds", "2", "--rows", ROWS, "--quiet", "--out", o],
+        "--force",
+    );
+    assert_eq!(std::fs::read(out.join("worlds.json")).unwrap(), before, "kept");
+    eval_worlds(&out, "2", &["--force"]);
+    assert_ne!(
+        std::fs::read(out.join("worlds.json")).unwrap(),
+        before,
+        "replaced"
+    );
+    let file = out.join("worlds.json");
+    let under_a_file = file.join("sub");
+    bad(
+        &[
+            "eval",
+            "--worlds",
+            "1",
+            "--rows",
+            ROWS,
+            "--out",
+            under_a_file.to_str().unwrap(),
+        ],
+        "--out",
+    );
+}

@@ -39,6 +39,9 @@ pub struct MergeArgs {
     /// Output directory.
     #[arg(long, default_value = "runs/eval")]
     pub out: PathBuf,
+    /// Replace the results of an earlier run in --out (without it, such files are an error).
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Args, Debug)]
@@ -52,6 +55,9 @@ pub struct RunArgs {
     /// Output directory.
     #[arg(long, default_value = "runs/eval")]
     pub out: PathBuf,
+    /// Replace the results of an earlier run in --out (without it, such files are an error).
+    #[arg(long)]
+    pub force: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -166,6 +172,8 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         setup.header.split.name(),
         setup.header.seed
     );
+    // Before any work: a bad or occupied --out fails now, not after the whole run.
+    tamp::eval::prepare_out(&args.out, shard, args.force)?;
     let progress: Box<dyn tamp::progress::Progress> = if args.quiet {
         Box::new(tamp::progress::Silent)
     } else {
@@ -197,6 +205,7 @@ fn report_files(out: &Path, shard: Option<Shard>) {
 }
 
 fn run_merge(args: MergeArgs) -> anyhow::Result<()> {
+    tamp::eval::prepare_out(&args.out, None, args.force)?;
     let (config, run, timing) = merge(&args.inputs)?;
     let table = write_outputs(&config, &run, &timing, &args.out)?;
     print!("{table}");

@@ -361,6 +361,32 @@ fn json<T: Serialize>(v: &T) -> anyhow::Result<String> {
 
 /// Writes the run's files to `out`: for a shard `shard-I-of-N.json` (+ `.timing.json`);
 /// otherwise `worlds.json`, `table1.md`, `table1.csv`, `timing.json`. Returns the console table.
+/// The files a run writes into its output directory (a shard's, or the whole table's).
+pub fn output_files(shard: Option<Shard>) -> Vec<String> {
+    match shard {
+        Some(s) => vec![
+            format!("shard-{}-of-{}.json", s.index, s.count),
+            format!("shard-{}-of-{}.timing.json", s.index, s.count),
+        ],
+        None => ["worlds.json", "table1.md", "table1.csv", "timing.json"]
+            .map(String::from)
+            .to_vec(),
+    }
+}
+
+/// Makes `out` ready before any work: creates it, and refuses (bad input) where an earlier
+/// run's files would be replaced, unless `force`.
+pub fn prepare_out(out: &Path, shard: Option<Shard>, force: bool) -> Result<(), BadInput> {
+    std::fs::create_dir_all(out).map_err(|e| BadInput(format!("--out {}: {e}", out.display())))?;
+    if !force && let Some(f) = output_files(shard).into_iter().find(|f| out.join(f).exists()) {
+        return Err(BadInput(format!(
+            "--out {}: {f} is there already (an earlier run's results); pass --force to replace them, or choose another --out",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
 pub fn write_outputs(
     config: &EvalConfig,
     run: &RunFile,
