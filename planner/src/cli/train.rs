@@ -140,6 +140,9 @@ fn load_config(c: &Common) -> anyhow::Result<(TrainConfig, String)> {
         tc.end_to_end_ddpg.total_steps = s;
         tc.high_level_dqn.total_steps = s;
     }
+    // Before any training: an output directory that cannot be made fails now, not after it.
+    std::fs::create_dir_all(&tc.out_dir)
+        .map_err(|e| BadInput(format!("--out {}: {e}", tc.out_dir.display())))?;
     Ok((tc, name))
 }
 
