@@ -647,4 +647,21 @@ fn out_is_checked_before_the_run() {
         ],
         "--out",
     );
+    // Training and `plan --tree` too: at once, not after a million steps or an episode.
+    let start = std::time::Instant::now();
+    bad(
+        &["train", "option", "Left", "--out", under_a_file.to_str().unwrap()],
+        "--out",
+    );
+    bad(
+        &[
+            "plan",
+            "--scenario",
+            "no-stopped-car",
+            "--tree",
+            under_a_file.with_extension("json").to_str().unwrap(),
+        ],
+        "--tree",
+    );
+    assert!(start.elapsed().as_secs() < 20, "failed only after the work");
 }

@@ -184,6 +184,13 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             ))
             .into());
         }
+        // Before the episode: a path that cannot be written fails now (opened without
+        // truncating, so an existing file is only replaced once the tree is there).
+        std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(t)
+            .map_err(|e| BadInput(format!("--tree {}: {e}", t.display())))?;
     }
     let recorder = match &args.record {
         Some(path) => {
