@@ -728,20 +728,6 @@ pub fn end_to_end_policy(hidden: usize) -> anyhow::Result<Mlp> {
     load_policy(&policy_path(&dir, &end_to_end_stem(hidden)), 2)
 }
 
-/// A control policy: features -> `[a, psi_dot]`.
-pub type ControlFn = Box<dyn Fn(&[f32]) -> [f32; 2] + Send + Sync>;
-
-/// The shipped end-to-end policy as a control function, features -> `[a, psi_dot]` (the
-/// evaluation's `end_to_end_policy` hook returns this).
-pub fn end_to_end_control(hidden: usize) -> anyhow::Result<ControlFn> {
-    let mlp = end_to_end_policy(hidden)?;
-    Ok(Box::new(move |f: &[f32]| {
-        let mut u = [0.0f32; 2];
-        mlp.forward(f, &mut u);
-        u
-    }))
-}
-
 /// Trains option `name` under `control` per the config.
 pub fn train_option_job(
     engine: &EngineConfig,
