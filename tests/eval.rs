@@ -665,3 +665,66 @@ fn out_is_checked_before_the_run() {
     );
     assert!(start.elapsed().as_secs() < 20, "failed only after the work");
 }
+
+/// `eval merge` refuses shards that no single run could have produced: made with other policy
+/// files, or with a world dropped, duplicated or foreign to its shard.
+#[test]
+fn merge_refuses_inconsistent_shards() {
+    let a = dir("merge-a");
+    eval(&a, &["--shard", "0/2"]);
+    eval(&a, &["--shard", "1/2"]);
+    let merged = dir("merge-out");
+    let merge = |inputs: &[&Path], needle: &str| {
+        let mut args = vec!["eval".to_string(), "merge".to_string()];
+        args.extend(inputs.iter().map(|p| p.to_str().unwrap().to_string()));
+        args.extend(["--out".into(), merged.to_str().unwrap().into(), "--force".into()]);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        bad(&args, needle);
+    };
+    // Shard 1 again with one policy file changed (a row need not even load it).
+    let policies = dir("merge-policies");
+    std::fs::create_dir_all(&policies).unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/pretrained");
+    for e in std::fs::read_dir(&shipped).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, policies.join(p.file_name().unwrap())).unwrap();
+    }
+    let mut pass = std::fs::read(policies.join("pass.safetensors")).unwrap();
+    pass.push(b' ');
+    std::fs::write(policies.join("pass.safetensors"), pass).unwrap();
+    let b = dir("merge-b");
+    let out = Command::new(env!("CARGO_BIN_EXE_tamp"))
+        .args([
+            "eval", "--worlds", "4", "--rows", ROWS, "--quiet", "--shard", "1/2",
+        ])
+        .args(["--out", b.to_str().unwrap()])
+        .env("TAMP_PRETRAINED", &policies)
+        .output()
+        .unwrap();
+    ok(out);
+    merge(&[&a.join("shard-0-of-2.json"), &b], "policy files");
+    // Shard 1 edited: a world dropped, a world twice, a world of shard 0.
+    let shard1 = a.join("shard-1-of-2.json");
+    let text = std::fs::read_to_string(&shard1).unwrap();
+    let edits: [(&str, &dyn Fn(&mut Vec<serde_json::Value>)); 3] = [
+        ("3 of its 4 worlds", &|o| {
+            o.remove(0);
+        }),
+        ("twice", &|o| {
+            let first = o[0].clone();
+            o.push(first);
+        }),
+        ("not one of shard 1/2's worlds", &|o| o[0]["world"] = 0.into()),
+    ];
+    for (needle, edit) in edits {
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        edit(v["outcomes"].as_array_mut().unwrap());
+        let c = dir("merge-edited");
+        std::fs::create_dir_all(&c).unwrap();
+        std::fs::write(c.join("shard-1-of-2.json"), v.to_string()).unwrap();
+        merge(
+            &[&a.join("shard-0-of-2.json"), &c.join("shard-1-of-2.json")],
+            needle,
+        );
+    }
+}

@@ -154,6 +154,8 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
             "{:016x}",
             fnv1a(text_of(&args.world_args.scenarios, DEFAULT_SCENARIOS_TOML)?.as_bytes())
         ),
+        policies_fnv: tamp::eval::policies_fingerprint(&tamp::options::learned::pretrained_dir()),
+        version: env!("CARGO_PKG_VERSION").into(),
         shard,
     };
     let setup = EvalSetup {

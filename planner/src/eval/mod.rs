@@ -32,7 +32,7 @@ pub use stats::{RowStats, fnv1a, row_stats};
 
 /// The format tag of the run files (2: protocol, split and seed in the header; failures
 /// exclude timeouts).
-pub const FORMAT: &str = "tamp-eval-2";
+pub const FORMAT: &str = "tamp-eval-3";
 
 /// One world's outcome (the JSON record of `worlds.json` and the shard files).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -138,6 +138,10 @@ pub struct RunHeader {
     /// FNV-1a of the engine and scenario config texts.
     pub engine_fnv: String,
     pub scenarios_fnv: String,
+    /// FNV-1a of the shipped policies (every `*.safetensors` of `pretrained_dir()`, by name)
+    /// and of the binary's version: what else determines the outcomes.
+    pub policies_fnv: String,
+    pub version: String,
     /// Only in shard files.
     pub shard: Option<Shard>,
 }
@@ -431,12 +435,35 @@ fn header_differences(a: &RunHeader, b: &RunHeader) -> Vec<String> {
         ("search config", a.search != b.search),
         ("engine config", a.engine_fnv != b.engine_fnv),
         ("scenarios config", a.scenarios_fnv != b.scenarios_fnv),
+        ("policy files", a.policies_fnv != b.policies_fnv),
+        ("tamp version", a.version != b.version),
     ] {
         if differs {
             out.push(name.into());
         }
     }
     out
+}
+
+/// FNV-1a over the shipped policy files (`*.safetensors` in `dir`, by name: name, length,
+/// bytes), the run header's `policies_fnv`; "none" where `dir` cannot be read.
+pub fn policies_fingerprint(dir: &Path) -> String {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return "none".into();
+    };
+    let mut files: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
+        .collect();
+    files.sort();
+    let mut bytes = Vec::new();
+    for f in files {
+        bytes.extend_from_slice(f.file_name().map_or(&[][..], |n| n.as_encoded_bytes()));
+        let data = std::fs::read(&f).unwrap_or_default();
+        bytes.extend_from_slice(&(data.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&data);
+    }
+    format!("{:016x}", stats::fnv1a(&bytes))
 }
 
 /// Reads the shard files in `inputs` (directories holding `shard-*-of-*.json`, or the files
@@ -534,6 +561,22 @@ pub fn merge(inputs: &[PathBuf]) -> anyhow::Result<(EvalConfig, RunFile, Timing)
             }
             timing.worlds_ms.extend(t.worlds_ms);
         }
+        if let Some(o) = run
+            .outcomes
+            .iter()
+            .find(|o| !shard.holds(o.world) || o.world >= run.header.worlds)
+        {
+            return Err(BadInput(format!(
+                "{}: world {} ({} / {}) is not one of shard {}/{}'s worlds",
+                f.display(),
+                o.world,
+                o.env,
+                o.row,
+                shard.index,
+                shard.count
+            ))
+            .into());
+        }
         shards.insert(shard.index, (f, run));
     }
     let (_, r0) = first.expect("at least one file");
@@ -568,6 +611,38 @@ pub fn merge(inputs: &[PathBuf]) -> anyhow::Result<(EvalConfig, RunFile, Timing)
         .into());
     }
     outcomes.sort_by_key(|o| (env_at(&o.env), row_at(&o.row), o.world));
+    // Every available row has every world of every environment, once.
+    for w in outcomes.windows(2) {
+        if (&w[0].env, &w[0].row, w[0].world) == (&w[1].env, &w[1].row, w[1].world) {
+            return Err(BadInput(format!(
+                "eval merge: world {} of {} / {} is there twice",
+                w[0].world, w[0].env, w[0].row
+            ))
+            .into());
+        }
+    }
+    for env in &config.envs {
+        for row in &config.rows {
+            if r0
+                .availability
+                .iter()
+                .any(|a| a.row == row.id && a.error.is_some())
+            {
+                continue;
+            }
+            let n = outcomes
+                .iter()
+                .filter(|o| o.env == env.id && o.row == row.id)
+                .count() as u64;
+            if n != header.worlds {
+                return Err(BadInput(format!(
+                    "eval merge: {} / {} has {n} of its {} worlds",
+                    env.id, row.id, header.worlds
+                ))
+                .into());
+            }
+        }
+    }
     Ok((
         config,
         RunFile {
