@@ -706,7 +706,8 @@ fn merge_refuses_inconsistent_shards() {
     // Shard 1 edited: a world dropped, a world twice, a world of shard 0.
     let shard1 = a.join("shard-1-of-2.json");
     let text = std::fs::read_to_string(&shard1).unwrap();
-    let edits: [(&str, &dyn Fn(&mut Vec<serde_json::Value>)); 3] = [
+    type Edit = dyn Fn(&mut Vec<serde_json::Value>);
+    let edits: [(&str, &Edit); 3] = [
         ("3 of its 4 worlds", &|o| {
             o.remove(0);
         }),
