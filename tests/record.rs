@@ -601,6 +601,18 @@ fn bad_recordings_are_bad_input() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A training run's directory: its curves are in curves/.
+    let run = temp("run-dir");
+    std::fs::create_dir_all(run.join("curves")).unwrap();
+    std::fs::copy(dir.join("ddpg.csv"), run.join("curves/ddpg.csv")).unwrap();
+    let o = tamp()
+        .args(["plot", "curves"])
+        .arg(&run)
+        .arg("--out")
+        .arg(temp("run.svg"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

@@ -24,7 +24,7 @@ pub enum PlotCommand {
 
 #[derive(Args, Debug)]
 pub struct CurvesArgs {
-    /// A training run's directory (every *.csv in it) or one CSV file.
+    /// A training run's directory (every *.csv of its curves/, or of itself) or one CSV file.
     pub run_dir: PathBuf,
     /// Output picture: .png or .svg.
     #[arg(long, value_name = "FIG.png|svg")]
@@ -116,9 +116,15 @@ fn curves(args: CurvesArgs) -> anyhow::Result<()> {
     if !draw::supported(&args.out) {
         return Err(BadInput(format!("--out {}: must end in .png or .svg", args.out.display())).into());
     }
-    let files: Vec<PathBuf> = if args.run_dir.is_dir() {
-        let mut v: Vec<PathBuf> = std::fs::read_dir(&args.run_dir)
-            .map_err(|e| BadInput(format!("{}: {e}", args.run_dir.display())))?
+    // A training run writes its curves into `RUN_DIR/curves/`; a directory of CSV files works too.
+    let dir = if args.run_dir.join("curves").is_dir() {
+        args.run_dir.join("curves")
+    } else {
+        args.run_dir.clone()
+    };
+    let files: Vec<PathBuf> = if dir.is_dir() {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map_err(|e| BadInput(format!("{}: {e}", dir.display())))?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|x| x == "csv"))
             .collect();
@@ -130,7 +136,7 @@ fn curves(args: CurvesArgs) -> anyhow::Result<()> {
         return Err(BadInput(format!("{}: no such file or directory", args.run_dir.display())).into());
     };
     if files.is_empty() {
-        return Err(BadInput(format!("{}: no .csv files", args.run_dir.display())).into());
+        return Err(BadInput(format!("{}: no .csv files", dir.display())).into());
     }
     let sets: Vec<Curves> = files.iter().map(|f| read_csv(f)).collect::<anyhow::Result<_>>()?;
     let panels: Vec<Vec<usize>> = sets
