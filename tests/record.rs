@@ -729,7 +729,7 @@ fn ctrl_c_finishes_the_recording() {
         return;
     }
     let status = child.wait().expect("wait");
-    assert_eq!(status.code(), Some(1), "interrupted runs fail (exit 1)");
+    assert_eq!(status.code(), Some(130), "interrupted runs exit with 130");
     let bytes = std::fs::read(&path).unwrap();
     let summary = mcap::Summary::read(&bytes)
         .expect("summary")
@@ -793,4 +793,69 @@ fn flush_reaches_the_file_and_drop_finishes_it() {
             assert_eq!(fr.time_ns, t as u64 * 100_000_000);
         }
     }
+}
+
+/// Ctrl-C during `tamp plan --record`: the episode stops between ticks, the file is finished
+/// (summary, indexes, every message readable) and the exit code is 130.
+#[test]
+fn ctrl_c_finishes_a_planned_recording() {
+    let path = temp("plan-interrupted.mcap");
+    let _ = std::fs::remove_file(&path);
+    // Slow searches (2,000 iterations each), so the episode runs long enough to interrupt.
+    let mut child = tamp()
+        .args([
+            "plan",
+            "--scenario",
+            "stopped-car",
+            "--world",
+            "1",
+            "--iterations",
+            "2000",
+        ])
+        .arg("--record")
+        .arg(&path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let start = Instant::now();
+    loop {
+        if child.try_wait().expect("wait").is_some() {
+            println!("SKIP: the episode ended before it could be interrupted");
+            return;
+        }
+        if std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) >= 50_000 {
+            break;
+        }
+        if start.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("no recording after 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    if !st.is_ok_and(|s| s.success()) {
+        let _ = child.kill();
+        println!("SKIP: no `kill` command to send SIGINT");
+        return;
+    }
+    let status = child.wait().expect("wait");
+    if status.code() == Some(0) {
+        println!("SKIP: the episode ended as the signal came");
+        return;
+    }
+    assert_eq!(status.code(), Some(130));
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("finished file has a summary");
+    check_indexes(&bytes, &summary);
+    let rec = Recording::open(&path).unwrap();
+    assert!(rec.truncated.is_none());
+    assert!(
+        !rec.ego.last().unwrap()["done"].as_bool().unwrap(),
+        "stopped mid-episode"
+    );
 }

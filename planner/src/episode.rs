@@ -45,6 +45,11 @@ pub type TickHook<'a> = dyn FnMut(&WorldBatch, usize, &PlanStep) + 'a;
 pub trait EpisodeObserver {
     fn on_plan(&mut self, _planner: &Planner, _step: &PlanStep) {}
     fn on_tick(&mut self, _world: &WorldBatch, _w: usize, _step: &PlanStep) {}
+    /// Whether to end the episode now (a cancelled run); asked after every tick. The result
+    /// then has `Reason::Running`.
+    fn stop(&self) -> bool {
+        false
+    }
 }
 
 struct HookObserver<'h, 'a>(&'h mut TickHook<'a>);
@@ -80,7 +85,7 @@ pub fn run_observed_episode(
     let mut steps = Vec::new();
     let mut controls = vec![[0.0f32; 2]; world.len()];
     let mut reward = 0.0;
-    while !world.status(w).done {
+    while !world.status(w).done && !observer.stop() {
         let start = Instant::now();
         let result = planner.plan(&world.snapshot(w));
         let step = PlanStep {
@@ -96,7 +101,7 @@ pub fn run_observed_episode(
             world.step_serial(Some(&controls));
             reward += world.rewards()[w];
             observer.on_tick(world, w, &step);
-            if world.status(w).done || option.goal(&EgoObs::of(world, w)) {
+            if world.status(w).done || option.goal(&EgoObs::of(world, w)) || observer.stop() {
                 break;
             }
         }

@@ -17,6 +17,12 @@ use crate::options::training::Control;
 #[error("{0}")]
 pub struct BadInput(pub String);
 
+/// A run stopped by a cancellation (Ctrl-C, SIGTERM) after finishing what it wrote: the
+/// command line exits with 130 for it.
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted: {0}")]
+pub struct Interrupted(pub String);
+
 /// The high-level prior P(s, o).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PriorKind {

@@ -92,7 +92,9 @@ pub fn main() -> ExitCode {
 pub use tamp::setup::BadInput;
 
 fn exit_code_of(e: &anyhow::Error) -> u8 {
-    if e.chain().any(|c| c.is::<BadInput>()) {
+    if e.chain().any(|c| c.is::<tamp::setup::Interrupted>()) {
+        130
+    } else if e.chain().any(|c| c.is::<BadInput>()) {
         2
     } else {
         1

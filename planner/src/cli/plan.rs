@@ -110,9 +110,15 @@ struct Watch {
     dt: f32,
     option_names: Vec<String>,
     error: Option<anyhow::Error>,
+    /// Set by Ctrl-C / SIGTERM while recording: the episode stops and the file is finished.
+    cancel: Option<tamp::cancel::Cancel>,
 }
 
 impl EpisodeObserver for Watch {
+    fn stop(&self) -> bool {
+        self.cancel.as_ref().is_some_and(|c| c.is_cancelled())
+    }
+
     fn on_plan(&mut self, planner: &Planner, step: &PlanStep) {
         if !self.keep_trees {
             return;
@@ -192,9 +198,12 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             .open(t)
             .map_err(|e| BadInput(format!("--tree {}: {e}", t.display())))?;
     }
+    let cancel = args
+        .record
+        .as_ref()
+        .map(|_| crate::cli::signals::cancel_on_signal());
     let recorder = match &args.record {
         Some(path) => {
-            crate::cli::signals::cancel_on_signal();
             let mut r = tamp::record::Recorder::create(path, &world)
                 .map_err(|e| BadInput(format!("--record {}: {e}", path.display())))?;
             r.record_info(&[
@@ -221,6 +230,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             .map(|o| o.name().to_string())
             .collect(),
         error: None,
+        cancel,
     };
     let result = run_observed_episode(&mut world, 0, &mut planner, &formulas, &mut watch);
     let record_error = watch.error.take();
@@ -231,6 +241,14 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         let path = r.path().to_path_buf();
         r.finish()?;
         println!("recorded {}", path.display());
+        if watch.stop() {
+            return Err(tamp::setup::Interrupted(format!(
+                "the recording {} was finished after {} planning steps",
+                path.display(),
+                result.steps.len()
+            ))
+            .into());
+        }
     }
     if let Some(t) = &args.tree {
         let Some(tree) = watch.trees.get(args.tree_step) else {

@@ -117,7 +117,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         Ok(batch)
     })??;
     if interrupted {
-        anyhow::bail!("interrupted; the recording was finished up to the last tick");
+        return Err(tamp::setup::Interrupted("the recording was finished up to the last tick".into()).into());
     }
     let dt = cfg.time.dt;
     let mut counts = [0usize; 6];
