@@ -729,3 +729,34 @@ fn merge_refuses_inconsistent_shards() {
         );
     }
 }
+
+/// A typo in the engine config's LTL rules is that file's error: exit 2 with the file and
+/// the rule's key.
+#[test]
+fn a_bad_rule_names_the_config_file_and_key() {
+    let out = dir("bad-rule");
+    std::fs::create_dir_all(&out).unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/engine.toml")).unwrap();
+    let path = out.join("engine.toml");
+    std::fs::write(&path, text.replacen("(in_stop_region U", "(in_stop_regon U", 1)).unwrap();
+    bad(
+        &[
+            "sim",
+            "--scenario",
+            "no-stopped-car",
+            "--engine-config",
+            path.to_str().unwrap(),
+        ],
+        "rules.global[0]",
+    );
+    bad(
+        &[
+            "sim",
+            "--scenario",
+            "no-stopped-car",
+            "--engine-config",
+            path.to_str().unwrap(),
+        ],
+        "engine.toml",
+    );
+}

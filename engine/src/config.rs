@@ -289,6 +289,13 @@ impl EngineConfig {
         if self.time.max_time / self.time.dt > 1.0e7 {
             return bad("time.max_time", "more than 10^7 ticks per episode");
         }
+        // The rules compile here, so a typo is the config's error (file and key), not the
+        // world's later.
+        for (i, formula) in self.rules.global.iter().enumerate() {
+            if let Err(e) = crate::world::rules::MonitorTable::compile(formula) {
+                return bad(&format!("rules.global[{i}]"), &e.to_string());
+            }
+        }
         Ok(())
     }
 
