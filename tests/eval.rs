@@ -759,4 +759,19 @@ fn a_bad_rule_names_the_config_file_and_key() {
         ],
         "engine.toml",
     );
+    // A range of three values is not a range.
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios.toml")).unwrap();
+    let path = out.join("scenarios.toml");
+    std::fs::write(&path, text.replacen("cars = [0, 5]", "cars = [0, 5, 7]", 1)).unwrap();
+    bad(
+        &[
+            "sim",
+            "--scenario",
+            "no-stopped-car",
+            "--scenarios",
+            path.to_str().unwrap(),
+        ],
+        "invalid length 3",
+    );
 }

@@ -313,13 +313,14 @@ pub struct ScenarioConfig {
     #[serde(default)]
     pub description: String,
     /// Inclusive range of other (moving) vehicles.
+    #[serde(deserialize_with = "pair")]
     pub cars: [u32; 2],
     /// Probability of one vehicle stopped in the ego's lane ahead.
     #[serde(default)]
     pub stopped_car_probability: f32,
     /// The ego's footprint-centre x range, m; it starts on the reference curve
     /// min(v_limit, v_ref(d)) (SPEC 3).
-    #[serde(default = "default_ego_x")]
+    #[serde(default = "default_ego_x", deserialize_with = "pair")]
     pub ego_x: [f32; 2],
     /// The stopped car's centre is uniform over two pieces of the ego's lane, weighted by
     /// their lengths: before the stop region, [ego x + stopped_car_min_ahead,
@@ -328,11 +329,27 @@ pub struct ScenarioConfig {
     pub stopped_car_min_ahead: f32,
     #[serde(default = "default_stopped_max_x")]
     pub stopped_car_max_x: f32,
-    #[serde(default = "default_stopped_after")]
+    #[serde(default = "default_stopped_after", deserialize_with = "pair")]
     pub stopped_car_after: [f32; 2],
     /// Placement attempts per vehicle before it is left out.
     #[serde(default = "default_spawn_tries")]
     pub spawn_tries: u32,
+}
+
+/// Exactly two values, `[min, max]` (a fixed-size array would take a longer list's first two).
+fn pair<'de, D, T>(d: D) -> Result<[T; 2], D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: Deserialize<'de> + Copy,
+{
+    let v = Vec::<T>::deserialize(d)?;
+    match v[..] {
+        [a, b] => Ok([a, b]),
+        _ => Err(serde::de::Error::invalid_length(
+            v.len(),
+            &"two values, [min, max]",
+        )),
+    }
 }
 
 /// SPEC 3: the ego appears like the other actors, anywhere in the first 20 m, on the curve
