@@ -181,3 +181,42 @@ fn missing_arguments_exit_2() {
     );
     assert_eq!(tamp(&["ltl", "nope"]).status.code(), Some(2));
 }
+
+/// `--formula-file`: the same monitor as `--formula` (lines joined, `#` comments skipped);
+/// a missing or empty file and both flags together are bad input.
+#[test]
+fn formula_from_a_file() {
+    let f = trace_file(
+        "stop.ltl",
+        b"# the stop rule\nG (in_stop_region ->\n  (in_stop_region U has_stopped))\n",
+    );
+    let from_file = tamp(&["ltl", "hoa", "--formula-file", f.to_str().unwrap()]);
+    let inline = tamp(&[
+        "ltl",
+        "hoa",
+        "--formula",
+        "G (in_stop_region -> (in_stop_region U has_stopped))",
+    ]);
+    assert!(from_file.status.success(), "{}", stderr(&from_file));
+    assert_eq!(stdout(&from_file), stdout(&inline));
+    let empty = trace_file("empty.ltl", b"# nothing\n\n");
+    let o = tamp(&["ltl", "check", "--formula-file", empty.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("empty.ltl") && stderr(&o).contains("no formula"),
+        "{}",
+        stderr(&o)
+    );
+    let o = tamp(&["ltl", "check", "--formula-file", "/no/such/file.ltl"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/no/such/file.ltl"), "{}", stderr(&o));
+    let o = tamp(&[
+        "ltl",
+        "check",
+        "--formula",
+        "G a",
+        "--formula-file",
+        f.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -25,18 +25,16 @@ enum Which {
     /// The trace file has one step per line: the comma-separated propositions true at that
     /// step (an empty line: none). Propositions the formula does not mention are ignored.
     Verdicts {
-        /// Formula in Spot syntax, e.g. `G (a -> F b)`.
-        #[arg(long)]
-        formula: String,
+        #[command(flatten)]
+        formula: FormulaArg,
         /// Trace file, one step per line.
         #[arg(long)]
         trace: PathBuf,
     },
     /// Print the compiled monitor in HOA v1 (state names and `tamp-verdicts:` give verdicts).
     Hoa {
-        /// Formula in Spot syntax.
-        #[arg(long)]
-        formula: String,
+        #[command(flatten)]
+        formula: FormulaArg,
     },
     /// Print propositions, automaton size and the safety / co-safety / monitorable classes.
     ///
@@ -45,18 +43,51 @@ enum Which {
     /// reachable monitor state some finite extension reaches accept or reject. All three are
     /// decided exactly on the automata (monitor x Büchi tableau emptiness, reachability).
     Check {
-        /// Formula in Spot syntax.
-        #[arg(long)]
-        formula: String,
+        #[command(flatten)]
+        formula: FormulaArg,
     },
+}
+
+/// The formula: on the command line, or in a file (one formula; `#` comment lines ignored).
+#[derive(Args, Debug)]
+#[group(required = true, multiple = false)]
+struct FormulaArg {
+    /// Formula in Spot syntax, e.g. `G (a -> F b)`.
+    #[arg(long)]
+    formula: Option<String>,
+    /// A file holding the formula (lines joined; lines starting with `#` are comments).
+    #[arg(long, value_name = "FILE")]
+    formula_file: Option<PathBuf>,
+}
+
+impl FormulaArg {
+    fn text(&self) -> anyhow::Result<String> {
+        match (&self.formula, &self.formula_file) {
+            (Some(f), _) => Ok(f.clone()),
+            (None, Some(p)) => {
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| BadInput(format!("--formula-file {}: {e}", p.display())))?;
+                let f: Vec<&str> = text
+                    .lines()
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty() && !l.starts_with('#'))
+                    .collect();
+                if f.is_empty() {
+                    return Err(BadInput(format!("--formula-file {}: no formula in it", p.display())).into());
+                }
+                Ok(f.join(" "))
+            }
+            (None, None) => Err(BadInput("give --formula or --formula-file".into()).into()),
+        }
+    }
 }
 
 pub fn run(args: LtlArgs) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     let text = match args.which {
-        Which::Verdicts { formula, trace } => verdicts(&formula, &trace)?,
-        Which::Hoa { formula } => compile(&formula)?.to_hoa(),
-        Which::Check { formula } => check(&formula)?,
+        Which::Verdicts { formula, trace } => verdicts(&formula.text()?, &trace)?,
+        Which::Hoa { formula } => compile(&formula.text()?)?.to_hoa(),
+        Which::Check { formula } => check(&formula.text()?)?,
     };
     out.write_all(text.as_bytes()).context("writing to stdout")?;
     Ok(())
