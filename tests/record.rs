@@ -516,6 +516,30 @@ fn bad_recordings_are_bad_input() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.mcap"));
+    // A damaged chunk (one byte of its compressed data flipped) fails its CRC: an error
+    // naming it, never frames decoded from garbage.
+    let good = temp("crc.mcap");
+    record_library(&good);
+    let mut bytes = std::fs::read(&good).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let last = summary.chunk_indexes.last().unwrap();
+    let at = (last.chunk_start_offset + last.chunk_length / 2) as usize;
+    bytes[at] ^= 0x01;
+    let damaged = temp("damaged.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let o = tamp()
+        .arg("render")
+        .arg(&damaged)
+        .arg("--out")
+        .arg(&fig)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("damaged.mcap") && err.contains("damaged chunk"),
+        "{err}"
+    );
     let junk = temp("junk.mcap");
     std::fs::write(&junk, b"this is not an mcap file at all").unwrap();
     let o = tamp()

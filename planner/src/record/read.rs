@@ -128,12 +128,28 @@ impl Recording {
                 detail: "no MCAP magic at the start".into(),
             });
         }
+        // Chunk CRCs first (the reader checks a chunk's CRC only after yielding its
+        // messages): a damaged chunk is an error, not frames of garbage.
+        let options = mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs;
+        if let Ok(all) = mcap::MessageStream::new_with_options(&bytes, options) {
+            for m in all {
+                match m {
+                    Err(e @ mcap::McapError::BadChunkCrc { .. }) => {
+                        return Err(ReadError::NotMcap {
+                            path,
+                            detail: format!("a damaged chunk ({e})"),
+                        });
+                    }
+                    Err(_) => break,
+                    Ok(_) => {}
+                }
+            }
+        }
         let stream =
-            mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
-                .map_err(|e| ReadError::NotMcap {
-                    path: path.clone(),
-                    detail: e.to_string(),
-                })?;
+            mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| ReadError::NotMcap {
+                path: path.clone(),
+                detail: e.to_string(),
+            })?;
         let mut layout = None;
         let mut info = BTreeMap::new();
         let mut frames = Vec::new();
