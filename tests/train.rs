@@ -182,7 +182,7 @@ fn shipped_policies_load() {
     }
 }
 
-/// The pure option set (`--low-level pure`, the Pure / Learned row) is the paper's: what a
+/// The pure option set (`--low-level pure`, the Learned rows) is the paper's: what a
 /// shipped pure option does is its actor's output and nothing else (no hand-coded law), on
 /// states where the laws act.
 #[test]
