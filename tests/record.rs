@@ -678,17 +678,25 @@ fn python_official_readers_accept_the_recording() {
 /// A long recorded run (world 0 of no-stopped-car seed 2 drives 25 s) in a large batch, so it
 /// is still running when the test stops it. Returns the child once the file holds `bytes`.
 fn start_long_recording(path: &Path, bytes: u64) -> Option<std::process::Child> {
+    let sim = [
+        "sim",
+        "--scenario",
+        "no-stopped-car",
+        "--seed",
+        "2",
+        "--worlds",
+        "30000",
+        "--quiet",
+    ];
+    start_recording(&sim, path, bytes)
+}
+
+/// `tamp ARGS --record PATH`, returned once PATH holds `bytes` bytes (None: the run ended
+/// first, or nothing came within 60 s).
+fn start_recording(args: &[&str], path: &Path, bytes: u64) -> Option<std::process::Child> {
+    let _ = std::fs::remove_file(path);
     let mut child = tamp()
-        .args([
-            "sim",
-            "--scenario",
-            "no-stopped-car",
-            "--seed",
-            "2",
-            "--worlds",
-            "30000",
-            "--quiet",
-        ])
+        .args(args)
         .arg("--record")
         .arg(path)
         .stdout(Stdio::null())
@@ -709,6 +717,41 @@ fn start_long_recording(path: &Path, bytes: u64) -> Option<std::process::Child> 
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Sends SIGINT and waits: the exit status, or None where no `kill` command exists.
+fn interrupt(mut child: std::process::Child) -> Option<std::process::ExitStatus> {
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    if !st.is_ok_and(|s| s.success()) {
+        let _ = child.kill();
+        println!("SKIP: no `kill` command to send SIGINT");
+        return None;
+    }
+    Some(child.wait().expect("wait"))
+}
+
+/// A recording stopped mid-episode and finished: summary, indexes, every message readable.
+fn assert_finished_mid_episode(path: &Path) {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("finished file has a summary");
+    check_indexes(&bytes, &summary);
+    let n: u64 = summary.stats.as_ref().unwrap().message_count;
+    let mut read = 0u64;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        m.expect("message");
+        read += 1;
+    }
+    assert_eq!(n, read);
+    let rec = Recording::open(path).unwrap();
+    assert!(rec.truncated.is_none());
+    assert!(
+        !rec.ego.last().unwrap()["done"].as_bool().unwrap(),
+        "stopped mid-episode"
+    );
 }
 
 #[test]
@@ -740,38 +783,13 @@ fn killed_recording_is_readable_up_to_the_last_chunk() {
 #[test]
 fn ctrl_c_finishes_the_recording() {
     let path = temp("interrupted.mcap");
-    let Some(mut child) = start_long_recording(&path, 50_000) else {
+    let Some(child) = start_long_recording(&path, 50_000) else {
         println!("SKIP: the run finished before it could be interrupted");
         return;
     };
-    let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status();
-    if !st.is_ok_and(|s| s.success()) {
-        let _ = child.kill();
-        println!("SKIP: no `kill` command to send SIGINT");
-        return;
-    }
-    let status = child.wait().expect("wait");
+    let Some(status) = interrupt(child) else { return };
     assert_eq!(status.code(), Some(130), "interrupted runs exit with 130");
-    let bytes = std::fs::read(&path).unwrap();
-    let summary = mcap::Summary::read(&bytes)
-        .expect("summary")
-        .expect("finished file has a summary");
-    check_indexes(&bytes, &summary);
-    let n: u64 = summary.stats.as_ref().unwrap().message_count;
-    let mut read = 0u64;
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        m.expect("message");
-        read += 1;
-    }
-    assert_eq!(n, read);
-    let rec = Recording::open(&path).unwrap();
-    assert!(rec.truncated.is_none());
-    assert!(
-        !rec.ego.last().unwrap()["done"].as_bool().unwrap(),
-        "stopped mid-episode"
-    );
+    assert_finished_mid_episode(&path);
 }
 
 /// The writer behind the recorder (a thread, or the calling thread): `flush` returns once the
@@ -824,62 +842,25 @@ fn flush_reaches_the_file_and_drop_finishes_it() {
 #[test]
 fn ctrl_c_finishes_a_planned_recording() {
     let path = temp("plan-interrupted.mcap");
-    let _ = std::fs::remove_file(&path);
     // Slow searches (2,000 iterations each), so the episode runs long enough to interrupt.
-    let mut child = tamp()
-        .args([
-            "plan",
-            "--scenario",
-            "stopped-car",
-            "--world",
-            "1",
-            "--iterations",
-            "2000",
-        ])
-        .arg("--record")
-        .arg(&path)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn");
-    let start = Instant::now();
-    loop {
-        if child.try_wait().expect("wait").is_some() {
-            println!("SKIP: the episode ended before it could be interrupted");
-            return;
-        }
-        if std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) >= 50_000 {
-            break;
-        }
-        if start.elapsed() > Duration::from_secs(60) {
-            let _ = child.kill();
-            panic!("no recording after 60 s");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status();
-    if !st.is_ok_and(|s| s.success()) {
-        let _ = child.kill();
-        println!("SKIP: no `kill` command to send SIGINT");
+    let plan = [
+        "plan",
+        "--scenario",
+        "stopped-car",
+        "--world",
+        "1",
+        "--iterations",
+        "2000",
+    ];
+    let Some(child) = start_recording(&plan, &path, 50_000) else {
+        println!("SKIP: the episode ended before it could be interrupted");
         return;
-    }
-    let status = child.wait().expect("wait");
+    };
+    let Some(status) = interrupt(child) else { return };
     if status.code() == Some(0) {
         println!("SKIP: the episode ended as the signal came");
         return;
     }
     assert_eq!(status.code(), Some(130));
-    let bytes = std::fs::read(&path).unwrap();
-    let summary = mcap::Summary::read(&bytes)
-        .expect("summary")
-        .expect("finished file has a summary");
-    check_indexes(&bytes, &summary);
-    let rec = Recording::open(&path).unwrap();
-    assert!(rec.truncated.is_none());
-    assert!(
-        !rec.ego.last().unwrap()["done"].as_bool().unwrap(),
-        "stopped mid-episode"
-    );
+    assert_finished_mid_episode(&path);
 }
