@@ -513,6 +513,15 @@ fn empty_pretrained_dir_means_the_shipped_policies() {
     line_starting(&stdout, "outcome ");
 }
 
+/// A copy in `out` of the shipped config `rel` with its first `from` replaced by `to`; its path.
+fn edited_config(out: &Path, rel: &str, from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    assert!(text.contains(from), "{rel} has no {from:?}");
+    let path = out.join(rel.replace('/', "_"));
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
 /// Sizes past their caps and numbers that are not finite are bad input (exit 2, naming the
 /// flag or the key), checked before any allocation or work: never an abort, a runaway
 /// allocation or a silent NaN.
@@ -547,13 +556,7 @@ fn sizes_and_non_finite_numbers_are_bad_input() {
     );
     bad(&["eval", "--worlds", "99999999", "--out", o], "--worlds");
     // Config files: a file of each kind with one value replaced.
-    let edited = |rel: &str, from: &str, to: &str| {
-        let text = std::fs::read_to_string(format!("{}/{rel}", env!("CARGO_MANIFEST_DIR"))).unwrap();
-        assert!(text.contains(from), "{rel} has no {from:?}");
-        let path = out.join(rel.replace('/', "_"));
-        std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
-        path.to_str().unwrap().to_string()
-    };
+    let edited = |rel: &str, from: &str, to: &str| edited_config(&out, rel, from, to);
     let planner = edited(
         "configs/planner.toml",
         "widening_alpha = 0.5",
@@ -736,42 +739,22 @@ fn merge_refuses_inconsistent_shards() {
 fn a_bad_rule_names_the_config_file_and_key() {
     let out = dir("bad-rule");
     std::fs::create_dir_all(&out).unwrap();
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/engine.toml")).unwrap();
-    let path = out.join("engine.toml");
-    std::fs::write(&path, text.replacen("(in_stop_region U", "(in_stop_regon U", 1)).unwrap();
-    bad(
-        &[
-            "sim",
-            "--scenario",
-            "no-stopped-car",
-            "--engine-config",
-            path.to_str().unwrap(),
-        ],
-        "rules.global[0]",
+    let sim = |flag: &str, path: &str, needle: &str| {
+        bad(&["sim", "--scenario", "no-stopped-car", flag, path], needle);
+    };
+    let engine = edited_config(
+        &out,
+        "configs/engine.toml",
+        "(in_stop_region U",
+        "(in_stop_regon U",
     );
-    bad(
-        &[
-            "sim",
-            "--scenario",
-            "no-stopped-car",
-            "--engine-config",
-            path.to_str().unwrap(),
-        ],
-        "engine.toml",
-    );
+    sim("--engine-config", &engine, "configs_engine.toml: rules.global[0]");
     // A range of three values is not a range.
-    let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios.toml")).unwrap();
-    let path = out.join("scenarios.toml");
-    std::fs::write(&path, text.replacen("cars = [0, 5]", "cars = [0, 5, 7]", 1)).unwrap();
-    bad(
-        &[
-            "sim",
-            "--scenario",
-            "no-stopped-car",
-            "--scenarios",
-            path.to_str().unwrap(),
-        ],
-        "invalid length 3",
+    let scenarios = edited_config(
+        &out,
+        "configs/scenarios.toml",
+        "cars = [0, 5]",
+        "cars = [0, 5, 7]",
     );
+    sim("--scenarios", &scenarios, "invalid length 3");
 }

@@ -617,26 +617,22 @@ fn bad_recordings_are_bad_input() {
         })
         .collect();
     tamp_learners::write_curve_csv(&curve, &dir.join("ddpg.csv")).unwrap();
-    let o = tamp()
-        .args(["plot", "curves"])
-        .arg(&dir)
-        .arg("--out")
-        .arg(temp("c.svg"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plots = |run: &Path, fig: &str| {
+        let o = tamp()
+            .args(["plot", "curves"])
+            .arg(run)
+            .arg("--out")
+            .arg(temp(fig))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    plots(&dir, "c.svg");
     // A training run's directory: its curves are in curves/.
     let run = temp("run-dir");
     std::fs::create_dir_all(run.join("curves")).unwrap();
     std::fs::copy(dir.join("ddpg.csv"), run.join("curves/ddpg.csv")).unwrap();
-    let o = tamp()
-        .args(["plot", "curves"])
-        .arg(&run)
-        .arg("--out")
-        .arg(temp("run.svg"))
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    plots(&run, "run.svg");
 }
 
 #[test]
