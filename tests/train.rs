@@ -9,7 +9,10 @@ use tamp::options::simple::simple_set;
 use tamp::options::training::{Control, Controlled, OptionSpec};
 use tamp::progress::Silent;
 use tamp::train::env::HighLevelEnv;
-use tamp::train::{PAPER_TOML, TrainConfig, full_task_generator, job_seed, train_option_job};
+use tamp::train::{
+    JobRun, PAPER_TOML, TrainConfig, checkpoint_dir, full_task_generator, job_record_path, job_seed,
+    train_high_level_job, train_option_job,
+};
 use tamp_engine::{EngineConfig, FEATURES};
 use tamp_learners::{Actions, StepOut, VecEnv};
 
@@ -34,9 +37,33 @@ fn tiny_config(seed: u64) -> TrainConfig {
 fn option_training_is_bitwise_reproducible() {
     let engine = EngineConfig::default();
     let (a, b, c) = (temp("a"), temp("b"), temp("c"));
-    let sa = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &a, &Silent).unwrap();
-    let sb = train_option_job(&engine, &tiny_config(3), "Left", Control::Pure, &b, &Silent).unwrap();
-    train_option_job(&engine, &tiny_config(4), "Left", Control::Pure, &c, &Silent).unwrap();
+    let sa = train_option_job(
+        &engine,
+        &tiny_config(3),
+        "Left",
+        Control::Pure,
+        &a,
+        &JobRun::plain(&Silent),
+    )
+    .unwrap();
+    let sb = train_option_job(
+        &engine,
+        &tiny_config(3),
+        "Left",
+        Control::Pure,
+        &b,
+        &JobRun::plain(&Silent),
+    )
+    .unwrap();
+    train_option_job(
+        &engine,
+        &tiny_config(4),
+        "Left",
+        Control::Pure,
+        &c,
+        &JobRun::plain(&Silent),
+    )
+    .unwrap();
     let read = |d: &PathBuf| std::fs::read(policy_path(d, "left")).unwrap();
     assert_eq!(
         read(&a),
@@ -49,6 +76,122 @@ fn option_training_is_bitwise_reproducible() {
     assert!(a.join("curves/left.csv").is_file());
     let actor = load_policy(&policy_path(&a, "left"), 2).unwrap();
     assert_eq!(actor.in_dim(), FEATURES);
+}
+
+/// Progress that cancels its run once a task passes `at` steps (a Ctrl-C mid-training).
+struct CancelAt {
+    cancel: tamp::cancel::Cancel,
+    at: u64,
+}
+
+struct CancelTask {
+    cancel: tamp::cancel::Cancel,
+    at: u64,
+}
+
+impl tamp::progress::Progress for CancelAt {
+    fn task(&self, _label: &str, _total: u64) -> Box<dyn tamp::progress::Task> {
+        Box::new(CancelTask {
+            cancel: self.cancel.clone(),
+            at: self.at,
+        })
+    }
+}
+
+impl tamp::progress::Task for CancelTask {
+    fn set_position(&self, done: u64) {
+        if done >= self.at {
+            self.cancel.cancel();
+        }
+    }
+    fn inc(&self, _n: u64) {}
+    fn set_message(&self, _message: String) {}
+    fn finish(&self) {}
+}
+
+/// A job stopped mid-run and resumed from its checkpoint ends with the bytes of the same job
+/// run without a stop (policy and curve), leaves a record, and removes its checkpoint.
+fn assert_resume_is_exact(
+    stem: &str,
+    train: &dyn Fn(&std::path::Path, &JobRun) -> anyhow::Result<tamp::train::JobSummary>,
+) {
+    let (whole, cut) = (temp(&format!("whole-{stem}")), temp(&format!("cut-{stem}")));
+    let checkpointed = |progress| JobRun {
+        checkpoints: true,
+        ..JobRun::plain(progress)
+    };
+    train(&whole, &checkpointed(&Silent)).unwrap();
+    // Training in checkpointed segments steps exactly as one uninterrupted call.
+    let plain = temp(&format!("plain-{stem}"));
+    train(&plain, &JobRun::plain(&Silent)).unwrap();
+    assert_eq!(
+        std::fs::read(policy_path(&whole, stem)).unwrap(),
+        std::fs::read(policy_path(&plain, stem)).unwrap(),
+        "checkpointing changed the policy"
+    );
+    let stop = CancelAt {
+        cancel: tamp::cancel::Cancel::new(),
+        at: 1_500,
+    };
+    let run = JobRun {
+        cancel: stop.cancel.clone(),
+        ..checkpointed(&stop)
+    };
+    let err = train(&cut, &run).unwrap_err();
+    assert!(err.chain().any(|c| c.is::<tamp::setup::Interrupted>()), "{err:#}");
+    assert!(checkpoint_dir(&cut, stem).join("state.json").is_file(), "{err:#}");
+    assert!(!policy_path(&cut, stem).exists(), "a stopped job exports nothing");
+    let resumed = JobRun {
+        resume: true,
+        ..checkpointed(&Silent)
+    };
+    train(&cut, &resumed).unwrap();
+    for file in [format!("{stem}.safetensors"), format!("curves/{stem}.csv")] {
+        assert_eq!(
+            std::fs::read(whole.join(&file)).unwrap(),
+            std::fs::read(cut.join(&file)).unwrap(),
+            "{file} differs after the resume"
+        );
+    }
+    assert!(job_record_path(&cut, stem).is_file());
+    assert!(
+        !checkpoint_dir(&cut, stem).exists(),
+        "the finished job keeps its checkpoint"
+    );
+    // Resumed again, the finished job is kept, not retrained (the policy file is untouched).
+    let before = std::fs::metadata(policy_path(&cut, stem))
+        .unwrap()
+        .modified()
+        .unwrap();
+    train(&cut, &resumed).unwrap();
+    let after = std::fs::metadata(policy_path(&cut, stem))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(before, after, "a finished job was trained again");
+}
+
+#[test]
+fn a_stopped_option_job_resumes_to_the_same_bits() {
+    let engine = EngineConfig::default();
+    let mut tc = tiny_config(5);
+    tc.option_ddpg.checkpoint_every = 1_000;
+    assert_resume_is_exact("left", &|out, run| {
+        train_option_job(&engine, &tc, "Left", Control::Pure, out, run)
+    });
+}
+
+#[test]
+fn a_stopped_high_level_job_resumes_to_the_same_bits() {
+    let engine = EngineConfig::default();
+    let mut tc = tiny_config(6);
+    tc.high_level_dqn.total_steps = 2_500;
+    tc.high_level_dqn.warmup_steps = 500;
+    tc.high_level_dqn.log_every = 500;
+    tc.high_level_dqn.checkpoint_every = 1_000;
+    assert_resume_is_exact("high_level_simple", &|out, run| {
+        train_high_level_job(&engine, &tc, "simple", &pretrained_dir(), out, run)
+    });
 }
 
 #[test]

@@ -437,6 +437,41 @@ fn snapshot_restore_forks_a_world() {
 }
 
 #[test]
+fn snapshot_bytes_round_trip_and_reject_foreign_bytes() {
+    let mut a = batch("stopped-car", 10, 8, AutoReset::Disabled);
+    for _ in 0..40 {
+        a.step(None);
+    }
+    let snap = a.snapshot(3);
+    let mut bytes = Vec::new();
+    snap.to_bytes(&mut bytes);
+    let back = tamp_engine::world::WorldSnapshot::from_bytes(&bytes).expect("its own bytes");
+    assert_eq!(back, snap);
+    // One byte short, one byte long, and a bool byte of 2 (`live` is the first world field
+    // after the vehicle fields; any bool works) are not a snapshot.
+    assert!(tamp_engine::world::WorldSnapshot::from_bytes(&bytes[..bytes.len() - 1]).is_none());
+    let mut long = bytes.clone();
+    long.push(0);
+    assert!(tamp_engine::world::WorldSnapshot::from_bytes(&long).is_none());
+    let bools: Vec<usize> = (0..bytes.len())
+        .filter(|&i| {
+            let mut b = bytes.clone();
+            b[i] = 2;
+            tamp_engine::world::WorldSnapshot::from_bytes(&b).is_none()
+        })
+        .collect();
+    assert!(!bools.is_empty(), "no byte is a checked bool");
+    // Restored from bytes into another batch, the world steps on to the same bits.
+    let mut other = batch("no-stopped-car", 10, 1, AutoReset::Disabled);
+    other.restore(7, &back);
+    for _ in 0..100 {
+        a.step(None);
+        other.step(None);
+    }
+    assert_eq!(state_bits(&a, 3), state_bits(&other, 7));
+}
+
+#[test]
 fn auto_reset_modes() {
     // A world that ends at once: the ego is placed over the stopped car.
     let cfg = EngineConfig::default();

@@ -128,6 +128,15 @@ impl DdpgConfig {
     }
 
     /// Check value ranges.
+    /// The config with `checkpoint_every` cleared: what determines the trained result (how
+    /// often a run is checkpointed does not), as exports record it and resumes compare it.
+    pub fn without_checkpointing(&self) -> Self {
+        Self {
+            checkpoint_every: 0,
+            ..self.clone()
+        }
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let bad = |k: &str, why: &str| Err(format!("`{k}` {why}"));
         crate::config::check_shared(
@@ -402,6 +411,12 @@ impl Ddpg {
         self.updates
     }
 
+    /// Every curve row logged since step 0 (a resumed learner has the rows of the run it
+    /// continues).
+    pub fn curve(&self) -> &[CurveRow] {
+        &self.stats.curve
+    }
+
     /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of `train`.
     pub fn set_checkpoint_dir(&mut self, dir: Option<PathBuf>) {
         self.checkpoint_dir = dir;
@@ -597,6 +612,7 @@ impl Ddpg {
                     actor_loss: p.actor_loss,
                 };
                 hook.on_log(&row);
+                self.stats.curve.push(row.clone());
                 report.curve.push(row);
             }
             let ce = self.cfg.checkpoint_every;
@@ -605,6 +621,10 @@ impl Ddpg {
                 && before / ce != self.step / ce
             {
                 self.save_checkpoint(&dir, Some(&*env))?;
+            }
+            if hook.stop() {
+                report.stopped = true;
+                break;
             }
         }
         if let Some(dir) = self.checkpoint_dir.clone() {
@@ -803,7 +823,7 @@ impl Ddpg {
         let meta = ExportMeta {
             feature_layout: feature_layout.into(),
             command: command.into(),
-            config_json: serde_json::to_string(&self.cfg).unwrap_or_default(),
+            config_json: serde_json::to_string(&self.cfg.without_checkpointing()).unwrap_or_default(),
         };
         checkpoint::export_safetensors(&self.actor_mlp(), "actor", &meta, path)
     }

@@ -35,6 +35,12 @@ pub trait TrainHook {
     fn on_episode(&mut self, _ret: f64, _len: u64) {}
     /// Every `log_every` steps, with the row appended to the curve.
     fn on_log(&mut self, _row: &CurveRow) {}
+    /// Asked after every vectorised step: `true` ends `train` there (a cancellation). The
+    /// learner's state is then exactly that of an uninterrupted run at the same step, so a
+    /// checkpoint saved now resumes to the same bits.
+    fn stop(&self) -> bool {
+        false
+    }
 }
 
 impl TrainHook for () {}
@@ -49,11 +55,78 @@ pub struct CurveRow {
     /// Episodes finished.
     pub episodes: u64,
     /// Mean return of the last 100 episodes (NaN before the first).
+    #[serde(with = "non_finite")]
     pub recent_return: f64,
     /// Critic / Q loss.
+    #[serde(with = "non_finite")]
     pub loss: f32,
     /// Actor loss (DDPG).
+    #[serde(with = "non_finite")]
     pub actor_loss: f32,
+}
+
+/// JSON has no NaN or infinity: such a float is written as the string `"NaN"`, `"inf"` or
+/// `"-inf"` (a curve row before the first episode has a NaN return) and read back to the same
+/// value; finite floats stay numbers.
+mod non_finite {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub trait Float: Copy {
+        fn to_f64(self) -> f64;
+        fn from_f64(v: f64) -> Self;
+    }
+    impl Float for f64 {
+        fn to_f64(self) -> f64 {
+            self
+        }
+        fn from_f64(v: f64) -> Self {
+            v
+        }
+    }
+    impl Float for f32 {
+        fn to_f64(self) -> f64 {
+            self as f64
+        }
+        fn from_f64(v: f64) -> Self {
+            v as f32
+        }
+    }
+
+    pub fn serialize<T: Float + serde::Serialize, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        let x = v.to_f64();
+        if x.is_nan() {
+            s.serialize_str("NaN")
+        } else if x.is_infinite() {
+            s.serialize_str(if x > 0.0 { "inf" } else { "-inf" })
+        } else {
+            v.serialize(s)
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Repr<T> {
+        Number(T),
+        Text(String),
+    }
+
+    pub fn deserialize<'de, T, D>(d: D) -> Result<T, D::Error>
+    where
+        T: Float + Deserialize<'de>,
+        D: Deserializer<'de>,
+    {
+        match Repr::<T>::deserialize(d)? {
+            Repr::Number(v) => Ok(v),
+            Repr::Text(t) => match t.as_str() {
+                "NaN" => Ok(T::from_f64(f64::NAN)),
+                "inf" => Ok(T::from_f64(f64::INFINITY)),
+                "-inf" => Ok(T::from_f64(f64::NEG_INFINITY)),
+                _ => Err(serde::de::Error::custom(format!(
+                    "expected a number, got \"{t}\""
+                ))),
+            },
+        }
+    }
 }
 
 /// What `train` returns.
@@ -69,6 +142,8 @@ pub struct TrainReport {
     pub recent_return: Option<f64>,
     /// Curve rows written during this call.
     pub curve: Vec<CurveRow>,
+    /// The call ended early because the hook asked it to stop (`TrainHook::stop`).
+    pub stopped: bool,
 }
 
 /// Write curve rows as CSV (header `step,updates,episodes,recent_return,loss,actor_loss`).
@@ -97,6 +172,10 @@ pub(crate) struct EpisodeStats {
     pub len: Vec<u64>,
     pub recent: std::collections::VecDeque<f64>,
     pub episodes: u64,
+    /// Every curve row since step 0, across resumed runs (a checkpoint carries it, so a
+    /// resumed run's curve is the uninterrupted run's). Empty in older checkpoints.
+    #[serde(default)]
+    pub curve: Vec<CurveRow>,
 }
 
 impl EpisodeStats {
@@ -106,6 +185,7 @@ impl EpisodeStats {
             len: vec![0; n],
             recent: Default::default(),
             episodes: 0,
+            curve: Vec::new(),
         }
     }
     /// Account for one step's rewards; returns the environments whose episode ended.

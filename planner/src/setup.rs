@@ -17,8 +17,8 @@ use crate::options::training::Control;
 #[error("{0}")]
 pub struct BadInput(pub String);
 
-/// A run stopped by a cancellation (Ctrl-C, SIGTERM) after finishing what it wrote: the
-/// command line exits with 130 for it.
+/// A run stopped by a cancellation (SIGINT, SIGTERM, SIGHUP) after finishing what it wrote:
+/// the command line exits with 128 + the signal's number for it (130, 143, 129).
 #[derive(Debug, thiserror::Error)]
 #[error("interrupted: {0}")]
 pub struct Interrupted(pub String);

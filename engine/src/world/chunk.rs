@@ -41,6 +41,58 @@ pub const REWARD_TERMS: [&str; 9] = [
 ];
 pub const N_TERMS: usize = REWARD_TERMS.len();
 
+/// Plain data with a fixed little-endian byte form (`WorldSnapshot::to_bytes`).
+trait Plain: Sized {
+    fn put(&self, out: &mut Vec<u8>);
+    fn get(input: &mut &[u8]) -> Option<Self>;
+}
+
+fn take<const N: usize>(input: &mut &[u8]) -> Option<[u8; N]> {
+    let (head, rest) = input.split_first_chunk::<N>()?;
+    *input = rest;
+    Some(*head)
+}
+
+macro_rules! plain_number {
+    ($($t:ty),*) => {$(
+        impl Plain for $t {
+            fn put(&self, out: &mut Vec<u8>) {
+                out.extend_from_slice(&self.to_le_bytes());
+            }
+            fn get(input: &mut &[u8]) -> Option<Self> {
+                take(input).map(<$t>::from_le_bytes)
+            }
+        }
+    )*};
+}
+plain_number!(f32, u8, u32, i32, u64);
+
+impl Plain for bool {
+    fn put(&self, out: &mut Vec<u8>) {
+        out.push(*self as u8);
+    }
+    fn get(input: &mut &[u8]) -> Option<Self> {
+        match take::<1>(input)?[0] {
+            0 => Some(false),
+            1 => Some(true),
+            _ => None,
+        }
+    }
+}
+
+impl<T: Plain + Copy + Default, const N: usize> Plain for [T; N] {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.iter().for_each(|x| x.put(out));
+    }
+    fn get(input: &mut &[u8]) -> Option<Self> {
+        let mut a = [T::default(); N];
+        for x in a.iter_mut() {
+            *x = T::get(input)?;
+        }
+        Some(a)
+    }
+}
+
 /// Declares the chunk's fields once and derives the chunk, the one-world snapshot and the
 /// copies between them, so a new field cannot be forgotten in snapshots.
 macro_rules! soa {
@@ -103,6 +155,26 @@ macro_rules! soa {
             fn clear_lane(&mut self, l: usize) {
                 $(for k in 0..SLOTS { self.$vf[k][l] = $vd; })*
                 $(self.$wf[l] = $wd;)*
+            }
+        }
+
+        impl WorldSnapshot {
+            /// The snapshot as bytes: every field in declaration order, little-endian, bools
+            /// as one byte (what a training checkpoint stores of its worlds).
+            pub fn to_bytes(&self, out: &mut Vec<u8>) {
+                $(self.$vf.put(out);)*
+                $(self.$wf.put(out);)*
+            }
+
+            /// Reads [`WorldSnapshot::to_bytes`]'s bytes; `None` unless they are exactly one
+            /// snapshot of this build's layout (a bool byte other than 0 or 1 is rejected).
+            pub fn from_bytes(mut bytes: &[u8]) -> Option<WorldSnapshot> {
+                let input = &mut bytes;
+                let s = WorldSnapshot {
+                    $($vf: Plain::get(input)?,)*
+                    $($wf: Plain::get(input)?,)*
+                };
+                input.is_empty().then_some(s)
             }
         }
     };

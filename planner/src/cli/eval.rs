@@ -157,6 +157,7 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         policies_fnv: tamp::eval::policies_fingerprint(&tamp::options::learned::pretrained_dir()),
         version: env!("CARGO_PKG_VERSION").into(),
         shard,
+        partial: false,
     };
     let setup = EvalSetup {
         config,
@@ -181,13 +182,23 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
     } else {
         Box::new(crate::cli::progress::Bars::worlds())
     };
-    let (run, mut timing) =
-        with_threads(args.threads, || evaluate(&setup, &planner_cfg, progress.as_ref()))??;
+    let cancel = crate::cli::signals::cancel_on_signal();
+    let (run, mut timing) = with_threads(args.threads, || {
+        evaluate(&setup, &planner_cfg, progress.as_ref(), &cancel)
+    })??;
     timing.total_s = start.elapsed().as_secs_f64();
     let table = write_outputs(&setup.config, &run, &timing, &args.out)?;
     print!("{table}");
     report_files(&args.out, shard);
     println!("wall time: {:.1} s on {} threads", timing.total_s, timing.threads);
+    if run.header.partial {
+        return Err(tamp::setup::Interrupted(format!(
+            "the partial results of {} world episodes are in {}",
+            run.outcomes.len(),
+            args.out.display()
+        ))
+        .into());
+    }
     Ok(())
 }
 

@@ -51,7 +51,8 @@ enum Command {
     Bench(bench::BenchArgs),
 }
 
-/// Exit codes: 0 success, 1 runtime failure, 2 bad input (arguments, configs, formulas, files).
+/// Exit codes: 0 success, 1 runtime failure, 2 bad input (arguments, configs, formulas, files),
+/// 130 / 143 / 129 stopped by SIGINT / SIGTERM / SIGHUP after finishing what it wrote.
 pub fn main() -> ExitCode {
     // A closed pipe (`tamp sim ... | head`) ends the process quietly, as it does any Unix
     // filter, instead of a panic at the next print.
@@ -88,12 +89,13 @@ pub fn main() -> ExitCode {
     }
 }
 
-/// Errors caused by the user's input exit with 2; everything else with 1.
+/// Errors caused by the user's input exit with 2, interrupted runs with 128 + the signal's
+/// number; everything else with 1.
 pub use tamp::setup::BadInput;
 
 fn exit_code_of(e: &anyhow::Error) -> u8 {
     if e.chain().any(|c| c.is::<tamp::setup::Interrupted>()) {
-        130
+        signals::interrupted_exit_code()
     } else if e.chain().any(|c| c.is::<BadInput>()) {
         2
     } else {

@@ -16,8 +16,9 @@ use tamp::options::learned::pretrained_dir;
 use tamp::options::training::Control;
 use tamp::train::manifest::{self, ship_dir};
 use tamp::train::{
-    HIGH_LEVEL_SETS, JobSummary, PAPER_TOML, Rates, TrainConfig, eval_high_levels, eval_options, rates_table,
-    set_control, train_end_to_end_job, train_high_level_job, train_option_job,
+    HIGH_LEVEL_SETS, JobRun, JobSummary, PAPER_TOML, Rates, TrainConfig, checkpoint_dir, end_to_end_stem,
+    eval_high_levels, eval_options, high_level_stem, job_record_path, rates_table, set_control,
+    train_end_to_end_job, train_high_level_job, train_option_job,
 };
 
 #[derive(Args, Debug)]
@@ -40,8 +41,60 @@ struct Common {
     /// Override the base seed (and every `[seeds]` entry of the config).
     #[arg(long)]
     seed: Option<u64>,
+    /// Continue the run in the output directory: finished jobs (`jobs/<stem>.json` with the
+    /// same inputs) are kept, interrupted ones continue from `checkpoints/<stem>/` to the bits
+    /// an uninterrupted run ends with.
+    #[arg(long, conflicts_with = "force")]
+    resume: bool,
+    /// Replace the checkpoints and job records of an earlier run in the output directory
+    /// (without it, or --resume, they are an error).
+    #[arg(long)]
+    force: bool,
     #[command(flatten)]
     world: WorldArgs,
+}
+
+impl Common {
+    /// How this command's jobs run: checkpoints in the output directory, the process's
+    /// signal flag, resumed with --resume.
+    fn job_run<'a>(&self, progress: &'a dyn tamp::progress::Progress) -> JobRun<'a> {
+        JobRun {
+            progress,
+            checkpoints: true,
+            resume: self.resume,
+            cancel: crate::cli::signals::cancel_on_signal(),
+        }
+    }
+}
+
+/// Before any training: the jobs' checkpoints and records of an earlier run in `out` are an
+/// error unless the run resumes them (--resume) or replaces them (--force, removed now).
+fn check_earlier_run(common: &Common, out: &Path, stems: &[String]) -> anyhow::Result<()> {
+    if common.resume {
+        return Ok(());
+    }
+    for stem in stems {
+        for path in [checkpoint_dir(out, stem), job_record_path(out, stem)] {
+            if !path.exists() {
+                continue;
+            }
+            if !common.force {
+                return Err(BadInput(format!(
+                    "--out {}: {} is from an earlier run (--resume continues it, --force replaces it)",
+                    out.display(),
+                    path.display()
+                ))
+                .into());
+            }
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        }
+    }
+    Ok(())
 }
 
 #[derive(Subcommand, Debug)]
@@ -199,6 +252,17 @@ enum Job {
     EndToEnd(usize),
 }
 
+impl Job {
+    /// The job's policy file stem (also its checkpoint's and record's name).
+    fn stem(&self) -> String {
+        match self {
+            Job::Option(name, control) => control.stem(name),
+            Job::HighLevel(set) => high_level_stem(set).to_string(),
+            Job::EndToEnd(h) => end_to_end_stem(*h),
+        }
+    }
+}
+
 fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     // The code that runs is the code at the start (the tree may change while it trains).
     let commit = git_commit();
@@ -229,11 +293,14 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     let controls = [Control::Pure, Control::Residual];
     let slot = |c: Control| controls.iter().position(|&x| x == c).unwrap_or(0);
     let n_options = tc.options.len();
+    let stems: Vec<String> = queue.iter().map(Job::stem).collect();
+    check_earlier_run(&common, &out, &stems)?;
     let queue = Mutex::new(queue);
     let options_done = [AtomicUsize::new(0), AtomicUsize::new(0)];
     let options_failed = [AtomicUsize::new(0), AtomicUsize::new(0)];
     let results: Mutex<Vec<(usize, anyhow::Result<JobSummary>)>> = Mutex::new(Vec::new());
     let multi = crate::cli::progress::Bars::steps(Some(indicatif::MultiProgress::new()));
+    let run = common.job_run(&multi);
     let start = Instant::now();
     let order: Vec<Job> = queue.lock().expect("queue").iter().cloned().collect();
     let index_of = |j: &Job| {
@@ -246,12 +313,15 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
         for _ in 0..tc.jobs {
             s.spawn(|| {
                 loop {
+                    if run.cancel.is_cancelled() {
+                        break;
+                    }
                     let Some(job) = queue.lock().expect("queue").pop_front() else {
                         break;
                     };
                     let r = match &job {
                         Job::Option(name, control) => {
-                            let r = train_option_job(&engine, &tc, name, *control, &out, &multi);
+                            let r = train_option_job(&engine, &tc, name, *control, &out, &run);
                             if r.is_err() {
                                 options_failed[slot(*control)].fetch_add(1, Ordering::SeqCst);
                             }
@@ -261,19 +331,25 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
                         Job::HighLevel(set) => {
                             let trained = set_control(set).filter(|c| *c != Control::BaseLaw);
                             if let Some(c) = trained {
-                                while options_done[slot(c)].load(Ordering::SeqCst) < n_options {
+                                while options_done[slot(c)].load(Ordering::SeqCst) < n_options
+                                    && !run.cancel.is_cancelled()
+                                {
                                     std::thread::sleep(std::time::Duration::from_millis(200));
                                 }
                             }
-                            if trained.is_some_and(|c| options_failed[slot(c)].load(Ordering::SeqCst) > 0) {
+                            if run.cancel.is_cancelled() {
+                                Err(tamp::setup::Interrupted(format!("{set} high level not started")).into())
+                            } else if trained
+                                .is_some_and(|c| options_failed[slot(c)].load(Ordering::SeqCst) > 0)
+                            {
                                 Err(anyhow::anyhow!(
                                     "high level over the {set} options: an option failed to train"
                                 ))
                             } else {
-                                train_high_level_job(&engine, &tc, set, &out, &out, &multi)
+                                train_high_level_job(&engine, &tc, set, &out, &out, &run)
                             }
                         }
-                        Job::EndToEnd(h) => train_end_to_end_job(&engine, &tc, *h, &out, &multi),
+                        Job::EndToEnd(h) => train_end_to_end_job(&engine, &tc, *h, &out, &run),
                     };
                     results.lock().expect("results").push((index_of(&job), r));
                 }
@@ -284,13 +360,35 @@ fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
     results.sort_by_key(|(i, _)| *i);
     let mut rows = Vec::new();
     let mut errors = Vec::new();
+    let mut stopped = Vec::new();
     for (_, r) in results {
         match r {
             Ok(s) => rows.push(s),
+            Err(e) if e.chain().any(|c| c.is::<tamp::setup::Interrupted>()) => stopped.push(format!("{e:#}")),
             Err(e) => errors.push(format!("{e:#}")),
         }
     }
     let seconds = start.elapsed().as_secs_f64();
+    if run.cancel.is_cancelled() {
+        // No summary.json: it describes a finished run. The finished jobs have their records
+        // (jobs/), the stopped ones their checkpoints; --resume continues from both.
+        print_summary(&rows);
+        for s in &stopped {
+            println!("{s}");
+        }
+        return Err(tamp::setup::Interrupted(format!(
+            "train all stopped after {seconds:.1} s: {} of {} jobs finished, {} with a checkpoint; \
+             continue with `tamp train all --resume --out {}` (and the same config)",
+            rows.len(),
+            stems.len(),
+            stems
+                .iter()
+                .filter(|s| tamp::train::checkpoint_dir(&out, s).is_dir())
+                .count(),
+            out.display()
+        ))
+        .into());
+    }
     print_summary(&rows);
     println!(
         "train all: {} jobs in {:.1} s ({} failed)",
@@ -384,7 +482,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             if control == Control::BaseLaw {
                 return Err(BadInput("--control base-law has nothing to train".into()).into());
             }
-            let s = train_option_job(&engine, &tc, &name, control, &tc.out_dir, &Bars::steps(None))?;
+            check_earlier_run(&common, &tc.out_dir, &[control.stem(&name)])?;
+            let bars = Bars::steps(None);
+            let s = train_option_job(&engine, &tc, &name, control, &tc.out_dir, &common.job_run(&bars))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;
@@ -406,7 +506,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let engine = common.world.engine()?;
             let default = if ship { ship_dir() } else { tc.out_dir.clone() };
             let policies = policies.unwrap_or(default);
-            let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, &Bars::steps(None))?;
+            check_earlier_run(&common, &tc.out_dir, &[high_level_stem(&set).to_string()])?;
+            let bars = Bars::steps(None);
+            let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, &common.job_run(&bars))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;
@@ -419,7 +521,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 return Err(BadInput("--hidden must be at least 1".into()).into());
             }
             let engine = common.world.engine()?;
-            let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, &Bars::steps(None))?;
+            check_earlier_run(&common, &tc.out_dir, &[end_to_end_stem(hidden)])?;
+            let bars = Bars::steps(None);
+            let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, &common.job_run(&bars))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
                 ship_alone(&common, &tc.out_dir, &s)?;

@@ -144,6 +144,10 @@ pub struct RunHeader {
     pub version: String,
     /// Only in shard files.
     pub shard: Option<Shard>,
+    /// The run was stopped (SIGINT, SIGTERM, SIGHUP): `outcomes` hold only the worlds that
+    /// finished before the stop, so its table is not Table 1 (merge refuses such shards).
+    #[serde(default)]
+    pub partial: bool,
 }
 
 /// Whether a row could run: `error` holds why not.
@@ -237,10 +241,14 @@ pub fn driver(
 }
 
 /// Runs the evaluation (the worlds of `shard`, or all) on the current rayon pool.
+///
+/// When `cancel` is set, the worlds that have not started are skipped (each running one
+/// finishes, well under a second) and the run comes back with `header.partial` set.
 pub fn evaluate(
     setup: &EvalSetup,
     planner_cfg: &crate::config::PlannerConfig,
     progress: &dyn crate::progress::Progress,
+    cancel: &crate::cancel::Cancel,
 ) -> anyhow::Result<(RunFile, Timing)> {
     let start = Instant::now();
     let cfg = &setup.config;
@@ -273,6 +281,9 @@ pub fn evaluate(
     for (env, generator) in cfg.envs.iter().zip(&setup.generators) {
         for (row, driver) in cfg.rows.iter().zip(&drivers) {
             let Ok(driver) = driver else { continue };
+            if cancel.is_cancelled() {
+                break;
+            }
             let row_start = Instant::now();
             // Fails here (bad input, before any world runs) rather than inside the workers.
             let seed = setup.header.seed;
@@ -289,11 +300,15 @@ pub fn evaluate(
                             .expect("the same worker was built above")
                     },
                     |worker, &i| {
+                        if cancel.is_cancelled() {
+                            return None;
+                        }
                         let r = worker.run(driver, &env.id, &row.id, i);
                         bar.inc(1);
-                        r
+                        Some(r)
                     },
                 )
+                .flatten()
                 .collect();
             bar.finish();
             for (o, ms) in results {
@@ -309,9 +324,11 @@ pub fn evaluate(
         }
     }
     timing.total_s = start.elapsed().as_secs_f64();
+    let mut header = setup.header.clone();
+    header.partial = cancel.is_cancelled();
     Ok((
         RunFile {
-            header: setup.header.clone(),
+            header,
             availability,
             outcomes,
         },
@@ -399,17 +416,28 @@ pub fn write_outputs(
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
     let rows = table(config, run);
+    let banner = if run.header.partial {
+        format!(
+            "PARTIAL: the run was stopped after {} world episodes; each row's n counts the worlds it finished.\n\n",
+            run.outcomes.len()
+        )
+    } else {
+        String::new()
+    };
     if let Some(s) = run.header.shard {
         let stem = format!("shard-{}-of-{}", s.index, s.count);
         write(&out.join(format!("{stem}.json")), &json(run)?)?;
         write(&out.join(format!("{stem}.timing.json")), &json(timing)?)?;
     } else {
         write(&out.join("worlds.json"), &json(run)?)?;
-        write(&out.join("table1.md"), &report::markdown(config, run, &rows))?;
+        write(
+            &out.join("table1.md"),
+            &format!("{banner}{}", report::markdown(config, run, &rows)),
+        )?;
         write(&out.join("table1.csv"), &report::csv(config, &rows))?;
         write(&out.join("timing.json"), &json(timing)?)?;
     }
-    Ok(report::console(config, &run.header, &rows))
+    Ok(format!("{banner}{}", report::console(config, &run.header, &rows)))
 }
 
 /// The fields in which two run headers differ, for merge's message.
@@ -514,6 +542,13 @@ pub fn merge(inputs: &[PathBuf]) -> anyhow::Result<(EvalConfig, RunFile, Timing)
                 f.display()
             ))
         })?;
+        if run.header.partial {
+            return Err(BadInput(format!(
+                "{}: a partial shard (its run was stopped before every world finished; run that shard again)",
+                f.display()
+            ))
+            .into());
+        }
         if let Some((f0, r0)) = &first {
             let mut h = run.header.clone();
             h.shard = r0.header.shard;

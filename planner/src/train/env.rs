@@ -3,8 +3,9 @@
 
 use std::sync::Arc;
 
+use serde_json::{Value, json};
 use tamp_engine::config::EngineConfig;
-use tamp_engine::world::EngineError;
+use tamp_engine::world::{EngineError, WorldSnapshot};
 use tamp_engine::{AutoReset, FEATURES, Generator, Reason, ScenarioSet, TrafficScenario, WorldBatch};
 use tamp_learners::{ActionSpace, Actions, StepOut, VecEnv};
 
@@ -56,6 +57,113 @@ fn outcome_of(reason: Reason) -> Outcome {
         Reason::Violation => Outcome::Violation,
         Reason::Collision => Outcome::Collision,
         _ => Outcome::Other,
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Checkpoint state: what a training checkpoint stores of an environment, so a resumed run
+// steps on to the same bits (`VecEnv::save_state`). Floats are stored as their bits.
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Option<Vec<u8>> {
+    if !s.len().is_multiple_of(2) {
+        return None;
+    }
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
+        .collect()
+}
+
+/// Every world of the batch, one hex string of `WorldSnapshot::to_bytes` each.
+fn save_worlds(batch: &WorldBatch) -> Value {
+    let mut bytes = Vec::new();
+    let worlds: Vec<String> = (0..batch.len())
+        .map(|w| {
+            bytes.clear();
+            batch.snapshot(w).to_bytes(&mut bytes);
+            hex(&bytes)
+        })
+        .collect();
+    json!(worlds)
+}
+
+fn load_worlds(batch: &mut WorldBatch, v: &Value) -> Result<(), String> {
+    let worlds = v.as_array().ok_or("`worlds` is not a list")?;
+    if worlds.len() != batch.len() {
+        return Err(format!(
+            "{} worlds saved, the environment has {}",
+            worlds.len(),
+            batch.len()
+        ));
+    }
+    let snaps = worlds
+        .iter()
+        .enumerate()
+        .map(|(w, s)| {
+            s.as_str()
+                .and_then(unhex)
+                .and_then(|b| WorldSnapshot::from_bytes(&b))
+                .ok_or_else(|| format!("world {w}: not a world snapshot of this engine build"))
+        })
+        .collect::<Result<Vec<_>, String>>()?;
+    batch.restore_many(snaps.iter().enumerate());
+    Ok(())
+}
+
+fn outcome_code(o: Option<Outcome>) -> u8 {
+    match o {
+        None => 0,
+        Some(Outcome::Success) => 1,
+        Some(Outcome::Violation) => 2,
+        Some(Outcome::Collision) => 3,
+        Some(Outcome::Other) => 4,
+    }
+}
+
+fn outcome_of_code(c: u64) -> Result<Option<Outcome>, String> {
+    Ok(match c {
+        0 => None,
+        1 => Some(Outcome::Success),
+        2 => Some(Outcome::Violation),
+        3 => Some(Outcome::Collision),
+        4 => Some(Outcome::Other),
+        _ => return Err(format!("unknown outcome code {c}")),
+    })
+}
+
+/// `v[key]` as a list of `n` values read by `f`.
+fn list<T>(v: &Value, key: &str, n: usize, f: impl Fn(&Value) -> Option<T>) -> Result<Vec<T>, String> {
+    let a = v[key].as_array().ok_or_else(|| format!("`{key}` is missing"))?;
+    if a.len() != n {
+        return Err(format!("`{key}` has {} entries, expected {n}", a.len()));
+    }
+    a.iter()
+        .map(|x| f(x).ok_or_else(|| format!("`{key}`: bad entry {x}")))
+        .collect()
+}
+
+fn u32_of(x: &Value) -> Option<u32> {
+    x.as_u64().and_then(|v| u32::try_from(v).ok())
+}
+
+fn f32_bits(xs: &[f32]) -> Value {
+    json!(xs.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+}
+
+fn f32_of_bits(x: &Value) -> Option<f32> {
+    u32_of(x).map(f32::from_bits)
+}
+
+fn check_seed(v: &Value, seed: u64) -> Result<(), String> {
+    match v["seed"].as_u64() {
+        Some(s) if s == seed => Ok(()),
+        other => Err(format!(
+            "saved for seed {other:?}, the environment has seed {seed}"
+        )),
     }
 }
 
@@ -204,6 +312,35 @@ impl VecEnv for OptionEnv {
         self.begin_all();
         obs.copy_from_slice(self.batch.features());
     }
+    fn save_state(&self) -> Option<Value> {
+        Some(json!({
+            "seed": self.seed,
+            "worlds": save_worlds(&self.batch),
+            "episode": self.episode,
+            "start_x": f32_bits(&self.start_x),
+            "controls": self.controls.iter().map(|c| [c[0].to_bits(), c[1].to_bits()]).collect::<Vec<_>>(),
+            "last_outcome": self.last_outcome.iter().map(|o| outcome_code(*o)).collect::<Vec<_>>(),
+            "finished": self.finished,
+        }))
+    }
+    fn load_state(&mut self, v: &Value) -> Result<(), String> {
+        let n = self.batch.len();
+        check_seed(v, self.seed)?;
+        let episode = list(v, "episode", n, u32_of)?;
+        let start_x = list(v, "start_x", n, f32_of_bits)?;
+        let controls = list(v, "controls", n, |c| {
+            Some([f32_of_bits(c.get(0)?)?, f32_of_bits(c.get(1)?)?])
+        })?;
+        let last_outcome = list(v, "last_outcome", n, |c| outcome_of_code(c.as_u64()?).ok())?;
+        let finished = list(v, "finished", n, u32_of)?;
+        load_worlds(&mut self.batch, &v["worlds"])?;
+        self.episode = episode;
+        self.start_x = start_x;
+        self.controls = controls;
+        self.last_outcome = last_outcome;
+        self.finished = finished;
+        Ok(())
+    }
     fn step(&mut self, actions: Actions<'_>, out: &mut StepOut) {
         if let Actions::Continuous(a) = actions {
             for w in 0..self.controls.len() {
@@ -310,6 +447,35 @@ impl VecEnv for HighLevelEnv {
         self.last_outcome.fill(None);
         self.ret.fill(0.0);
         obs.copy_from_slice(self.batch.features());
+    }
+    fn save_state(&self) -> Option<Value> {
+        Some(json!({
+            "seed": self.seed,
+            "worlds": save_worlds(&self.batch),
+            "episode": self.episode,
+            "controls": self.controls.iter().map(|c| [c[0].to_bits(), c[1].to_bits()]).collect::<Vec<_>>(),
+            "last_outcome": self.last_outcome.iter().map(|o| outcome_code(*o)).collect::<Vec<_>>(),
+            "last_return": f32_bits(&self.last_return),
+            "ret": f32_bits(&self.ret),
+        }))
+    }
+    fn load_state(&mut self, v: &Value) -> Result<(), String> {
+        let n = self.batch.len();
+        check_seed(v, self.seed)?;
+        let episode = list(v, "episode", n, u32_of)?;
+        let controls = list(v, "controls", n, |c| {
+            Some([f32_of_bits(c.get(0)?)?, f32_of_bits(c.get(1)?)?])
+        })?;
+        let last_outcome = list(v, "last_outcome", n, |c| outcome_of_code(c.as_u64()?).ok())?;
+        let last_return = list(v, "last_return", n, f32_of_bits)?;
+        let ret = list(v, "ret", n, f32_of_bits)?;
+        load_worlds(&mut self.batch, &v["worlds"])?;
+        self.episode = episode;
+        self.controls = controls;
+        self.last_outcome = last_outcome;
+        self.last_return = last_return;
+        self.ret = ret;
+        Ok(())
     }
     fn step(&mut self, actions: Actions<'_>, out: &mut StepOut) {
         let Actions::Discrete(a) = actions else { return };
