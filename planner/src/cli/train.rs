@@ -263,9 +263,7 @@ impl Job {
     }
 }
 
-fn run_all(common: Common, ship: bool) -> anyhow::Result<()> {
-    // The code that runs is the code at the start (the tree may change while it trains).
-    let commit = git_commit();
+fn run_all(common: Common, ship: bool, commit: String) -> anyhow::Result<()> {
     let (tc, config_name) = load_config(&common)?;
     let engine = common.world.engine()?;
     let out = tc.out_dir.clone();
@@ -442,9 +440,9 @@ fn ship_to_pretrained(out: &Path, summary: &Summary) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--ship` of a job trained alone: its policy into configs/pretrained/, its entry (with this
-/// commit and command) into the manifest.
-fn ship_alone(common: &Common, out: &Path, job: &JobSummary) -> anyhow::Result<()> {
+/// `--ship` of a job trained alone: its policy into configs/pretrained/, its entry (with the
+/// commit the job started from, and this command) into the manifest.
+fn ship_alone(common: &Common, out: &Path, job: &JobSummary, commit: &str) -> anyhow::Result<()> {
     let config_text = match &common.config {
         Some(p) => Some(std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?),
         None => None,
@@ -454,7 +452,7 @@ fn ship_alone(common: &Common, out: &Path, job: &JobSummary) -> anyhow::Result<(
         out,
         &ship_dir(),
         job,
-        &git_commit(),
+        commit,
         &command,
         config_text.as_deref(),
     )?;
@@ -463,8 +461,10 @@ fn ship_alone(common: &Common, out: &Path, job: &JobSummary) -> anyhow::Result<(
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    // The code that trains is the code at the start (the tree may change while it runs).
+    let commit = git_commit();
     match args.command {
-        TrainCommand::All { common, ship } => run_all(common, ship),
+        TrainCommand::All { common, ship } => run_all(common, ship, commit),
         TrainCommand::Option {
             name,
             control,
@@ -487,7 +487,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let s = train_option_job(&engine, &tc, &name, control, &tc.out_dir, &common.job_run(&bars))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
-                ship_alone(&common, &tc.out_dir, &s)?;
+                ship_alone(&common, &tc.out_dir, &s, &commit)?;
             }
             Ok(())
         }
@@ -511,7 +511,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let s = train_high_level_job(&engine, &tc, &set, &policies, &tc.out_dir, &common.job_run(&bars))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
-                ship_alone(&common, &tc.out_dir, &s)?;
+                ship_alone(&common, &tc.out_dir, &s, &commit)?;
             }
             Ok(())
         }
@@ -526,7 +526,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let s = train_end_to_end_job(&engine, &tc, hidden, &tc.out_dir, &common.job_run(&bars))?;
             print_summary(std::slice::from_ref(&s));
             if ship {
-                ship_alone(&common, &tc.out_dir, &s)?;
+                ship_alone(&common, &tc.out_dir, &s, &commit)?;
             }
             Ok(())
         }
