@@ -168,6 +168,49 @@ fn threads_and_shards_give_identical_files() {
 
 /// table1.csv's failures are the collision, violation and off-road ends of worlds.json, its
 /// timeouts the timeout ends (not failures).
+/// One-tree search rows run a world per lane of the search's batched world (`LaneWorker`):
+/// the files are those of the world-by-world run, bit for bit, for any thread count, shard
+/// split and protocol. 9 worlds per row, so one worker's 8 lanes hand over to a new world.
+#[test]
+fn lane_batching_gives_the_world_by_world_files() {
+    let rows = ["--rows", "simple-learned,learned-learned,residual-learned"];
+    for protocol in ["paper", "tuned"] {
+        let args = |extra: &[&'static str]| {
+            let mut a = vec!["--protocol", protocol];
+            a.extend_from_slice(&rows);
+            a.extend_from_slice(extra);
+            a
+        };
+        let alone = dir(&format!("wbw-{protocol}"));
+        let stdout = eval_worlds(&alone, "9", &args(&["--world-by-world", "--threads", "2"]));
+        assert!(
+            stdout.lines().last().unwrap().starts_with("eval_efficiency: "),
+            "{stdout}"
+        );
+        for threads in ["1", "2"] {
+            let lanes = dir(&format!("lanes-{protocol}-{threads}"));
+            eval_worlds(&lanes, "9", &args(&["--threads", threads]));
+            same_files(&alone, &lanes);
+        }
+        let shards = dir(&format!("lane-shards-{protocol}"));
+        eval_worlds(&shards, "9", &args(&["--shard", "0/2"]));
+        eval_worlds(&shards, "9", &args(&["--shard", "1/2", "--threads", "1"]));
+        let merged = dir(&format!("lane-merged-{protocol}"));
+        ok(tamp(&[
+            "eval",
+            "merge",
+            shards.to_str().unwrap(),
+            "--out",
+            merged.to_str().unwrap(),
+        ]));
+        same_files(&alone, &merged);
+        let timing: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(alone.join("timing.json")).unwrap()).unwrap();
+        assert!(timing["world_ticks"].as_u64().unwrap() > 0, "{timing}");
+        assert!(timing["ns_per_world_step"].as_f64().unwrap() > 0.0, "{timing}");
+    }
+}
+
 fn failures_match_reasons(dir: &Path) {
     let worlds = worlds_json(dir);
     let outcomes = worlds["outcomes"].as_array().unwrap();

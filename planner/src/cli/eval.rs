@@ -91,6 +91,11 @@ pub struct RunArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Run one-tree search rows world by world instead of a world per lane of the search's
+    /// batched world (the outcomes are the same, bit for bit; for measuring what the lane
+    /// batching gains).
+    #[arg(long)]
+    pub world_by_world: bool,
     #[command(flatten)]
     pub world_args: WorldArgs,
 }
@@ -184,13 +189,26 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
     };
     let cancel = crate::cli::signals::cancel_on_signal();
     let (run, mut timing) = with_threads(args.threads, || {
-        evaluate(&setup, &planner_cfg, progress.as_ref(), &cancel)
+        evaluate(
+            &setup,
+            &planner_cfg,
+            progress.as_ref(),
+            &cancel,
+            !args.world_by_world,
+        )
     })??;
     timing.total_s = start.elapsed().as_secs_f64();
+    timing.ns_per_world_step = crate::cli::bench::sim::ns_per_world_step(&args.world_args)?;
+    timing.eval_efficiency = timing.world_ticks as f64 * timing.ns_per_world_step * 1e-9
+        / (timing.total_s * timing.threads as f64);
     let table = write_outputs(&setup.config, &run, &timing, &args.out)?;
     print!("{table}");
     report_files(&args.out, shard);
-    println!("wall time: {:.1} s on {} threads", timing.total_s, timing.threads);
+    println!(
+        "wall time: {:.1} s on {} threads; {:.3e} world-ticks simulated at {:.1} ns per world-step (one core, measured now)",
+        timing.total_s, timing.threads, timing.world_ticks as f64, timing.ns_per_world_step
+    );
+    println!("eval_efficiency: {:.3}", timing.eval_efficiency);
     if run.header.partial {
         return Err(tamp::setup::Interrupted(format!(
             "the partial results of {} world episodes are in {}",

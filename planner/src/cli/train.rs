@@ -448,14 +448,7 @@ fn ship_alone(common: &Common, out: &Path, job: &JobSummary, commit: &str) -> an
         None => None,
     };
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    manifest::ship_one(
-        out,
-        &ship_dir(),
-        job,
-        commit,
-        &command,
-        config_text.as_deref(),
-    )?;
+    manifest::ship_one(out, &ship_dir(), job, commit, &command, config_text.as_deref())?;
     println!("shipped {} to {}", job.file, ship_dir().display());
     Ok(())
 }

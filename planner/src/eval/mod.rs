@@ -17,7 +17,8 @@ pub mod stats;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -172,8 +173,20 @@ pub struct Timing {
     pub threads: usize,
     /// Per (env/row): wall time of the row, s.
     pub rows_s: BTreeMap<String, f64>,
-    /// Per (env/row/world): wall time of the world, ms.
+    /// Per (env/row/world): wall time of the world, ms (with lane batching, from the world's
+    /// start to its end while it shared its lanes' ticks with other worlds).
     pub worlds_ms: BTreeMap<String, f64>,
+    /// World-ticks simulated: every search's expansions and rollouts and every executed tick.
+    #[serde(default)]
+    pub world_ticks: u64,
+    /// The world's own speed, measured in the same process (`tamp bench sim --threads 1`'s
+    /// figure): ns per world-step on one core.
+    #[serde(default)]
+    pub ns_per_world_step: f64,
+    /// world_ticks x ns_per_world_step / (total_s x threads): the share of the machine's time
+    /// the evaluation spent at the world's own speed (1 = all of it).
+    #[serde(default)]
+    pub eval_efficiency: f64,
 }
 
 /// Everything the evaluation needs, resolved from the arguments.
@@ -244,11 +257,16 @@ pub fn driver(
 ///
 /// When `cancel` is set, the worlds that have not started are skipped (each running one
 /// finishes, well under a second) and the run comes back with `header.partial` set.
+///
+/// With `lanes`, each one-tree search row runs its worlds through `run::LaneWorker`s (a
+/// world per lane of the search's batched world); the outcomes are those of the world-by-world
+/// run, bit for bit (`tests/eval.rs`).
 pub fn evaluate(
     setup: &EvalSetup,
     planner_cfg: &crate::config::PlannerConfig,
     progress: &dyn crate::progress::Progress,
     cancel: &crate::cancel::Cancel,
+    lanes: bool,
 ) -> anyhow::Result<(RunFile, Timing)> {
     let start = Instant::now();
     let cfg = &setup.config;
@@ -275,6 +293,7 @@ pub fn evaluate(
         ..Timing::default()
     };
     let mut outcomes = Vec::new();
+    let ticks = AtomicU64::new(0);
     let width = cfg.envs.iter().map(|e| e.label.len()).max().unwrap_or(0)
         + cfg.rows.iter().map(|r| r.label.len()).max().unwrap_or(0)
         + 3;
@@ -292,24 +311,47 @@ pub fn evaluate(
                 &format!("{:<width$}", format!("{} | {}", env.label, row.label)),
                 worlds.len() as u64,
             );
-            let results: Vec<(WorldOutcome, f64)> = worlds
-                .par_iter()
-                .map_init(
-                    || {
-                        Worker::new(&setup.engine, generator.clone(), seed, driver)
-                            .expect("the same worker was built above")
+            let results: Vec<(WorldOutcome, f64)> = if lanes && run::one_tree(driver) {
+                let next = AtomicUsize::new(0);
+                let take = || worlds.get(next.fetch_add(1, Ordering::Relaxed)).copied();
+                let found: Mutex<Vec<(WorldOutcome, f64)>> = Mutex::new(Vec::new());
+                (0..rayon::current_num_threads()).into_par_iter().try_for_each(
+                    |_| -> anyhow::Result<()> {
+                        let mut w = run::LaneWorker::new(&setup.engine, generator.clone(), seed, driver)?;
+                        let mut local = Vec::new();
+                        w.run(&env.id, &row.id, &take, cancel, &mut |o, ms| {
+                            bar.inc(1);
+                            local.push((o, ms));
+                        })?;
+                        ticks.fetch_add(w.ticks, Ordering::Relaxed);
+                        found.lock().expect("results").extend(local);
+                        Ok(())
                     },
-                    |worker, &i| {
-                        if cancel.is_cancelled() {
-                            return None;
-                        }
-                        let r = worker.run(driver, &env.id, &row.id, i);
-                        bar.inc(1);
-                        Some(r)
-                    },
-                )
-                .flatten()
-                .collect();
+                )?;
+                let mut found = found.into_inner().expect("results");
+                found.sort_by_key(|(o, _)| o.world);
+                found
+            } else {
+                worlds
+                    .par_iter()
+                    .map_init(
+                        || {
+                            Worker::new(&setup.engine, generator.clone(), seed, driver)
+                                .expect("the same worker was built above")
+                        },
+                        |worker, &i| {
+                            if cancel.is_cancelled() {
+                                return None;
+                            }
+                            let r = worker.run(driver, &env.id, &row.id, i);
+                            ticks.fetch_add(std::mem::take(&mut worker.ticks), Ordering::Relaxed);
+                            bar.inc(1);
+                            Some(r)
+                        },
+                    )
+                    .flatten()
+                    .collect()
+            };
             bar.finish();
             for (o, ms) in results {
                 timing
@@ -324,6 +366,7 @@ pub fn evaluate(
         }
     }
     timing.total_s = start.elapsed().as_secs_f64();
+    timing.world_ticks = ticks.into_inner();
     let mut header = setup.header.clone();
     header.partial = cancel.is_cancelled();
     Ok((

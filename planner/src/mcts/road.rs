@@ -194,9 +194,9 @@ impl BatchEnv for RoadEnv {
         self.batch.config().time.dt
     }
 
-    fn evaluate(&mut self, snapshot: &WorldSnapshot) -> ([f32; MAX_OPTIONS], u8) {
-        self.batch.restore(0, snapshot);
-        self.prior_at(0)
+    fn evaluate(&mut self, l: usize, snapshot: &WorldSnapshot) -> ([f32; MAX_OPTIONS], u8) {
+        self.batch.restore(l, snapshot);
+        self.prior_at(l)
     }
 
     fn start_expansion(&mut self, l: usize, snapshot: &WorldSnapshot, option: usize, max_ticks: u32) {
@@ -228,6 +228,12 @@ impl BatchEnv for RoadEnv {
         self.work = [Work::Idle; LANES];
         self.restore = [false; LANES];
         self.begin = [None; LANES];
+    }
+
+    fn stop_lane(&mut self, l: usize) {
+        self.work[l] = Work::Idle;
+        self.restore[l] = false;
+        self.begin[l] = None;
     }
 
     fn tick(&mut self, pick: RolloutPick, rngs: &mut [Rng], done: &mut [Option<Finished<WorldSnapshot>>]) {

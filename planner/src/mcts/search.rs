@@ -150,8 +150,9 @@ pub trait BatchEnv {
     fn lanes(&self) -> usize;
     /// Seconds per tick.
     fn dt(&self) -> f32;
-    /// Prior and allowed options at a state.
-    fn evaluate(&mut self, snapshot: &Self::Snap) -> ([f32; MAX_OPTIONS], u8);
+    /// Prior and allowed options at a state, computed in lane `l` (which must have no work:
+    /// its world is overwritten).
+    fn evaluate(&mut self, l: usize, snapshot: &Self::Snap) -> ([f32; MAX_OPTIONS], u8);
     /// Lane `l` runs `option` from `snapshot` until the option terminates, at most `max_ticks`.
     fn start_expansion(&mut self, l: usize, snapshot: &Self::Snap, option: usize, max_ticks: u32);
     /// Lane `l`, whose expansion has just ended in a non-terminal state, follows the high-level
@@ -164,6 +165,8 @@ pub trait BatchEnv {
     }
     /// Drops every lane's work (the search stopped early).
     fn stop(&mut self);
+    /// Drops lane `l`'s work (its search stopped early).
+    fn stop_lane(&mut self, l: usize);
     /// Advances every lane with work by one tick; `done[l]` receives lane `l`'s result where
     /// its work ended. `rngs[l]` is lane `l`'s generator (rollout option picks).
     fn tick(&mut self, pick: RolloutPick, rngs: &mut [Rng], done: &mut [Option<Finished<Self::Snap>>]);
@@ -185,6 +188,8 @@ pub struct SearchResult {
     pub nodes: usize,
     /// Trees that continued from the last search's subtree (`SearchConfig::reuse_tree`).
     pub kept_trees: usize,
+    /// World-ticks the search simulated (expansions and rollouts, every tree's lane).
+    pub ticks: u64,
 }
 
 impl SearchResult {
@@ -219,6 +224,8 @@ pub struct Group<E: BatchEnv> {
     paths: Vec<Vec<NodeId>>,
     lanes: Vec<Lane>,
     left: Vec<usize>,
+    /// Per tree: world-ticks its lane simulated in the current search.
+    ticks: Vec<u64>,
     out: Vec<Option<Finished<E::Snap>>>,
 }
 
@@ -235,6 +242,7 @@ impl<E: BatchEnv> Group<E> {
             paths: (0..trees).map(|_| Vec::with_capacity(64)).collect(),
             lanes: vec![Lane::Done; trees],
             left: vec![0; trees],
+            ticks: vec![0; trees],
             out: (0..LANES).map(|_| None).collect(),
         }
     }
@@ -259,72 +267,155 @@ impl<E: BatchEnv> Group<E> {
     ) -> usize {
         let mut kept = 0;
         let mut evaluated = None;
-        for (t, tree) in self.trees.iter_mut().enumerate() {
-            let c = keep.map_or(NONE, |o| tree.child[0][o]);
-            if c != NONE && tree.len() > c as usize && tree.snapshot[c as usize] == *root {
-                tree.reroot(c);
-                kept += 1;
-            } else {
-                let (prior, allowed) = *evaluated.get_or_insert_with(|| self.env.evaluate(root));
-                tree.reset(root, &prior, allowed);
-            }
-            self.left[t] = cfg.iterations.saturating_sub(tree.visits[0] as usize);
-            self.rngs[t] = Rng::for_world(cfg.seed, (first_tree + t) as u64, 0x7EE);
+        for t in 0..self.trees.len() {
+            kept += self.begin_tree(t, cfg, root, cfg.seed, first_tree + t, keep, &mut evaluated, 0) as usize;
         }
+        let stop = if alone && cfg.stop_when_decided {
+            StopRule::Group
+        } else {
+            StopRule::Never
+        };
+        while self.advance(cfg, stop) {}
+        kept
+    }
+
+    /// Starts a search of tree `t` alone from `root` (its lane must be done): tree `t` draws
+    /// from the stream of global tree `global_tree` under `seed`, continues from its child
+    /// for `keep` where that child holds exactly `root`, and otherwise starts afresh with the
+    /// root's prior, computed in lane `eval_lane` unless `evaluated` already holds it.
+    /// Returns whether it kept a subtree. `advance` then runs it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn begin_tree(
+        &mut self,
+        t: usize,
+        cfg: &SearchConfig,
+        root: &E::Snap,
+        seed: u64,
+        global_tree: usize,
+        keep: Option<usize>,
+        evaluated: &mut Option<([f32; MAX_OPTIONS], u8)>,
+        eval_lane: usize,
+    ) -> bool {
+        let tree = &mut self.trees[t];
+        let c = keep.map_or(NONE, |o| tree.child[0][o]);
+        let kept = c != NONE && tree.len() > c as usize && tree.snapshot[c as usize] == *root;
+        if kept {
+            tree.reroot(c);
+        } else {
+            let env = &mut self.env;
+            let (prior, allowed) = *evaluated.get_or_insert_with(|| env.evaluate(eval_lane, root));
+            tree.reset(root, &prior, allowed);
+        }
+        self.left[t] = cfg.iterations.saturating_sub(tree.visits[0] as usize);
+        self.rngs[t] = Rng::for_world(seed, global_tree as u64, 0x7EE);
+        self.ticks[t] = 0;
+        self.lanes[t] = Lane::Select;
+        kept
+    }
+
+    /// Whether tree `t`'s search (from `begin_tree`) has finished.
+    pub fn tree_done(&self, t: usize) -> bool {
+        matches!(self.lanes[t], Lane::Done)
+    }
+
+    /// Tree `t`'s search result alone (after it finished).
+    pub fn tree_result(&self, t: usize, kept: bool) -> SearchResult {
+        SearchResult {
+            kept_trees: kept as usize,
+            ticks: self.ticks[t],
+            ..merge_trees(std::iter::once(&self.trees[t]))
+        }
+    }
+
+    /// One batched tick of every tree that is searching: selections until each needs the
+    /// environment, the tick, then growth and backups. Returns whether any tree still
+    /// searches. A tree's search never depends on the others' (each lane is its own world).
+    pub fn advance(&mut self, cfg: &SearchConfig, stop: StopRule) -> bool {
         let horizon = ticks(cfg.horizon, self.env.dt());
         let option_ticks = ticks(cfg.option_duration, self.env.dt()).max(1);
         let n = self.trees.len();
-        self.lanes.fill(Lane::Select);
-        loop {
-            let mut busy = false;
-            for t in 0..n {
-                if let Lane::Select = self.lanes[t] {
-                    self.lanes[t] = self.select_next(t, cfg, horizon, option_ticks);
-                }
-                busy |= !matches!(self.lanes[t], Lane::Done);
+        let mut busy = false;
+        for t in 0..n {
+            if let Lane::Select = self.lanes[t] {
+                self.lanes[t] = self.select_next(t, cfg, horizon, option_ticks);
             }
-            if !busy {
-                break;
-            }
-            self.env.tick(cfg.rollout, &mut self.rngs, &mut self.out);
-            let mut completed = false;
-            for t in 0..n {
-                let Some(finished) = self.out[t].take() else {
-                    continue;
-                };
-                completed = true;
-                self.lanes[t] = match (self.lanes[t], finished) {
-                    (Lane::Expanding(node, option), Finished::Expanded(e)) => {
-                        self.grow(t, node, option, &e, cfg, horizon)
-                    }
-                    (Lane::RollingOut(id), Finished::RolledOut(g)) => {
-                        let tree = &mut self.trees[t];
-                        backup(
-                            tree,
-                            &self.paths[t],
-                            f64::from(tree.reward[id as usize]) + f64::from(g),
-                        );
-                        self.left[t] -= 1;
-                        Lane::Select
-                    }
-                    (lane, _) => unreachable!("lane {t} reported a result its work ({lane:?}) does not give"),
-                };
-            }
-            if completed && alone && cfg.stop_when_decided && self.decided() {
-                for (tree, lane) in self.trees.iter_mut().zip(&self.lanes) {
-                    // Iterations in flight leave no trace: a kept subtree holds backed-up nodes only.
-                    match *lane {
-                        Lane::Expanding(node, _) => tree.retract(node, false),
-                        Lane::RollingOut(id) => tree.retract(tree.parent[id as usize], true),
-                        Lane::Select | Lane::Done => {}
-                    }
-                }
-                self.lanes.fill(Lane::Done);
-                self.env.stop();
-                break;
+            if !matches!(self.lanes[t], Lane::Done) {
+                busy = true;
+                self.ticks[t] += 1;
             }
         }
-        kept
+        if !busy {
+            return false;
+        }
+        self.env.tick(cfg.rollout, &mut self.rngs, &mut self.out);
+        let mut completed = [false; LANES];
+        for t in 0..n {
+            let Some(finished) = self.out[t].take() else {
+                continue;
+            };
+            completed[t] = true;
+            self.lanes[t] = match (self.lanes[t], finished) {
+                (Lane::Expanding(node, option), Finished::Expanded(e)) => {
+                    self.grow(t, node, option, &e, cfg, horizon)
+                }
+                (Lane::RollingOut(id), Finished::RolledOut(g)) => {
+                    let tree = &mut self.trees[t];
+                    backup(
+                        tree,
+                        &self.paths[t],
+                        f64::from(tree.reward[id as usize]) + f64::from(g),
+                    );
+                    self.left[t] -= 1;
+                    Lane::Select
+                }
+                (lane, _) => unreachable!("lane {t} reported a result its work ({lane:?}) does not give"),
+            };
+        }
+        match stop {
+            StopRule::Never => {}
+            StopRule::Group => {
+                if completed.contains(&true) && self.decided() {
+                    for t in 0..n {
+                        self.abandon(t);
+                    }
+                    self.env.stop();
+                    return false;
+                }
+            }
+            StopRule::EachTree => {
+                for t in 0..n {
+                    if completed[t] && self.tree_decided(t) {
+                        self.abandon(t);
+                        self.env.stop_lane(t);
+                    }
+                }
+            }
+        }
+        self.lanes.iter().any(|l| !matches!(l, Lane::Done))
+    }
+
+    /// Ends tree `t`'s search now: the iteration in flight leaves no trace (a kept subtree
+    /// holds backed-up nodes only).
+    fn abandon(&mut self, t: usize) {
+        let tree = &mut self.trees[t];
+        match self.lanes[t] {
+            Lane::Expanding(node, _) => tree.retract(node, false),
+            Lane::RollingOut(id) => tree.retract(tree.parent[id as usize], true),
+            Lane::Select | Lane::Done => {}
+        }
+        self.lanes[t] = Lane::Done;
+    }
+
+    /// `decided` for tree `t` searched alone.
+    fn tree_decided(&self, t: usize) -> bool {
+        let tree = &self.trees[t];
+        let mut visits = [0usize; MAX_OPTIONS];
+        for (v, &c) in visits.iter_mut().zip(&tree.child[0]) {
+            if c != NONE {
+                *v += tree.visits[c as usize] as usize;
+            }
+        }
+        decided_by(&visits, tree, self.left[t])
     }
 
     /// Whether the root's most visited option (over this group's trees) can no longer change:
@@ -339,17 +430,7 @@ impl<E: BatchEnv> Group<E> {
                 }
             }
         }
-        let root = &self.trees[0];
-        let allowed = &root.order[0][..root.n_allowed[0] as usize];
-        let Some(&best) = allowed.iter().max_by_key(|&&o| visits[o as usize]) else {
-            return false;
-        };
-        let remaining: usize = self.left.iter().sum();
-        let lead = visits[best as usize];
-        lead > 0
-            && allowed
-                .iter()
-                .all(|&o| o == best || lead > visits[o as usize] + remaining)
+        decided_by(&visits, &self.trees[0], self.left.iter().sum())
     }
 
     /// Selections of tree `t` until one needs the environment (an expansion, started in lane
@@ -418,6 +499,33 @@ impl<E: BatchEnv> Group<E> {
             }
         }
     }
+}
+
+/// When `Group::advance` ends searches early (`SearchConfig::stop_when_decided`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopRule {
+    /// Every tree runs all its iterations.
+    Never,
+    /// The group's trees are one search: all stop once its root decision is made.
+    Group,
+    /// Each tree is a search of its own (a world per lane): each stops once its decision is made.
+    EachTree,
+}
+
+/// Whether the root's most visited option can no longer change: with root-child `visits`
+/// (over the trees of one search, whose first tree is `root_tree`) it leads every other option
+/// the root allows by more than the `remaining` iterations, in flight included. Options the
+/// root does not allow never get a visit.
+fn decided_by<S: Clone>(visits: &[usize; MAX_OPTIONS], root_tree: &Tree<S>, remaining: usize) -> bool {
+    let allowed = &root_tree.order[0][..root_tree.n_allowed[0] as usize];
+    let Some(&best) = allowed.iter().max_by_key(|&&o| visits[o as usize]) else {
+        return false;
+    };
+    let lead = visits[best as usize];
+    lead > 0
+        && allowed
+            .iter()
+            .all(|&o| o == best || lead > visits[o as usize] + remaining)
 }
 
 fn ticks(seconds: f32, dt: f32) -> u32 {
@@ -491,17 +599,23 @@ fn backup<S: Clone>(tree: &mut Tree<S>, path: &[NodeId], g_leaf: f64) {
 
 /// Merges the roots of every group's trees (in global tree order).
 pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
+    SearchResult {
+        ticks: groups.iter().flat_map(|g| g.ticks.iter()).sum(),
+        ..merge_trees(groups.iter().flat_map(|g| g.trees.iter()))
+    }
+}
+
+/// Merges the roots of `trees` (global tree order) into one result.
+pub fn merge_trees<'a, S: Clone + 'a>(trees: impl Iterator<Item = &'a Tree<S>> + Clone) -> SearchResult {
     let mut visits = [0u32; MAX_OPTIONS];
     let mut value_sum = [0.0f64; MAX_OPTIONS];
     let mut nodes = 0;
-    for g in groups {
-        for tree in &g.trees {
-            nodes += tree.len();
-            for (o, &c) in tree.child[0].iter().enumerate() {
-                if c != NONE {
-                    visits[o] += tree.visits[c as usize];
-                    value_sum[o] += tree.value_sum[c as usize];
-                }
+    for tree in trees.clone() {
+        nodes += tree.len();
+        for (o, &c) in tree.child[0].iter().enumerate() {
+            if c != NONE {
+                visits[o] += tree.visits[c as usize];
+                value_sum[o] += tree.value_sum[c as usize];
             }
         }
     }
@@ -522,9 +636,8 @@ pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
     let mut path_tree = 0;
     let mut most = 0;
     let mut path = Vec::new();
-    let mut t_global = 0;
-    for g in groups {
-        for tree in &g.trees {
+    for (t_global, tree) in trees.enumerate() {
+        {
             let c = tree.child[0][best];
             if c != NONE && tree.visits[c as usize] > most {
                 most = tree.visits[c as usize];
@@ -542,7 +655,6 @@ pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
                     .map(|n| tree.option[n as usize] as usize)
                     .collect();
             }
-            t_global += 1;
         }
     }
     SearchResult {
@@ -553,6 +665,7 @@ pub fn merge<E: BatchEnv>(groups: &[Group<E>]) -> SearchResult {
         path_tree,
         nodes,
         kept_trees: 0,
+        ticks: 0,
     }
 }
 
@@ -618,7 +731,7 @@ mod tests {
         fn dt(&self) -> f32 {
             0.1
         }
-        fn evaluate(&mut self, _s: &usize) -> ([f32; MAX_OPTIONS], u8) {
+        fn evaluate(&mut self, _l: usize, _s: &usize) -> ([f32; MAX_OPTIONS], u8) {
             (self.prior, self.allowed)
         }
         fn start_expansion(&mut self, l: usize, snapshot: &usize, option: usize, max_ticks: u32) {
@@ -656,6 +769,9 @@ mod tests {
         }
         fn stop(&mut self) {
             self.work.iter_mut().for_each(|w| *w = None);
+        }
+        fn stop_lane(&mut self, l: usize) {
+            self.work[l] = None;
         }
         fn tick(&mut self, _p: RolloutPick, _r: &mut [Rng], done: &mut [Option<Finished<usize>>]) {
             for l in 0..self.lanes {

@@ -6,7 +6,7 @@ mod learn;
 mod ltl;
 mod plan;
 mod record;
-mod sim;
+pub mod sim;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {

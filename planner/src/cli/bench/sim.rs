@@ -34,6 +34,31 @@ pub struct SimBenchArgs {
     pub world: WorldArgs,
 }
 
+/// The world's own speed on this machine, now: ns per world-step of `tamp bench sim --threads
+/// 1` (its scenario, manual ego, 4,096 worlds, best of 3 runs of 200 steps; about 0.6 s).
+/// `search_efficiency` and `eval_efficiency` divide by it, measured in the same process.
+pub fn ns_per_world_step(world: &WorldArgs) -> anyhow::Result<f64> {
+    let cfg = world.engine()?;
+    let scenario = ScenarioConfig {
+        description: "bench: 5 other vehicles".into(),
+        cars: [5, 5],
+        ..world.scenario("no-stopped-car")?
+    };
+    let generator = std::sync::Arc::new(TrafficScenario::new(scenario));
+    let (worlds, steps) = (4096usize, 200usize);
+    with_threads(Some(1), || -> anyhow::Result<f64> {
+        let mut batch = WorldBatch::new(&cfg, generator, worlds, 1, AutoReset::SameStep)?;
+        batch.rollout_manual(50);
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            batch.rollout_manual(steps);
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        Ok(best * 1e9 / (worlds * steps) as f64)
+    })?
+}
+
 pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
     if args.worlds == 0 || args.steps == 0 || args.repeats == 0 {
         return Err(BadInput("--worlds, --steps and --repeats must be at least 1".into()).into());
