@@ -58,13 +58,13 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         cfg.search.leaf,
         threads
     );
-    let mut times = with_threads(Some(threads), || -> anyhow::Result<Vec<f64>> {
+    let times = with_threads(Some(threads), || -> anyhow::Result<(Vec<f64>, u64)> {
         let world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
         let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
         // Warm-up search.
         planner.plan(&world.snapshot(0));
         let mut times = Vec::with_capacity(args.searches);
-        let mut nodes = 0;
+        let (mut nodes, mut ticks) = (0, 0u64);
         for w in 0..args.searches {
             // Each search starts from a different world's initial state (an episode's first search).
             let root = world.snapshot(w);
@@ -72,10 +72,18 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
             let r = planner.plan(&root);
             times.push(t.elapsed().as_secs_f64() * 1e3);
             nodes += r.nodes;
+            ticks += r.ticks;
         }
-        println!("  nodes per search {:.0}", nodes as f64 / args.searches as f64);
-        Ok(times)
+        let n = args.searches as f64;
+        println!(
+            "  nodes per search {:.0}, world-ticks per search {:.0}",
+            nodes as f64 / n,
+            ticks as f64 / n
+        );
+        Ok((times, ticks))
     })??;
+    let (mut times, ticks) = times;
+    let total_ms: f64 = times.iter().sum();
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
     println!(
@@ -84,6 +92,17 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         median,
         times[times.len() - 1]
     );
+    // The search's cost against the world's own: the ticks it simulated at the speed of
+    // `tamp bench sim --threads 1`, measured now, over the searches' wall time (one thread
+    // per tree group; 1 = the search costs only the world-steps it simulates).
+    let ns = crate::cli::bench::sim::ns_per_world_step(&args.world)?;
+    let efficiency = ticks as f64 * ns * 1e-6 / total_ms;
+    println!(
+        "  {:.1} ns per world-step (bench sim, one core, now): the ticks cost {:.2} ms per search at the world's speed",
+        ns,
+        ticks as f64 * ns * 1e-6 / args.searches as f64
+    );
+    println!("search_efficiency: {efficiency:.3}");
     println!("search_ms_median: {median:.3}");
     Ok(())
 }
