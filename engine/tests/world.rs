@@ -471,6 +471,43 @@ fn snapshot_bytes_round_trip_and_reject_foreign_bytes() {
     assert_eq!(state_bits(&a, 3), state_bits(&other, 7));
 }
 
+/// Restores copy a snapshot's features and option starts patch only the reference-lane
+/// feature (or rewrite the chunk when the ego's lane changed): in every case the features are
+/// bit for bit those a full rewrite from the state computes.
+#[test]
+fn restores_and_option_starts_keep_the_features_of_a_full_rewrite() {
+    let mut a = batch("full-task", 24, 5, AutoReset::NextStep);
+    let formula = a.add_option_formula("G in_initial_lane").unwrap();
+    let mut other = batch("stopped-car", 24, 9, AutoReset::NextStep);
+    let mut rng = tamp_engine::rng::Rng::new(17);
+    let mut controls = vec![[0.0f32; 2]; 24];
+    let mut checked = 0;
+    for tick in 0..300 {
+        for c in controls.iter_mut() {
+            // Steering both ways, so egos cross lane boundaries (the full-rewrite branch).
+            *c = [rng.unit_f32() * 2.0 - 1.0, rng.unit_f32() * 2.0 - 1.0];
+        }
+        a.step(Some(&controls));
+        // Option starts on a third of the worlds, restores of another batch's worlds on a few.
+        let starts: Vec<(usize, Option<u8>)> = (0..24)
+            .filter(|w| (w + tick) % 3 == 0)
+            .map(|w| (w, if w % 2 == 0 { Some(formula) } else { None }))
+            .collect();
+        a.begin_options(starts);
+        if tick % 7 == 0 {
+            other.step(None);
+            let snaps: Vec<_> = (0..24).step_by(5).map(|w| other.snapshot(w)).collect();
+            a.restore_many(snaps.iter().enumerate().map(|(k, s)| (k * 5, s)));
+        }
+        let kept = a.features().to_vec();
+        a.rewrite_features();
+        let bits = |f: &[f32]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&kept), bits(a.features()), "tick {tick}");
+        checked += 1;
+    }
+    assert_eq!(checked, 300);
+}
+
 #[test]
 fn auto_reset_modes() {
     // A world that ends at once: the ego is placed over the stopped car.

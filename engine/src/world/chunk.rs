@@ -122,6 +122,9 @@ macro_rules! soa {
         pub struct WorldSnapshot {
             $(pub(crate) $vf: [$vt; SLOTS],)*
             $(pub(crate) $wf: $wt,)*
+            /// The world's features at the snapshot (a function of the fields above, kept
+            /// so a restore copies them instead of computing a whole chunk's again).
+            pub(crate) features: [f32; FEATURES],
         }
 
         impl Chunk {
@@ -138,10 +141,13 @@ macro_rules! soa {
                 }
             }
 
+            /// Lane `l`'s state; its `features` are the caller's to fill (the chunk does not
+            /// hold them).
             pub fn snapshot(&self, l: usize) -> WorldSnapshot {
                 WorldSnapshot {
                     $($vf: std::array::from_fn(|k| self.$vf[k][l]),)*
                     $($wf: self.$wf[l],)*
+                    features: [0.0; FEATURES],
                 }
             }
 
@@ -164,6 +170,7 @@ macro_rules! soa {
             pub fn to_bytes(&self, out: &mut Vec<u8>) {
                 $(self.$vf.put(out);)*
                 $(self.$wf.put(out);)*
+                self.features.put(out);
             }
 
             /// Reads [`WorldSnapshot::to_bytes`]'s bytes; `None` unless they are exactly one
@@ -173,6 +180,7 @@ macro_rules! soa {
                 let s = WorldSnapshot {
                     $($vf: Plain::get(input)?,)*
                     $($wf: Plain::get(input)?,)*
+                    features: Plain::get(input)?,
                 };
                 input.is_empty().then_some(s)
             }
@@ -981,7 +989,7 @@ impl Chunk {
         let a_scale = p.accel_max.max(-p.accel_min);
         col[0] = v / p.v_max;
         col[1] = v_ref / p.v_max;
-        col[2] = (lat - reference) / (1.5 * lay.lane_width);
+        col[REF_LANE_FEATURE] = (lat - reference) / (1.5 * lay.lane_width);
         col[3] = psi / p.psi_max;
         col[4] = v * tan8(psi) / p.wheelbase / p.max_yaw_rate;
         col[5] = wrap_angle8(F8(self.theta[0])) / std::f32::consts::PI;
@@ -1031,6 +1039,21 @@ impl Chunk {
                 }
             }
         }
+    }
+}
+
+/// The feature that depends on the reference lane (`ref_lane`, set by an option start): the
+/// ego's lateral offset from that lane's centre.
+pub(crate) const REF_LANE_FEATURE: usize = 2;
+
+impl Chunk {
+    /// Lane `l`'s `REF_LANE_FEATURE` after an option start that left its nearest lane as it
+    /// was (then it is the only feature the start changes), by `write_features`' arithmetic:
+    /// the same f32 operations, so the same bits as a full rewrite (tested).
+    pub(crate) fn ref_lane_feature(&self, p: &Params, l: usize) -> f32 {
+        let lay = &p.layout;
+        let reference = lay.surface_lat[0][0] + (self.ref_lane[l] as f32 + 0.5) * lay.lane_width;
+        clamp((self.cy[0][l] - reference) / (1.5 * lay.lane_width), -1.0, 1.0)
     }
 }
 

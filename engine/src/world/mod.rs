@@ -683,14 +683,23 @@ impl WorldBatch {
 
     /// Copies world w out (cheap: plain data, no allocation).
     pub fn snapshot(&self, w: usize) -> WorldSnapshot {
-        self.chunks[w / LANES].snapshot(w % LANES)
+        let mut s = self.chunks[w / LANES].snapshot(w % LANES);
+        s.features
+            .copy_from_slice(&self.out.features[w * FEATURES..(w + 1) * FEATURES]);
+        s
     }
 
-    /// Overwrites world w with a snapshot (from this batch or another with the same config).
+    /// Overwrites world w with a snapshot (from this batch or another with the same config),
+    /// its features included.
     pub fn restore(&mut self, w: usize, s: &WorldSnapshot) {
-        let (c, l) = (w / LANES, w % LANES);
-        self.chunks[c].restore(l, s, &self.params.layout);
-        self.chunks[c].write_features(&self.params, self.out.chunk(c).features);
+        self.restore_many([(w, s)]);
+    }
+
+    /// Recomputes every world's features from its state. The batch keeps them current after
+    /// every change, so this changes nothing (the tests check that it does not).
+    pub fn rewrite_features(&mut self) {
+        self.dirty.fill(true);
+        self.write_dirty_features();
     }
 
     /// Overwrites several worlds with snapshots, like [`WorldBatch::restore`] for each, but
@@ -711,7 +720,7 @@ impl WorldBatch {
         for (w, s) in restores {
             let (c, l) = (w / LANES, w % LANES);
             self.chunks[c].restore(l, s, &self.params.layout);
-            self.dirty[c] = true;
+            self.out.features[w * FEATURES..(w + 1) * FEATURES].copy_from_slice(&s.features);
         }
         for (w, formula) in begins {
             self.begin_unwritten(w, formula);
@@ -742,11 +751,14 @@ impl WorldBatch {
         self.restore_and_begin([], items);
     }
 
-    /// `begin_option` without the feature rewrite (its chunk is marked dirty).
+    /// `begin_option` with the cheapest feature update: where the ego's nearest lane stays,
+    /// only `REF_LANE_FEATURE` changes and is written here; otherwise the neighbour roles
+    /// change too and the chunk is marked for a full rewrite.
     fn begin_unwritten(&mut self, w: usize, formula: Option<u8>) {
         let slot = rules::MAX_MONITORS - 1;
         let (c, l) = (w / LANES, w % LANES);
         let ch = &mut self.chunks[c];
+        let lane = ch.lane[0][l];
         ch.ref_lane[l] = ch.lane[0][l];
         ch.option_ticks[l] = 0;
         ch.label_ego_lanes(&self.params, l);
@@ -760,7 +772,11 @@ impl WorldBatch {
                 ch.monitors[l][slot] = 0;
             }
         }
-        self.dirty[c] = true;
+        if ch.lane[0][l] == lane && ch.alive[0][l] {
+            self.out.features[w * FEATURES + chunk::REF_LANE_FEATURE] = ch.ref_lane_feature(&self.params, l);
+        } else {
+            self.dirty[c] = true;
+        }
     }
 
     /// The lane the running option of world w started in (its reference lane).
