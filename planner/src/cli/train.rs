@@ -1,9 +1,6 @@
 //! `tamp train`: the learned options, the high-level DQN and the end-to-end baselines.
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
@@ -15,10 +12,11 @@ use crate::cli::world_args::WorldArgs;
 use tamp::options::learned::pretrained_dir;
 use tamp::options::training::Control;
 use tamp::train::manifest::{self, ship_dir};
+use tamp::train::schedule::Job;
 use tamp::train::{
     HIGH_LEVEL_SETS, JobRun, JobSummary, PAPER_TOML, Rates, TrainConfig, checkpoint_dir, end_to_end_stem,
-    eval_high_levels, eval_options, high_level_stem, job_record_path, rates_table, set_control,
-    train_end_to_end_job, train_high_level_job, train_option_job,
+    eval_high_levels, eval_options, high_level_stem, job_record_path, rates_table, train_end_to_end_job,
+    train_high_level_job, train_option_job,
 };
 
 #[derive(Args, Debug)]
@@ -245,121 +243,22 @@ fn git_commit() -> String {
     }
 }
 
-#[derive(Clone, Debug)]
-enum Job {
-    Option(String, Control),
-    HighLevel(String),
-    EndToEnd(usize),
-}
-
-impl Job {
-    /// The job's policy file stem (also its checkpoint's and record's name).
-    fn stem(&self) -> String {
-        match self {
-            Job::Option(name, control) => control.stem(name),
-            Job::HighLevel(set) => high_level_stem(set).to_string(),
-            Job::EndToEnd(h) => end_to_end_stem(*h),
-        }
-    }
-}
-
 fn run_all(common: Common, ship: bool, commit: String) -> anyhow::Result<()> {
     let (tc, config_name) = load_config(&common)?;
     let engine = common.world.engine()?;
     let out = tc.out_dir.clone();
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
-    // The largest end-to-end net first (the longest job: 256 hidden units cost ~5x the
-    // others per step), then the options, the remaining end-to-end nets, and last the high
-    // levels: the learned one waits for every option, and a worker that took it earlier sat
-    // idle while a queued end-to-end net could have run (seen in the paper-budget run).
-    let mut e2e = tc.end_to_end_hidden.clone();
-    e2e.sort_unstable_by(|a, b| b.cmp(a));
-    let mut queue: VecDeque<Job> = VecDeque::new();
-    if let Some(h) = e2e.first() {
-        queue.push_back(Job::EndToEnd(*h));
-    }
-    for &control in &tc.option_controls {
-        queue.extend(tc.options.iter().map(|o| Job::Option(o.clone(), control)));
-    }
-    for h in e2e.iter().skip(1) {
-        queue.push_back(Job::EndToEnd(*h));
-    }
-    for s in &tc.high_level_sets {
-        queue.push_back(Job::HighLevel(s.clone()));
-    }
-    // A high level over learned options waits for every option of its control.
-    let controls = [Control::Pure, Control::Residual];
-    let slot = |c: Control| controls.iter().position(|&x| x == c).unwrap_or(0);
-    let n_options = tc.options.len();
-    let stems: Vec<String> = queue.iter().map(Job::stem).collect();
+    let list = tamp::train::schedule::jobs(&tc);
+    let stems: Vec<String> = list.iter().map(Job::stem).collect();
     check_earlier_run(&common, &out, &stems)?;
-    let queue = Mutex::new(queue);
-    let options_done = [AtomicUsize::new(0), AtomicUsize::new(0)];
-    let options_failed = [AtomicUsize::new(0), AtomicUsize::new(0)];
-    let results: Mutex<Vec<(usize, anyhow::Result<JobSummary>)>> = Mutex::new(Vec::new());
     let multi = crate::cli::progress::Bars::steps(Some(indicatif::MultiProgress::new()));
     let run = common.job_run(&multi);
     let start = Instant::now();
-    let order: Vec<Job> = queue.lock().expect("queue").iter().cloned().collect();
-    let index_of = |j: &Job| {
-        order
-            .iter()
-            .position(|o| format!("{o:?}") == format!("{j:?}"))
-            .unwrap_or(0)
-    };
-    std::thread::scope(|s| {
-        for _ in 0..tc.jobs {
-            s.spawn(|| {
-                loop {
-                    if run.cancel.is_cancelled() {
-                        break;
-                    }
-                    let Some(job) = queue.lock().expect("queue").pop_front() else {
-                        break;
-                    };
-                    let r = match &job {
-                        Job::Option(name, control) => {
-                            let r = train_option_job(&engine, &tc, name, *control, &out, &run);
-                            if r.is_err() {
-                                options_failed[slot(*control)].fetch_add(1, Ordering::SeqCst);
-                            }
-                            options_done[slot(*control)].fetch_add(1, Ordering::SeqCst);
-                            r
-                        }
-                        Job::HighLevel(set) => {
-                            let trained = set_control(set).filter(|c| *c != Control::BaseLaw);
-                            if let Some(c) = trained {
-                                while options_done[slot(c)].load(Ordering::SeqCst) < n_options
-                                    && !run.cancel.is_cancelled()
-                                {
-                                    std::thread::sleep(std::time::Duration::from_millis(200));
-                                }
-                            }
-                            if run.cancel.is_cancelled() {
-                                Err(tamp::setup::Interrupted(format!("{set} high level not started")).into())
-                            } else if trained
-                                .is_some_and(|c| options_failed[slot(c)].load(Ordering::SeqCst) > 0)
-                            {
-                                Err(anyhow::anyhow!(
-                                    "high level over the {set} options: an option failed to train"
-                                ))
-                            } else {
-                                train_high_level_job(&engine, &tc, set, &out, &out, &run)
-                            }
-                        }
-                        Job::EndToEnd(h) => train_end_to_end_job(&engine, &tc, *h, &out, &run),
-                    };
-                    results.lock().expect("results").push((index_of(&job), r));
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().expect("results");
-    results.sort_by_key(|(i, _)| *i);
+    let results = tamp::train::schedule::run_jobs(&engine, &tc, &out, &run, &list, tc.jobs);
     let mut rows = Vec::new();
     let mut errors = Vec::new();
     let mut stopped = Vec::new();
-    for (_, r) in results {
+    for r in results {
         match r {
             Ok(s) => rows.push(s),
             Err(e) if e.chain().any(|c| c.is::<tamp::setup::Interrupted>()) => stopped.push(format!("{e:#}")),

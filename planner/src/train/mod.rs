@@ -8,6 +8,7 @@
 
 pub mod env;
 pub mod manifest;
+pub mod schedule;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
