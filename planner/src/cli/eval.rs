@@ -187,6 +187,9 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
     } else {
         Box::new(crate::cli::progress::Bars::worlds())
     };
+    // The world's own speed, before and after the run (the better of the two: the machine is
+    // noisy, and a slow moment would flatter the efficiency).
+    let ns_before = crate::cli::bench::sim::ns_per_world_step(&args.world_args)?;
     let cancel = crate::cli::signals::cancel_on_signal();
     let (run, mut timing) = with_threads(args.threads, || {
         evaluate(
@@ -198,14 +201,14 @@ fn run_eval(args: RunArgs) -> anyhow::Result<()> {
         )
     })??;
     timing.total_s = start.elapsed().as_secs_f64();
-    timing.ns_per_world_step = crate::cli::bench::sim::ns_per_world_step(&args.world_args)?;
+    timing.ns_per_world_step = crate::cli::bench::sim::ns_per_world_step(&args.world_args)?.min(ns_before);
     timing.eval_efficiency = timing.world_ticks as f64 * timing.ns_per_world_step * 1e-9
         / (timing.total_s * timing.threads as f64);
     let table = write_outputs(&setup.config, &run, &timing, &args.out)?;
     print!("{table}");
     report_files(&args.out, shard);
     println!(
-        "wall time: {:.1} s on {} threads; {:.3e} world-ticks simulated at {:.1} ns per world-step (one core, measured now)",
+        "wall time: {:.1} s on {} threads; {:.3e} world-ticks simulated at {:.1} ns per world-step (one core, the better of before and after the run)",
         timing.total_s, timing.threads, timing.world_ticks as f64, timing.ns_per_world_step
     );
     println!("eval_efficiency: {:.3}", timing.eval_efficiency);

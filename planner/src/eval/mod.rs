@@ -179,8 +179,8 @@ pub struct Timing {
     /// World-ticks simulated: every search's expansions and rollouts and every executed tick.
     #[serde(default)]
     pub world_ticks: u64,
-    /// The world's own speed, measured in the same process (`tamp bench sim --threads 1`'s
-    /// figure): ns per world-step on one core.
+    /// The world's own speed, measured in the same process before and after the run (the
+    /// better of the two; `tamp bench sim --threads 1`'s figure): ns per world-step on one core.
     #[serde(default)]
     pub ns_per_world_step: f64,
     /// world_ticks x ns_per_world_step / (total_s x threads): the share of the machine's time

@@ -58,6 +58,8 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         cfg.search.leaf,
         threads
     );
+    // The world's own speed before and after the searches, the better of the two (noise).
+    let ns_before = crate::cli::bench::sim::ns_per_world_step(&args.world)?;
     let times = with_threads(Some(threads), || -> anyhow::Result<(Vec<f64>, u64)> {
         let world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
         let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
@@ -95,10 +97,10 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     // The search's cost against the world's own: the ticks it simulated at the speed of
     // `tamp bench sim --threads 1`, measured now, over the searches' wall time (one thread
     // per tree group; 1 = the search costs only the world-steps it simulates).
-    let ns = crate::cli::bench::sim::ns_per_world_step(&args.world)?;
+    let ns = crate::cli::bench::sim::ns_per_world_step(&args.world)?.min(ns_before);
     let efficiency = ticks as f64 * ns * 1e-6 / total_ms;
     println!(
-        "  {:.1} ns per world-step (bench sim, one core, now): the ticks cost {:.2} ms per search at the world's speed",
+        "  {:.1} ns per world-step (bench sim, one core, the better of before and after): the ticks cost {:.2} ms per search at the world's speed",
         ns,
         ticks as f64 * ns * 1e-6 / args.searches as f64
     );
