@@ -6,9 +6,19 @@
 //! the high level the option policies): the fast learners are single-threaded and the world
 //! batch is deterministic, so training again reproduces the exported files bitwise.
 
+mod checkpoints;
 pub mod env;
+mod held_out;
 pub mod manifest;
 pub mod schedule;
+
+pub use checkpoints::{
+    JobRecord, JobRun, checkpoint_dir, finished_job, job_fingerprint, job_record_path, set_fingerprint,
+};
+use checkpoints::{finish_job, resumable, run_learner, skip_finished};
+pub use held_out::{
+    HighPolicy, Rates, eval_high_level, eval_high_levels, eval_option, eval_options, rates_table,
+};
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -18,19 +28,16 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use tamp_engine::config::EngineConfig;
 use tamp_engine::rng::Rng;
-use tamp_engine::{FEATURES, ScenarioSet, TrafficScenario, WorldBatch};
+use tamp_engine::{FEATURES, ScenarioSet, TrafficScenario};
 use tamp_learners::{
     ActionSpace, CurveRow, Ddpg, DdpgConfig, Dqn, DqnConfig, Mlp, Progress, TrainHook, write_curve_csv,
 };
 
-use crate::mcts::road::allowed_options;
-use crate::options::learned::{
-    all_specs, load_policy, option_set, policy_path, set_name, spec_by_name, specs,
-};
+use crate::options::OptionSet;
+use crate::options::learned::{all_specs, load_policy, option_set, policy_path, set_name, spec_by_name};
 use crate::options::simple::simple_set;
+use crate::options::training::OptionSpec;
 use crate::options::training::{Control, Controlled, StartSpread};
-use crate::options::training::{OptionSpec, Outcome};
-use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
 use env::{HighLevelEnv, OptionEnv, WholeTask};
 
 /// The embedded default training config (the paper's budgets).
@@ -269,38 +276,6 @@ pub fn job_seed(base: u64, job: &str) -> u64 {
     Rng::for_world(base, h, 0).next_u64()
 }
 
-/// Success / violation / collision / other counts over held-out worlds.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
-pub struct Rates {
-    pub worlds: usize,
-    pub success: usize,
-    pub violation: usize,
-    pub collision: usize,
-    pub other: usize,
-    pub mean_return: f64,
-}
-
-impl Rates {
-    fn add(&mut self, o: Outcome, ret: f64) {
-        self.worlds += 1;
-        self.mean_return += ret;
-        match o {
-            Outcome::Success => self.success += 1,
-            Outcome::Violation => self.violation += 1,
-            Outcome::Collision => self.collision += 1,
-            Outcome::Other => self.other += 1,
-        }
-    }
-    fn finish(&mut self) {
-        if self.worlds > 0 {
-            self.mean_return /= self.worlds as f64;
-        }
-    }
-    pub fn pct(&self, k: usize) -> f64 {
-        100.0 * k as f64 / self.worlds.max(1) as f64
-    }
-}
-
 /// What one job reports (and the manifest records).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JobSummary {
@@ -351,249 +326,6 @@ fn write_curve(out_dir: &Path, stem: &str, curve: &[CurveRow]) -> anyhow::Result
     let dir = out_dir.join("curves");
     std::fs::create_dir_all(&dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
     write_curve_csv(curve, &dir.join(format!("{stem}.csv"))).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// How a training job runs: where its progress goes, whether it checkpoints and resumes,
-/// and the stop request it obeys.
-pub struct JobRun<'a> {
-    pub progress: &'a dyn crate::progress::Progress,
-    /// Save a resumable checkpoint into `<out>/checkpoints/<stem>/` every `checkpoint_every`
-    /// steps of the job's learner config and when stopped; removed once the job finished.
-    pub checkpoints: bool,
-    /// Continue from the job's checkpoint when there is one.
-    pub resume: bool,
-    /// Set by the command line's signal handler: the job stops after the current step, saves
-    /// its checkpoint (with `checkpoints`) and returns `setup::Interrupted`.
-    pub cancel: crate::cancel::Cancel,
-}
-
-impl<'a> JobRun<'a> {
-    /// No checkpoints, never cancelled (tests, benchmarks).
-    pub fn plain(progress: &'a dyn crate::progress::Progress) -> JobRun<'a> {
-        JobRun {
-            progress,
-            checkpoints: false,
-            resume: false,
-            cancel: crate::cancel::Cancel::new(),
-        }
-    }
-}
-
-/// A job's checkpoint directory in its output directory.
-pub fn checkpoint_dir(out_dir: &Path, stem: &str) -> PathBuf {
-    out_dir.join("checkpoints").join(stem)
-}
-
-/// A job's record of its finished run, `<out>/jobs/<stem>.json`.
-pub fn job_record_path(out_dir: &Path, stem: &str) -> PathBuf {
-    out_dir.join("jobs").join(format!("{stem}.json"))
-}
-
-/// What `<out>/jobs/<stem>.json` holds: the summary and what determined the result.
-#[derive(Serialize, Deserialize)]
-pub struct JobRecord {
-    /// FNV-1a-64 of the job's inputs (`job_fingerprint`): a record with another one is stale.
-    pub fingerprint: String,
-    pub summary: JobSummary,
-}
-
-/// The learner a job drives (DDPG or DQN), as far as the job loop needs it.
-trait Learner {
-    fn steps(&self) -> u64;
-    fn train(
-        &mut self,
-        env: &mut dyn tamp_learners::VecEnv,
-        steps: u64,
-        hook: &mut dyn TrainHook,
-    ) -> Result<tamp_learners::TrainReport, tamp_learners::Error>;
-    fn save(&self, dir: &Path, env: &dyn tamp_learners::VecEnv) -> Result<(), tamp_learners::Error>;
-}
-
-impl Learner for Ddpg {
-    fn steps(&self) -> u64 {
-        Ddpg::steps(self)
-    }
-    fn train(
-        &mut self,
-        env: &mut dyn tamp_learners::VecEnv,
-        steps: u64,
-        hook: &mut dyn TrainHook,
-    ) -> Result<tamp_learners::TrainReport, tamp_learners::Error> {
-        Ddpg::train(self, env, steps, hook)
-    }
-    fn save(&self, dir: &Path, env: &dyn tamp_learners::VecEnv) -> Result<(), tamp_learners::Error> {
-        self.save_checkpoint(dir, Some(env))
-    }
-}
-
-impl Learner for Dqn {
-    fn steps(&self) -> u64 {
-        Dqn::steps(self)
-    }
-    fn train(
-        &mut self,
-        env: &mut dyn tamp_learners::VecEnv,
-        steps: u64,
-        hook: &mut dyn TrainHook,
-    ) -> Result<tamp_learners::TrainReport, tamp_learners::Error> {
-        Dqn::train(self, env, steps, hook)
-    }
-    fn save(&self, dir: &Path, env: &dyn tamp_learners::VecEnv) -> Result<(), tamp_learners::Error> {
-        self.save_checkpoint(dir, Some(env))
-    }
-}
-
-/// Trains `learner` on `env` up to `total` steps in segments of `every` steps (a multiple of
-/// the env count, so the segments step exactly as one call would), saving a checkpoint into
-/// `dir` after each segment but the last. On a stop request it saves one and returns
-/// `Interrupted`. A learner resumed from such a checkpoint ends with the same bits.
-#[allow(clippy::too_many_arguments)]
-fn run_learner(
-    learner: &mut dyn Learner,
-    env: &mut dyn tamp_learners::VecEnv,
-    total: u64,
-    every: u64,
-    dir: Option<&Path>,
-    cancel: &crate::cancel::Cancel,
-    hook: &mut ProgressHook,
-    stem: &str,
-) -> anyhow::Result<()> {
-    let n = env.num_envs() as u64;
-    let every = if every == 0 {
-        u64::MAX
-    } else {
-        every.div_ceil(n) * n
-    };
-    hook.cancel = Some(cancel.clone());
-    while learner.steps() < total {
-        let seg = (total - learner.steps()).min(every);
-        let report = learner
-            .train(env, seg, hook)
-            .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
-        let stopped = report.stopped || cancel.is_cancelled();
-        if let Some(dir) = dir
-            && (stopped || learner.steps() < total)
-        {
-            save_swapped(learner, env, dir)
-                .map_err(|e| anyhow::anyhow!("{stem}: saving the checkpoint: {e}"))?;
-        }
-        if stopped && learner.steps() < total {
-            return Err(crate::setup::Interrupted(match dir {
-                Some(d) => format!(
-                    "{stem} stopped at step {} of {total}; checkpoint {} (continue with --resume)",
-                    learner.steps(),
-                    d.display()
-                ),
-                None => format!(
-                    "{stem} stopped at step {} of {total} (no checkpoint)",
-                    learner.steps()
-                ),
-            })
-            .into());
-        }
-    }
-    Ok(())
-}
-
-/// A resumed run's job that finished before: its recorded summary (shown finished).
-fn skip_finished(
-    run: &JobRun,
-    out_dir: &Path,
-    stem: &str,
-    fingerprint: &str,
-    outputs: usize,
-    total: u64,
-) -> Option<JobSummary> {
-    let done = finished_job(out_dir, stem, fingerprint, outputs).filter(|_| run.resume)?;
-    let task = run.progress.task(stem, total);
-    task.set_position(total);
-    task.set_message("finished in an earlier run".into());
-    task.finish();
-    Some(done)
-}
-
-/// `dir` with a suffix on its last component (`checkpoints/pass.next`).
-fn sibling(dir: &Path, suffix: &str) -> PathBuf {
-    let mut name = dir.file_name().unwrap_or_default().to_os_string();
-    name.push(suffix);
-    dir.with_file_name(name)
-}
-
-/// Saves a checkpoint whole into `<dir>.next`, then swaps it in for `dir` (the old one goes
-/// to `<dir>.prev` for the moment between the two renames): a process killed at any point
-/// leaves one complete checkpoint, which `resumable` finds.
-fn save_swapped(learner: &dyn Learner, env: &dyn tamp_learners::VecEnv, dir: &Path) -> anyhow::Result<()> {
-    let (next, prev) = (sibling(dir, ".next"), sibling(dir, ".prev"));
-    for d in [&next, &prev] {
-        if d.exists() {
-            std::fs::remove_dir_all(d).map_err(|e| anyhow::anyhow!("{}: {e}", d.display()))?;
-        }
-    }
-    learner.save(&next, env).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let io = |p: &Path, e: std::io::Error| anyhow::anyhow!("{}: {e}", p.display());
-    if dir.exists() {
-        std::fs::rename(dir, &prev).map_err(|e| io(dir, e))?;
-    }
-    std::fs::rename(&next, dir).map_err(|e| io(&next, e))?;
-    if prev.exists() {
-        std::fs::remove_dir_all(&prev).map_err(|e| io(&prev, e))?;
-    }
-    Ok(())
-}
-
-/// The checkpoint to resume from, if the run resumes and the job has one: `dir`, or the
-/// previous one where a kill came between the two renames of `save_swapped`.
-fn resumable(run: &JobRun, dir: &Path) -> Option<PathBuf> {
-    if !run.resume {
-        return None;
-    }
-    [dir.to_path_buf(), sibling(dir, ".prev")]
-        .into_iter()
-        .find(|d| d.join("state.json").is_file())
-}
-
-/// FNV-1a-64 of what determines a job's result besides the code: its stem, seed, learner
-/// config, engine config and (the high level) its option policies.
-pub fn job_fingerprint(
-    stem: &str,
-    seed: u64,
-    learner: &impl Serialize,
-    engine: &EngineConfig,
-    extra: &str,
-) -> String {
-    let text = format!(
-        "{stem}\n{seed}\n{}\n{engine:?}\n{extra}\n{}",
-        serde_json::to_string(learner).unwrap_or_default(),
-        env!("CARGO_PKG_VERSION")
-    );
-    format!("{:016x}", crate::eval::fnv1a(text.as_bytes()))
-}
-
-/// After a finished job: its record, and its checkpoint removed (the policy is the result).
-fn finish_job(out_dir: &Path, fingerprint: String, summary: &JobSummary) -> anyhow::Result<()> {
-    let path = job_record_path(out_dir, &summary.name);
-    let record = JobRecord {
-        fingerprint,
-        summary: summary.clone(),
-    };
-    tamp_learners::checkpoint::atomic_write(&path, serde_json::to_string_pretty(&record)?.as_bytes())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let dir = checkpoint_dir(out_dir, &summary.name);
-    for d in [sibling(&dir, ".next"), sibling(&dir, ".prev"), dir] {
-        if d.exists() {
-            std::fs::remove_dir_all(&d).map_err(|e| anyhow::anyhow!("{}: {e}", d.display()))?;
-        }
-    }
-    Ok(())
-}
-
-/// A finished job's summary from its record, if the record's fingerprint is `fingerprint` and
-/// its policy file loads.
-pub fn finished_job(out_dir: &Path, stem: &str, fingerprint: &str, outputs: usize) -> Option<JobSummary> {
-    let text = std::fs::read_to_string(job_record_path(out_dir, stem)).ok()?;
-    let record: JobRecord = serde_json::from_str(&text).ok()?;
-    (record.fingerprint == fingerprint && load_policy(&policy_path(out_dir, stem), outputs).is_ok())
-        .then_some(record.summary)
 }
 
 /// Trains a DDPG actor on `spec`'s training worlds, exports it to `out_dir/<stem>.safetensors`
@@ -698,43 +430,6 @@ pub fn canonicalize_safetensors(path: &Path) -> anyhow::Result<()> {
     out.extend_from_slice(text.as_bytes());
     out.extend_from_slice(&bytes[8 + n..]);
     tamp_learners::checkpoint::atomic_write(path, &out).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// Each of `n` held-out worlds of the spec's generator, first episode, under `actor`.
-pub fn eval_option(
-    engine: &EngineConfig,
-    spec: Arc<dyn OptionSpec>,
-    actor: &Mlp,
-    n: usize,
-) -> anyhow::Result<Rates> {
-    let mut env = OptionEnv::new(engine, spec, n, EVAL_SEED)?;
-    let mut out = tamp_learners::StepOut::new(n, FEATURES);
-    let mut obs = env.batch().features().to_vec();
-    let mut act = vec![0.0f32; 2 * n];
-    let mut ret = vec![0.0f64; n];
-    let mut rates = Rates::default();
-    let mut recorded = vec![false; n];
-    let limit = engine.time.max_time / engine.time.dt + 10.0;
-    for _ in 0..(limit as usize) {
-        actor.forward_batch(&obs, n, &mut act);
-        tamp_learners::VecEnv::step(&mut env, tamp_learners::Actions::Continuous(&act), &mut out);
-        for w in 0..n {
-            if recorded[w] {
-                continue;
-            }
-            ret[w] += out.reward[w] as f64;
-            if env.finished[w] > 0 {
-                recorded[w] = true;
-                rates.add(env.last_outcome[w].unwrap_or(Outcome::Other), ret[w]);
-            }
-        }
-        std::mem::swap(&mut obs, &mut out.obs);
-        if recorded.iter().all(|r| *r) {
-            break;
-        }
-    }
-    rates.finish();
-    Ok(rates)
 }
 
 /// The full-task worlds (high level and end-to-end).
@@ -875,156 +570,6 @@ pub fn train_high_level_job(
     Ok(summary)
 }
 
-/// FNV-1a-64 of the option policy files a high level over `which` is trained over ("none"
-/// for the Simple set and the hand-coded laws).
-pub fn set_fingerprint(which: &str, policies: &Path) -> String {
-    let Some(control) = set_control(which).filter(|c| *c != Control::BaseLaw) else {
-        return "none".into();
-    };
-    let mut bytes = Vec::new();
-    for spec in specs(control) {
-        let path = policy_path(policies, &control.stem(spec.name()));
-        bytes.extend_from_slice(&std::fs::read(&path).unwrap_or_default());
-    }
-    format!("{:016x}", crate::eval::fnv1a(&bytes))
-}
-
-/// How the high level picks the next option when driving without search.
-pub enum HighPolicy<'a> {
-    /// argmax of the Q-function over the allowed options.
-    Greedy(&'a Mlp),
-    /// Uniformly among the allowed options.
-    Uniform,
-}
-
-/// `n` held-out full-task worlds driven by options chosen by `policy`, each option running
-/// `option_ticks` ticks or to its goal (one world batch; every world has its own option clock).
-pub fn eval_high_level(
-    engine: &EngineConfig,
-    set: &OptionSet,
-    policy: HighPolicy,
-    option_ticks: u32,
-    n: usize,
-) -> anyhow::Result<Rates> {
-    let mut batch = WorldBatch::new(
-        engine,
-        full_task_generator(),
-        n,
-        EVAL_SEED,
-        tamp_engine::AutoReset::Disabled,
-    )?;
-    let formulas = set.register(&mut batch)?;
-    let mut current = vec![0usize; n];
-    let mut left = vec![0u32; n];
-    let mut done = vec![false; n];
-    let mut ret = vec![0.0f64; n];
-    let mut controls = vec![[0.0f32; 2]; n];
-    let mut rng = Rng::new(EVAL_SEED ^ 0x5EED);
-    let mut q = [0.0f32; MAX_OPTIONS];
-    let mut rates = Rates::default();
-    let limit = (engine.time.max_time / engine.time.dt) as usize + 2;
-    for _ in 0..limit {
-        for w in 0..n {
-            if done[w] {
-                continue;
-            }
-            if left[w] == 0 {
-                let allowed = allowed_options(set, &batch, w);
-                let allowed = if allowed == 0 { 1 << set.default } else { allowed };
-                let o = match &policy {
-                    HighPolicy::Greedy(mlp) => {
-                        mlp.forward(
-                            &batch.features()[w * FEATURES..(w + 1) * FEATURES],
-                            &mut q[..set.len()],
-                        );
-                        (0..set.len()).filter(|o| allowed & (1 << o) != 0).fold(
-                            None,
-                            |b: Option<usize>, o| match b {
-                                Some(b) if q[b] >= q[o] => Some(b),
-                                _ => Some(o),
-                            },
-                        )
-                    }
-                    HighPolicy::Uniform => {
-                        let k = rng.below(allowed.count_ones());
-                        (0..set.len()).filter(|o| allowed & (1 << o) != 0).nth(k as usize)
-                    }
-                }
-                .unwrap_or(set.default);
-                current[w] = o;
-                left[w] = option_ticks;
-                batch.begin_option(w, formulas[o]);
-            }
-            controls[w] = set.options[current[w]].act(&EgoObs::of(&batch, w));
-        }
-        batch.step(Some(&controls));
-        for w in 0..n {
-            if done[w] {
-                continue;
-            }
-            ret[w] += batch.rewards()[w] as f64;
-            if batch.terminated()[w] || batch.truncated()[w] {
-                done[w] = true;
-                let o = match batch.reasons()[w] {
-                    tamp_engine::Reason::Goal => Outcome::Success,
-                    tamp_engine::Reason::Violation => Outcome::Violation,
-                    tamp_engine::Reason::Collision => Outcome::Collision,
-                    _ => Outcome::Other,
-                };
-                rates.add(o, ret[w]);
-                continue;
-            }
-            left[w] -= 1;
-            if set.options[current[w]].goal(&EgoObs::of(&batch, w)) {
-                left[w] = 0;
-            }
-        }
-        if done.iter().all(|d| *d) {
-            break;
-        }
-    }
-    for w in 0..n {
-        if !done[w] {
-            rates.add(Outcome::Other, ret[w]);
-        }
-    }
-    rates.finish();
-    Ok(rates)
-}
-
-/// Greedy and Uniform rows (`tamp train eval`) for each high level found in `dir`: over the
-/// learned options (`high_level`) and over the Simple set (`high_level_simple`).
-pub fn eval_high_levels(
-    engine: &EngineConfig,
-    dir: &Path,
-    option_ticks: u32,
-    n: usize,
-) -> anyhow::Result<Vec<(String, Rates)>> {
-    let mut rows = Vec::new();
-    for which in HIGH_LEVEL_SETS {
-        let qpath = policy_path(dir, high_level_stem(which));
-        if !qpath.is_file() {
-            continue;
-        }
-        let (set, _) = high_level_set(which, dir)?;
-        let q = load_policy(&qpath, set.len())?;
-        let label = if which == "learned" {
-            "HighLevel".to_string()
-        } else {
-            format!("HighLevel {which}")
-        };
-        rows.push((
-            format!("{label} greedy"),
-            eval_high_level(engine, &set, HighPolicy::Greedy(&q), option_ticks, n)?,
-        ));
-        rows.push((
-            format!("{label} uniform"),
-            eval_high_level(engine, &set, HighPolicy::Uniform, option_ticks, n)?,
-        ));
-    }
-    Ok(rows)
-}
-
 /// The end-to-end baseline's policy file stem for a hidden width.
 pub fn end_to_end_stem(hidden: usize) -> String {
     format!("end_to_end_{hidden}")
@@ -1096,48 +641,6 @@ pub fn train_option_job(
         out_dir,
         run,
     )
-}
-
-/// Evaluates every option policy in `dir` on `n` held-out worlds of its own generator: the
-/// pure options (all eight required), then those of the residual ablation if present.
-pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Result<Vec<(String, Rates)>> {
-    let mut rows = Vec::new();
-    for control in [Control::Pure, Control::Residual] {
-        for spec in specs(control) {
-            let path = policy_path(dir, &control.stem(spec.name()));
-            if control == Control::Residual && !path.is_file() {
-                continue;
-            }
-            let actor = load_policy(&path, 2)?;
-            let name = match control {
-                Control::Pure => spec.name().to_string(),
-                _ => format!("{} {}", spec.name(), control.name()),
-            };
-            rows.push((name, eval_option(engine, spec, &actor, n)?));
-        }
-    }
-    Ok(rows)
-}
-
-/// A table of rates, one row per policy.
-pub fn rates_table(rows: &[(String, Rates)]) -> String {
-    let mut s = format!(
-        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9}\n",
-        "policy", "worlds", "success%", "violation%", "collision%", "other%", "return"
-    );
-    for (name, r) in rows {
-        s.push_str(&format!(
-            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1}\n",
-            name,
-            r.worlds,
-            r.pct(r.success),
-            r.pct(r.violation),
-            r.pct(r.collision),
-            r.pct(r.other),
-            r.mean_return
-        ));
-    }
-    s
 }
 
 /// The directory a fresh output directory's policies are read from by the high level.

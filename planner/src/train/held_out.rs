@@ -1,0 +1,266 @@
+//! Policies judged on held-out worlds (`EVAL_SEED`, never used for training): each option on
+//! its own generator's worlds, each high level greedily (and Uniform) on the full task.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+use tamp_engine::FEATURES;
+use tamp_engine::config::EngineConfig;
+use tamp_learners::Mlp;
+
+use super::env::OptionEnv;
+use super::{EVAL_SEED, HIGH_LEVEL_SETS, full_task_generator, high_level_set, high_level_stem};
+use crate::mcts::road::allowed_options;
+use crate::options::learned::{load_policy, policy_path, specs};
+use crate::options::training::{Control, OptionSpec, Outcome};
+use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
+use tamp_engine::WorldBatch;
+use tamp_engine::rng::Rng;
+
+/// Success / violation / collision / other counts over held-out worlds.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Rates {
+    pub worlds: usize,
+    pub success: usize,
+    pub violation: usize,
+    pub collision: usize,
+    pub other: usize,
+    pub mean_return: f64,
+}
+
+impl Rates {
+    fn add(&mut self, o: Outcome, ret: f64) {
+        self.worlds += 1;
+        self.mean_return += ret;
+        match o {
+            Outcome::Success => self.success += 1,
+            Outcome::Violation => self.violation += 1,
+            Outcome::Collision => self.collision += 1,
+            Outcome::Other => self.other += 1,
+        }
+    }
+    fn finish(&mut self) {
+        if self.worlds > 0 {
+            self.mean_return /= self.worlds as f64;
+        }
+    }
+    pub fn pct(&self, k: usize) -> f64 {
+        100.0 * k as f64 / self.worlds.max(1) as f64
+    }
+}
+
+/// Each of `n` held-out worlds of the spec's generator, first episode, under `actor`.
+pub fn eval_option(
+    engine: &EngineConfig,
+    spec: Arc<dyn OptionSpec>,
+    actor: &Mlp,
+    n: usize,
+) -> anyhow::Result<Rates> {
+    let mut env = OptionEnv::new(engine, spec, n, EVAL_SEED)?;
+    let mut out = tamp_learners::StepOut::new(n, FEATURES);
+    let mut obs = env.batch().features().to_vec();
+    let mut act = vec![0.0f32; 2 * n];
+    let mut ret = vec![0.0f64; n];
+    let mut rates = Rates::default();
+    let mut recorded = vec![false; n];
+    let limit = engine.time.max_time / engine.time.dt + 10.0;
+    for _ in 0..(limit as usize) {
+        actor.forward_batch(&obs, n, &mut act);
+        tamp_learners::VecEnv::step(&mut env, tamp_learners::Actions::Continuous(&act), &mut out);
+        for w in 0..n {
+            if recorded[w] {
+                continue;
+            }
+            ret[w] += out.reward[w] as f64;
+            if env.finished[w] > 0 {
+                recorded[w] = true;
+                rates.add(env.last_outcome[w].unwrap_or(Outcome::Other), ret[w]);
+            }
+        }
+        std::mem::swap(&mut obs, &mut out.obs);
+        if recorded.iter().all(|r| *r) {
+            break;
+        }
+    }
+    rates.finish();
+    Ok(rates)
+}
+
+/// How the high level picks the next option when driving without search.
+pub enum HighPolicy<'a> {
+    /// argmax of the Q-function over the allowed options.
+    Greedy(&'a Mlp),
+    /// Uniformly among the allowed options.
+    Uniform,
+}
+
+/// `n` held-out full-task worlds driven by options chosen by `policy`, each option running
+/// `option_ticks` ticks or to its goal (one world batch; every world has its own option clock).
+pub fn eval_high_level(
+    engine: &EngineConfig,
+    set: &OptionSet,
+    policy: HighPolicy,
+    option_ticks: u32,
+    n: usize,
+) -> anyhow::Result<Rates> {
+    let mut batch = WorldBatch::new(
+        engine,
+        full_task_generator(),
+        n,
+        EVAL_SEED,
+        tamp_engine::AutoReset::Disabled,
+    )?;
+    let formulas = set.register(&mut batch)?;
+    let mut current = vec![0usize; n];
+    let mut left = vec![0u32; n];
+    let mut done = vec![false; n];
+    let mut ret = vec![0.0f64; n];
+    let mut controls = vec![[0.0f32; 2]; n];
+    let mut rng = Rng::new(EVAL_SEED ^ 0x5EED);
+    let mut q = [0.0f32; MAX_OPTIONS];
+    let mut rates = Rates::default();
+    let limit = (engine.time.max_time / engine.time.dt) as usize + 2;
+    for _ in 0..limit {
+        for w in 0..n {
+            if done[w] {
+                continue;
+            }
+            if left[w] == 0 {
+                let allowed = allowed_options(set, &batch, w);
+                let allowed = if allowed == 0 { 1 << set.default } else { allowed };
+                let o = match &policy {
+                    HighPolicy::Greedy(mlp) => {
+                        mlp.forward(
+                            &batch.features()[w * FEATURES..(w + 1) * FEATURES],
+                            &mut q[..set.len()],
+                        );
+                        (0..set.len()).filter(|o| allowed & (1 << o) != 0).fold(
+                            None,
+                            |b: Option<usize>, o| match b {
+                                Some(b) if q[b] >= q[o] => Some(b),
+                                _ => Some(o),
+                            },
+                        )
+                    }
+                    HighPolicy::Uniform => {
+                        let k = rng.below(allowed.count_ones());
+                        (0..set.len()).filter(|o| allowed & (1 << o) != 0).nth(k as usize)
+                    }
+                }
+                .unwrap_or(set.default);
+                current[w] = o;
+                left[w] = option_ticks;
+                batch.begin_option(w, formulas[o]);
+            }
+            controls[w] = set.options[current[w]].act(&EgoObs::of(&batch, w));
+        }
+        batch.step(Some(&controls));
+        for w in 0..n {
+            if done[w] {
+                continue;
+            }
+            ret[w] += batch.rewards()[w] as f64;
+            if batch.terminated()[w] || batch.truncated()[w] {
+                done[w] = true;
+                let o = match batch.reasons()[w] {
+                    tamp_engine::Reason::Goal => Outcome::Success,
+                    tamp_engine::Reason::Violation => Outcome::Violation,
+                    tamp_engine::Reason::Collision => Outcome::Collision,
+                    _ => Outcome::Other,
+                };
+                rates.add(o, ret[w]);
+                continue;
+            }
+            left[w] -= 1;
+            if set.options[current[w]].goal(&EgoObs::of(&batch, w)) {
+                left[w] = 0;
+            }
+        }
+        if done.iter().all(|d| *d) {
+            break;
+        }
+    }
+    for w in 0..n {
+        if !done[w] {
+            rates.add(Outcome::Other, ret[w]);
+        }
+    }
+    rates.finish();
+    Ok(rates)
+}
+
+/// Greedy and Uniform rows (`tamp train eval`) for each high level found in `dir`: over the
+/// learned options (`high_level`) and over the Simple set (`high_level_simple`).
+pub fn eval_high_levels(
+    engine: &EngineConfig,
+    dir: &Path,
+    option_ticks: u32,
+    n: usize,
+) -> anyhow::Result<Vec<(String, Rates)>> {
+    let mut rows = Vec::new();
+    for which in HIGH_LEVEL_SETS {
+        let qpath = policy_path(dir, high_level_stem(which));
+        if !qpath.is_file() {
+            continue;
+        }
+        let (set, _) = high_level_set(which, dir)?;
+        let q = load_policy(&qpath, set.len())?;
+        let label = if which == "learned" {
+            "HighLevel".to_string()
+        } else {
+            format!("HighLevel {which}")
+        };
+        rows.push((
+            format!("{label} greedy"),
+            eval_high_level(engine, &set, HighPolicy::Greedy(&q), option_ticks, n)?,
+        ));
+        rows.push((
+            format!("{label} uniform"),
+            eval_high_level(engine, &set, HighPolicy::Uniform, option_ticks, n)?,
+        ));
+    }
+    Ok(rows)
+}
+
+/// Evaluates every option policy in `dir` on `n` held-out worlds of its own generator: the
+/// pure options (all eight required), then those of the residual ablation if present.
+pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Result<Vec<(String, Rates)>> {
+    let mut rows = Vec::new();
+    for control in [Control::Pure, Control::Residual] {
+        for spec in specs(control) {
+            let path = policy_path(dir, &control.stem(spec.name()));
+            if control == Control::Residual && !path.is_file() {
+                continue;
+            }
+            let actor = load_policy(&path, 2)?;
+            let name = match control {
+                Control::Pure => spec.name().to_string(),
+                _ => format!("{} {}", spec.name(), control.name()),
+            };
+            rows.push((name, eval_option(engine, spec, &actor, n)?));
+        }
+    }
+    Ok(rows)
+}
+
+/// A table of rates, one row per policy.
+pub fn rates_table(rows: &[(String, Rates)]) -> String {
+    let mut s = format!(
+        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9}\n",
+        "policy", "worlds", "success%", "violation%", "collision%", "other%", "return"
+    );
+    for (name, r) in rows {
+        s.push_str(&format!(
+            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1}\n",
+            name,
+            r.worlds,
+            r.pct(r.success),
+            r.pct(r.violation),
+            r.pct(r.collision),
+            r.pct(r.other),
+            r.mean_return
+        ));
+    }
+    s
+}
