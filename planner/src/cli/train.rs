@@ -224,7 +224,8 @@ struct Summary {
 }
 
 /// HEAD's commit, with "-dirty" when tracked files differ from it (then the commit alone
-/// does not reproduce the run).
+/// does not reproduce the run). Shipped policies (`configs/pretrained/`) do not count: a job
+/// shipped after another, before a commit, is built by the same code.
 fn git_commit() -> String {
     let git = |args: &[&str]| {
         std::process::Command::new("git")
@@ -235,7 +236,14 @@ fn git_commit() -> String {
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
     match git(&["rev-parse", "HEAD"]) {
-        Some(head) => match git(&["status", "--porcelain", "--untracked-files=no"]) {
+        Some(head) => match git(&[
+            "status",
+            "--porcelain",
+            "--untracked-files=no",
+            "--",
+            ":/",
+            ":(top,exclude)configs/pretrained",
+        ]) {
             Some(changes) if !changes.is_empty() => format!("{head}-dirty"),
             _ => head,
         },
