@@ -2,11 +2,14 @@
 //! crate (channels, schemas, counts, the scene of tick t against the world of tick t), checked
 //! with Python's official readers when available, and cut short by kill and Ctrl-C.
 
+mod common;
+
+use common::tamp;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use tamp::record::{self, Recorder, Recording, TreeNode, TreeRecord, WriterMode, topics};
 use tamp_engine::{AutoReset, EngineConfig, Kind, ScenarioSet, TrafficScenario, WorldBatch};
@@ -426,10 +429,6 @@ fn library_recording_reads_back_with_the_mcap_crate() {
     assert_eq!(rec.info["scenario"], "stopped-car");
 }
 
-fn tamp() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_tamp"))
-}
-
 #[test]
 fn sim_record_and_render_end_to_end() {
     let path = temp("sim.mcap");
@@ -639,30 +638,9 @@ fn bad_recordings_are_bad_input() {
 fn python_official_readers_accept_the_recording() {
     let path = temp("python.mcap");
     record_library(&path);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = match Command::new("python3")
-        .arg(root.join("tests/record_check.py"))
-        .arg(&path)
-        .arg(root.join("planner/src/record/SceneUpdate.json"))
-        .arg(root.join("planner/src/record/FrameTransforms.json"))
-        .output()
-    {
-        Ok(o) => o,
-        Err(e) => {
-            println!("SKIP: python3 not runnable ({e})");
-            return;
-        }
-    };
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    if out.status.code() == Some(77) {
-        println!("{text}");
+    let Some(text) = common::python_record_check(&path) else {
         return;
-    }
-    assert!(out.status.success(), "{text}");
+    };
     assert!(text.contains("OK"), "{text}");
     assert!(
         text.contains("foxglove.FrameTransforms") && text.contains("foxglove.SceneUpdate"),
@@ -688,31 +666,15 @@ fn start_long_recording(path: &Path, bytes: u64) -> Option<std::process::Child> 
 }
 
 /// `tamp ARGS --record PATH`, returned once PATH holds `bytes` bytes (None: the run ended
-/// first, or nothing came within 60 s).
+/// first, or nothing came within 120 s).
 fn start_recording(args: &[&str], path: &Path, bytes: u64) -> Option<std::process::Child> {
     let _ = std::fs::remove_file(path);
-    let mut child = tamp()
-        .args(args)
-        .arg("--record")
-        .arg(path)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn");
-    let start = Instant::now();
-    loop {
-        if child.try_wait().expect("wait").is_some() {
-            return None;
-        }
-        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) >= bytes {
-            return Some(child);
-        }
-        if start.elapsed() > Duration::from_secs(60) {
-            let _ = child.kill();
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let p = path.to_str().expect("a UTF-8 path").to_string();
+    let mut all: Vec<&str> = args.to_vec();
+    all.extend(["--record", &p]);
+    common::start_when(&all, &|| {
+        std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) >= bytes
+    })
 }
 
 /// Sends SIGINT and waits: the exit status, or None where no `kill` command exists.

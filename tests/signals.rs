@@ -3,44 +3,19 @@
 //! a killed training run resumes to the bytes of an uninterrupted one.
 #![cfg(unix)]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::time::{Duration, Instant};
 
-fn tamp() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_tamp"))
-}
+use common::{start_when, tamp};
+use std::time::{Duration, Instant};
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tamp-signals-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-/// Starts `tamp ARGS` and returns it once `ready` holds (None: it ended first, or 120 s
-/// passed).
-fn start_when(args: &[&str], ready: &dyn Fn() -> bool) -> Option<Child> {
-    let mut child = tamp()
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn tamp");
-    let start = Instant::now();
-    loop {
-        if child.try_wait().expect("wait").is_some() {
-            return None;
-        }
-        if ready() {
-            return Some(child);
-        }
-        if start.elapsed() > Duration::from_secs(120) {
-            let _ = child.kill();
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// Sends `signal` and waits for the exit, within 30 s (a stop must be prompt).
@@ -69,39 +44,6 @@ fn signal_and_wait(mut child: Child, signal: i32) -> (ExitStatus, String) {
 
 fn file_len(path: &Path) -> u64 {
     std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
-}
-
-/// Python's `mcap` reader (tests/record_check.py): `false` when the packages are missing.
-fn python_reads(path: &Path) -> bool {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = match Command::new("python3")
-        .arg(root.join("tests/record_check.py"))
-        .arg(path)
-        .arg(root.join("planner/src/record/SceneUpdate.json"))
-        .arg(root.join("planner/src/record/FrameTransforms.json"))
-        .output()
-    {
-        Ok(o) => o,
-        Err(e) => {
-            println!("SKIP python check: python3 not runnable ({e})");
-            return false;
-        }
-    };
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    if out.status.code() == Some(77) {
-        println!("SKIP python check: {text}");
-        return false;
-    }
-    assert!(
-        out.status.success(),
-        "Python's mcap reader rejects {}: {text}",
-        path.display()
-    );
-    true
 }
 
 #[test]
@@ -134,7 +76,7 @@ fn plan_record_stops_on_sigint_and_sigterm_with_a_finished_file() {
             mcap::Summary::read(&bytes).expect("summary").is_some(),
             "the stopped recording has its summary"
         );
-        python_reads(&path);
+        common::python_record_check(&path);
     }
 }
 

@@ -181,6 +181,37 @@ fn a_stopped_option_job_resumes_to_the_same_bits() {
     });
 }
 
+/// A checkpoint written under another training config is refused on resume, naming it.
+#[test]
+fn a_resume_under_another_config_is_refused() {
+    let engine = EngineConfig::default();
+    let mut tc = tiny_config(7);
+    tc.option_ddpg.checkpoint_every = 1_000;
+    let out = temp("other-config");
+    let stop = CancelAt {
+        cancel: tamp::cancel::Cancel::new(),
+        at: 1_500,
+    };
+    let run = JobRun {
+        checkpoints: true,
+        cancel: stop.cancel.clone(),
+        ..JobRun::plain(&stop)
+    };
+    assert!(train_option_job(&engine, &tc, "Left", Control::Pure, &out, &run).is_err());
+    let mut other = tc.clone();
+    other.option_ddpg.actor_lr *= 2.0;
+    let resumed = JobRun {
+        checkpoints: true,
+        resume: true,
+        ..JobRun::plain(&Silent)
+    };
+    let err = train_option_job(&engine, &other, "Left", Control::Pure, &out, &resumed).unwrap_err();
+    assert!(err.chain().any(|c| c.is::<tamp::setup::BadInput>()), "{err:#}");
+    assert!(format!("{err:#}").contains("another training config"), "{err:#}");
+    // The same config resumes.
+    train_option_job(&engine, &tc, "Left", Control::Pure, &out, &resumed).unwrap();
+}
+
 #[test]
 fn a_stopped_high_level_job_resumes_to_the_same_bits() {
     let engine = EngineConfig::default();

@@ -351,23 +351,13 @@ pub fn train_ddpg_job(
     let mut env = OptionEnv::new(engine, spec.clone(), ddpg_cfg.num_envs, seed)?;
     let (low, high) = bounds(engine);
     let dir = checkpoint_dir(out_dir, stem);
-    let mut ddpg = match resumable(run, &dir) {
-        Some(d) => {
-            let l = Ddpg::load_checkpoint(&d, Some(&mut env))
-                .map_err(|e| crate::setup::BadInput(format!("--resume: {stem}: {e}")))?;
-            if l.config().without_checkpointing() != ddpg_cfg.without_checkpointing() {
-                return Err(crate::setup::BadInput(format!(
-                    "--resume: {}: written with another training config than this run's",
-                    d.display()
-                ))
-                .into());
-            }
-            l
-        }
-        None => {
-            Ddpg::new(ddpg_cfg.clone(), FEATURES, 2, &low, &high, seed).map_err(|e| anyhow::anyhow!("{e}"))?
-        }
-    };
+    let mut ddpg = resume_or_new(
+        resumable(run, &dir),
+        stem,
+        |d| Ddpg::load_checkpoint(d, Some(&mut env)),
+        |l| l.config().without_checkpointing() == ddpg_cfg.without_checkpointing(),
+        || Ddpg::new(ddpg_cfg.clone(), FEATURES, 2, &low, &high, seed),
+    )?;
     let mut hook = ProgressHook {
         task: run.progress.task(stem, ddpg_cfg.total_steps),
         curve: Vec::new(),
@@ -410,6 +400,29 @@ pub fn train_ddpg_job(
         finish_job(out_dir, fingerprint, &summary)?;
     }
     Ok(summary)
+}
+
+/// The learner a job continues from its checkpoint `resume` (its training config, checked by
+/// `same_config`, must be this run's), or a fresh one.
+fn resume_or_new<L>(
+    resume: Option<PathBuf>,
+    stem: &str,
+    load: impl FnOnce(&Path) -> Result<L, tamp_learners::Error>,
+    same_config: impl Fn(&L) -> bool,
+    fresh: impl FnOnce() -> Result<L, tamp_learners::Error>,
+) -> anyhow::Result<L> {
+    let Some(d) = resume else {
+        return fresh().map_err(|e| anyhow::anyhow!("{e}"));
+    };
+    let l = load(&d).map_err(|e| crate::setup::BadInput(format!("--resume: {stem}: {e}")))?;
+    if !same_config(&l) {
+        return Err(crate::setup::BadInput(format!(
+            "--resume: {}: written with another training config than this run's",
+            d.display()
+        ))
+        .into());
+    }
+    Ok(l)
 }
 
 /// Rewrites a safetensors file's JSON header with sorted keys, so an export is a
@@ -504,21 +517,13 @@ pub fn train_high_level_job(
         tc.option_ticks,
     )?;
     let dir = checkpoint_dir(out_dir, stem);
-    let mut dqn = match resumable(run, &dir) {
-        Some(d) => {
-            let l = Dqn::load_checkpoint(&d, Some(&mut env))
-                .map_err(|e| crate::setup::BadInput(format!("--resume: {stem}: {e}")))?;
-            if l.config().without_checkpointing() != cfg.without_checkpointing() {
-                return Err(crate::setup::BadInput(format!(
-                    "--resume: {}: written with another training config than this run's",
-                    d.display()
-                ))
-                .into());
-            }
-            l
-        }
-        None => Dqn::new(cfg.clone(), FEATURES, set.len(), seed).map_err(|e| anyhow::anyhow!("{e}"))?,
-    };
+    let mut dqn = resume_or_new(
+        resumable(run, &dir),
+        stem,
+        |d| Dqn::load_checkpoint(d, Some(&mut env)),
+        |l| l.config().without_checkpointing() == cfg.without_checkpointing(),
+        || Dqn::new(cfg.clone(), FEATURES, set.len(), seed),
+    )?;
     let mut hook = ProgressHook {
         task: run.progress.task(stem, cfg.total_steps),
         curve: Vec::new(),
