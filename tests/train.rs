@@ -72,6 +72,16 @@ fn option_training_is_bitwise_reproducible() {
     );
     assert_ne!(read(&a), read(&c), "another seed must give another policy");
     assert_eq!(sa.rates, sb.rates);
+    // Lane keeping is measured for options (m from the nearest lane centre): a mean within
+    // the road's half width, and each episode's largest at least the mean.
+    let (mean, max) = (
+        sa.rates.lane_offset_mean_m.unwrap(),
+        sa.rates.lane_offset_max_m.unwrap(),
+    );
+    assert!(
+        (0.0..=3.0).contains(&mean) && max >= mean && max <= 3.0,
+        "{mean} {max}"
+    );
     assert_eq!(sa.steps, 2_500);
     assert!(a.join("curves/left.csv").is_file());
     let actor = load_policy(&policy_path(&a, "left"), 2).unwrap();

@@ -27,6 +27,13 @@ pub struct Rates {
     pub collision: usize,
     pub other: usize,
     pub mean_return: f64,
+    /// Lane keeping of an option (None for the high levels): the ego's distance from the
+    /// nearest lane centre (the reward's e_y), m, averaged over every tick of every episode,
+    /// and each episode's largest, averaged over the episodes.
+    #[serde(default)]
+    pub lane_offset_mean_m: Option<f64>,
+    #[serde(default)]
+    pub lane_offset_max_m: Option<f64>,
 }
 
 impl Rates {
@@ -65,6 +72,15 @@ pub fn eval_option(
     let mut rates = Rates::default();
     let mut recorded = vec![false; n];
     let limit = engine.time.max_time / engine.time.dt + 10.0;
+    // The feature `e_y_lane` (the offset from the nearest lane centre over half a lane width)
+    // at each tick's end, before a finished world is reset.
+    let k = tamp_engine::features::names()
+        .iter()
+        .position(|f| f == "e_y_lane")
+        .expect("the ego features include e_y_lane");
+    let offset_m = |row: &[f32]| f64::from(row[k].abs() * 0.5 * engine.road.lane_width);
+    let (mut offset_sum, mut offset_ticks, mut max_sum) = (0.0f64, 0u64, 0.0f64);
+    let mut episode_max = vec![0.0f64; n];
     for _ in 0..(limit as usize) {
         actor.forward_batch(&obs, n, &mut act);
         tamp_learners::VecEnv::step(&mut env, tamp_learners::Actions::Continuous(&act), &mut out);
@@ -73,8 +89,13 @@ pub fn eval_option(
                 continue;
             }
             ret[w] += out.reward[w] as f64;
+            let e = offset_m(&out.final_obs[w * FEATURES..(w + 1) * FEATURES]);
+            offset_sum += e;
+            offset_ticks += 1;
+            episode_max[w] = episode_max[w].max(e);
             if env.finished[w] > 0 {
                 recorded[w] = true;
+                max_sum += episode_max[w];
                 rates.add(env.last_outcome[w].unwrap_or(Outcome::Other), ret[w]);
             }
         }
@@ -84,6 +105,8 @@ pub fn eval_option(
         }
     }
     rates.finish();
+    rates.lane_offset_mean_m = Some(offset_sum / offset_ticks.max(1) as f64);
+    rates.lane_offset_max_m = Some(max_sum / rates.worlds.max(1) as f64);
     Ok(rates)
 }
 
@@ -247,19 +270,30 @@ pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Resu
 /// A table of rates, one row per policy.
 pub fn rates_table(rows: &[(String, Rates)]) -> String {
     let mut s = format!(
-        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9}\n",
-        "policy", "worlds", "success%", "violation%", "collision%", "other%", "return"
+        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9} {:>11} {:>10}\n",
+        "policy",
+        "worlds",
+        "success%",
+        "violation%",
+        "collision%",
+        "other%",
+        "return",
+        "|e_y| mean",
+        "|e_y| max"
     );
+    let m = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     for (name, r) in rows {
         s.push_str(&format!(
-            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1}\n",
+            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1} {:>11} {:>10}\n",
             name,
             r.worlds,
             r.pct(r.success),
             r.pct(r.violation),
             r.pct(r.collision),
             r.pct(r.other),
-            r.mean_return
+            r.mean_return,
+            m(r.lane_offset_mean_m),
+            m(r.lane_offset_max_m)
         ));
     }
     s

@@ -182,6 +182,7 @@ mod tests {
             collision: 0,
             other: 0,
             mean_return: 1.25,
+            ..Rates::default()
         };
         JobSummary {
             name: name.into(),
