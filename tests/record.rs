@@ -678,13 +678,19 @@ fn start_recording(args: &[&str], path: &Path, bytes: u64) -> Option<std::proces
 }
 
 /// Sends SIGINT and waits: the exit status, or None where no `kill` command exists.
-fn interrupt(mut child: std::process::Child) -> Option<std::process::ExitStatus> {
+fn interrupt(child: std::process::Child) -> Option<std::process::ExitStatus> {
+    signal(child, "INT")
+}
+
+/// Sends SIG`name` (INT, TERM) and waits: the exit status, or None where no `kill` command
+/// exists.
+fn signal(mut child: std::process::Child, name: &str) -> Option<std::process::ExitStatus> {
     let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{name}"), &child.id().to_string()])
         .status();
     if !st.is_ok_and(|s| s.success()) {
         let _ = child.kill();
-        println!("SKIP: no `kill` command to send SIGINT");
+        println!("SKIP: no `kill` command to send SIG{name}");
         return None;
     }
     Some(child.wait().expect("wait"))
@@ -795,30 +801,34 @@ fn flush_reaches_the_file_and_drop_finishes_it() {
     }
 }
 
-/// Ctrl-C during `tamp plan --record`: the episode stops between ticks, the file is finished
-/// (summary, indexes, every message readable) and the exit code is 130.
+/// SIGINT or SIGTERM during `tamp plan --record`: the episode stops between ticks, the file is
+/// finished (summary, indexes, every message readable, Python's `mcap` reader accepts it) and
+/// the exit code is 130 / 143.
 #[test]
-fn ctrl_c_finishes_a_planned_recording() {
-    let path = temp("plan-interrupted.mcap");
-    // Slow searches (2,000 iterations each), so the episode runs long enough to interrupt.
-    let plan = [
-        "plan",
-        "--scenario",
-        "stopped-car",
-        "--world",
-        "1",
-        "--iterations",
-        "2000",
-    ];
-    let Some(child) = start_recording(&plan, &path, 50_000) else {
-        println!("SKIP: the episode ended before it could be interrupted");
-        return;
-    };
-    let Some(status) = interrupt(child) else { return };
-    if status.code() == Some(0) {
-        println!("SKIP: the episode ended as the signal came");
-        return;
+fn signals_finish_a_planned_recording() {
+    for (name, code) in [("INT", 130), ("TERM", 143)] {
+        let path = temp(&format!("plan-interrupted-{name}.mcap"));
+        // Slow searches (2,000 iterations each), so the episode runs long enough to interrupt.
+        let plan = [
+            "plan",
+            "--scenario",
+            "stopped-car",
+            "--world",
+            "1",
+            "--iterations",
+            "2000",
+        ];
+        let Some(child) = start_recording(&plan, &path, 50_000) else {
+            println!("SKIP: the episode ended before it could be interrupted");
+            continue;
+        };
+        let Some(status) = signal(child, name) else { return };
+        if status.code() == Some(0) {
+            println!("SKIP: the episode ended as the signal came");
+            continue;
+        }
+        assert_eq!(status.code(), Some(code), "SIG{name}");
+        assert_finished_mid_episode(&path);
+        common::python_record_check(&path);
     }
-    assert_eq!(status.code(), Some(130));
-    assert_finished_mid_episode(&path);
 }

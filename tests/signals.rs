@@ -1,6 +1,7 @@
-//! The binary under SIGINT, SIGTERM and SIGKILL: `tamp plan --record`, `tamp eval` and
-//! `tamp train option` stop, finish what they write and exit with 128 + the signal's number;
-//! a killed training run resumes to the bytes of an uninterrupted one.
+//! The binary under SIGINT, SIGTERM and SIGKILL: `tamp eval` and `tamp train option` stop,
+//! finish what they write and exit with 128 + the signal's number; a killed training run
+//! resumes to the bytes of an uninterrupted one. (`tamp plan --record` and `tamp sim --record`
+//! under the same signals: `tests/record.rs`, with the recording's own checks.)
 #![cfg(unix)]
 
 mod common;
@@ -40,44 +41,6 @@ fn signal_and_wait(mut child: Child, signal: i32) -> (ExitStatus, String) {
         let _ = e.read_to_string(&mut err);
     }
     (status, err)
-}
-
-fn file_len(path: &Path) -> u64 {
-    std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
-}
-
-#[test]
-fn plan_record_stops_on_sigint_and_sigterm_with_a_finished_file() {
-    for (signal, code) in [(libc::SIGINT, 130), (libc::SIGTERM, 143)] {
-        let dir = temp(&format!("plan-{signal}"));
-        let path = dir.join("ep.mcap");
-        let p = path.to_str().unwrap().to_string();
-        // Slow searches (2,000 iterations each), so the episode runs long enough to stop.
-        let args = [
-            "plan",
-            "--scenario",
-            "stopped-car",
-            "--world",
-            "1",
-            "--iterations",
-            "2000",
-            "--record",
-            &p,
-        ];
-        let Some(child) = start_when(&args, &|| file_len(&path) >= 50_000) else {
-            println!("SKIP: the episode ended before the signal");
-            continue;
-        };
-        let (status, err) = signal_and_wait(child, signal);
-        assert_eq!(status.code(), Some(code), "signal {signal}: {err}");
-        assert!(err.contains("interrupted"), "{err}");
-        let bytes = std::fs::read(&path).unwrap();
-        assert!(
-            mcap::Summary::read(&bytes).expect("summary").is_some(),
-            "the stopped recording has its summary"
-        );
-        common::python_record_check(&path);
-    }
 }
 
 #[test]

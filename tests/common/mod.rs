@@ -1,4 +1,6 @@
 //! Helpers shared by the integration tests that drive the `tamp` binary.
+// Each test crate includes this module and uses a part of it.
+#![allow(dead_code)]
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

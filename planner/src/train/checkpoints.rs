@@ -93,31 +93,35 @@ learner!(Ddpg);
 learner!(Dqn);
 
 /// Trains `learner` on `env` up to `total` steps in segments of `every` steps (a multiple of
-/// the env count, so the segments step exactly as one call would), saving a checkpoint into
-/// `dir` after each segment but the last. On a stop request it saves one and returns
-/// `Interrupted`. A learner resumed from such a checkpoint ends with the same bits.
-#[allow(clippy::too_many_arguments)]
+/// the env count, so the segments step exactly as one call would), with a progress task of
+/// `run` and its stop request, saving a checkpoint into `dir` after each segment but the last.
+/// On a stop request it saves one and returns `Interrupted`. A learner resumed from such a
+/// checkpoint ends with the same bits.
 pub(super) fn run_learner(
     learner: &mut dyn Learner,
     env: &mut dyn tamp_learners::VecEnv,
     total: u64,
     every: u64,
+    run: &JobRun,
     dir: Option<&Path>,
-    cancel: &crate::cancel::Cancel,
-    hook: &mut ProgressHook,
     stem: &str,
 ) -> anyhow::Result<()> {
+    let cancel = &run.cancel;
+    let mut hook = ProgressHook {
+        task: run.progress.task(stem, total),
+        cancel: cancel.clone(),
+    };
+    hook.task.set_position(learner.steps());
     let n = env.num_envs() as u64;
     let every = if every == 0 {
         u64::MAX
     } else {
         every.div_ceil(n) * n
     };
-    hook.cancel = Some(cancel.clone());
     while learner.steps() < total {
         let seg = (total - learner.steps()).min(every);
         let report = learner
-            .train(env, seg, hook)
+            .train(env, seg, &mut hook)
             .map_err(|e| anyhow::anyhow!("{stem}: {e}"))?;
         let stopped = report.stopped || cancel.is_cancelled();
         if let Some(dir) = dir
@@ -141,6 +145,7 @@ pub(super) fn run_learner(
             .into());
         }
     }
+    hook.task.finish();
     Ok(())
 }
 

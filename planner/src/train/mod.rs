@@ -290,12 +290,11 @@ pub struct JobSummary {
     pub baseline: Option<Rates>,
 }
 
-/// A hook that feeds a progress task and collects the curve.
+/// A hook that feeds a progress task and asks training to stop when `cancel` is set (the
+/// curve is the learner's own, `Ddpg::curve` / `Dqn::curve`).
 pub struct ProgressHook {
     pub task: Box<dyn crate::progress::Task>,
-    pub curve: Vec<CurveRow>,
-    /// Training stops after the step at which this is cancelled.
-    pub cancel: Option<crate::cancel::Cancel>,
+    pub cancel: crate::cancel::Cancel,
 }
 
 impl TrainHook for ProgressHook {
@@ -307,11 +306,8 @@ impl TrainHook for ProgressHook {
             }
         }
     }
-    fn on_log(&mut self, row: &CurveRow) {
-        self.curve.push(row.clone());
-    }
     fn stop(&self) -> bool {
-        self.cancel.as_ref().is_some_and(|c| c.is_cancelled())
+        self.cancel.is_cancelled()
     }
 }
 
@@ -358,23 +354,15 @@ pub fn train_ddpg_job(
         |l| l.config().without_checkpointing() == ddpg_cfg.without_checkpointing(),
         || Ddpg::new(ddpg_cfg.clone(), FEATURES, 2, &low, &high, seed),
     )?;
-    let mut hook = ProgressHook {
-        task: run.progress.task(stem, ddpg_cfg.total_steps),
-        curve: Vec::new(),
-        cancel: None,
-    };
-    hook.task.set_position(ddpg.steps());
     run_learner(
         &mut ddpg,
         &mut env,
         ddpg_cfg.total_steps,
         ddpg_cfg.checkpoint_every,
+        run,
         run.checkpoints.then_some(dir.as_path()),
-        &run.cancel,
-        &mut hook,
         stem,
     )?;
-    hook.task.finish();
     std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("{}: {e}", out_dir.display()))?;
     write_curve(out_dir, stem, ddpg.curve())?;
     let path = policy_path(out_dir, stem);
@@ -524,23 +512,15 @@ pub fn train_high_level_job(
         |l| l.config().without_checkpointing() == cfg.without_checkpointing(),
         || Dqn::new(cfg.clone(), FEATURES, set.len(), seed),
     )?;
-    let mut hook = ProgressHook {
-        task: run.progress.task(stem, cfg.total_steps),
-        curve: Vec::new(),
-        cancel: None,
-    };
-    hook.task.set_position(dqn.steps());
     run_learner(
         &mut dqn,
         &mut env,
         cfg.total_steps,
         cfg.checkpoint_every,
+        run,
         run.checkpoints.then_some(dir.as_path()),
-        &run.cancel,
-        &mut hook,
         stem,
     )?;
-    hook.task.finish();
     std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("{}: {e}", out_dir.display()))?;
     write_curve(out_dir, stem, dqn.curve())?;
     dqn.export_q(
