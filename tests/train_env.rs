@@ -116,3 +116,109 @@ fn start_spread_moves_only_the_ego() {
         assert!(moved > 40, "{}: moved {moved} of 50", spec.name());
     }
 }
+
+/// The high-level env's transitions of worlds 0..3 over `steps` steps in a batch of `n`:
+/// world 0 picks Stop (whose goal, stopped in the stop region, ends it early, and at once
+/// when it is chosen again while stopped), worlds 1 and 2 option `(w + t) % 8` at step t,
+/// the others `(extra + t) % 8`.
+fn high_level_rows(n: usize, steps: usize, extra: u32) -> Vec<Vec<u32>> {
+    use tamp::options::learned::{learned_set, pretrained_dir};
+    use tamp::train::env::HighLevelEnv;
+    use tamp::train::full_task_generator;
+    let cfg = EngineConfig::default();
+    let mut env = HighLevelEnv::new(
+        &cfg,
+        learned_set(&pretrained_dir()).unwrap(),
+        full_task_generator(),
+        n,
+        3,
+        10,
+    )
+    .unwrap();
+    let mut out = StepOut::new(n, FEATURES);
+    let mut obs = vec![0.0; n * FEATURES];
+    env.reset(3, &mut obs);
+    let mut rows = vec![Vec::new(); n.min(3)];
+    for t in 0..steps {
+        let a: Vec<u32> = (0..n as u32)
+            .map(|w| match w {
+                0 => 3,
+                1 | 2 => (w + t as u32) % 8,
+                _ => (extra + t as u32) % 8,
+            })
+            .collect();
+        env.step(Actions::Discrete(&a), &mut out);
+        for (w, row) in rows.iter_mut().enumerate() {
+            row.extend(
+                out.obs[w * FEATURES..(w + 1) * FEATURES]
+                    .iter()
+                    .map(|x| x.to_bits()),
+            );
+            row.extend([out.reward[w].to_bits(), out.duration[w].to_bits()]);
+            row.extend([u32::from(out.terminated[w]), u32::from(out.truncated[w])]);
+        }
+    }
+    rows
+}
+
+#[test]
+fn high_level_worlds_do_not_depend_on_the_rest_of_the_batch() {
+    // An option that reaches its goal early must not drive on while the batch's other worlds
+    // finish theirs, and an episode that ended mid-option must still read as terminated.
+    let alone = high_level_rows(1, 60, 0);
+    for (n, extra) in [(3, 0), (6, 1), (6, 5)] {
+        let rows = high_level_rows(n, 60, extra);
+        assert_eq!(
+            alone[0], rows[0],
+            "world 0 in a batch of {n}, extra worlds choosing {extra}"
+        );
+    }
+    let short = alone[0]
+        .chunks(FEATURES + 4)
+        .filter(|c| f32::from_bits(c[FEATURES + 1]) < 10.0)
+        .count();
+    assert!(short > 5, "Stop ended before its 10 ticks in {short} steps");
+}
+
+#[test]
+fn option_env_reset_modes_agree() {
+    use tamp_engine::AutoReset;
+    let cfg = EngineConfig::default();
+    let spec = all_specs().into_iter().find(|s| s.name() == "Stop").unwrap();
+    let n = 8;
+    let make = |mode| {
+        OptionEnv::new(&cfg, Arc::clone(&spec), n, 9)
+            .unwrap()
+            .with_auto_reset(mode)
+    };
+    let (mut same, mut next) = (make(AutoReset::SameStep), make(AutoReset::NextStep));
+    let (mut o1, mut o2) = (StepOut::new(n, FEATURES), StepOut::new(n, FEATURES));
+    let act = vec![0.5f32; 2 * n];
+    let mut checked = 0;
+    for _ in 0..400 {
+        same.step(Actions::Continuous(&act), &mut o1);
+        next.step(Actions::Continuous(&act), &mut o2);
+        for w in 0..n {
+            if o2.duration[w] == 0.0 {
+                // NextStep's reset step: reward 0, no ending (its action ignored).
+                assert_eq!(o2.reward[w], 0.0);
+                assert!(!o2.terminated[w] && !o2.truncated[w]);
+                checked += 1;
+            }
+        }
+        let ended: Vec<usize> = (0..n).filter(|&w| o1.terminated[w] || o1.truncated[w]).collect();
+        for &w in &ended {
+            let row = w * FEATURES..(w + 1) * FEATURES;
+            assert_eq!(
+                o1.final_obs[row.clone()],
+                o2.obs[row.clone()],
+                "NextStep shows the terminal obs"
+            );
+            assert_eq!(o1.reward[w], o2.reward[w]);
+        }
+        if checked > 0 && !ended.is_empty() {
+            break;
+        }
+    }
+    assert!(checked > 0, "some episode ended and was reset");
+}

@@ -288,7 +288,17 @@ impl Mlp {
     /// Load a policy written by [`export_safetensors`].
     pub fn from_safetensors(path: impl AsRef<Path>) -> Result<Mlp, Error> {
         let path = path.as_ref();
-        let (mut map, md) = TensorMap::read(path)?;
+        let bytes = std::fs::read(path).map_err(|e| Error::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        Mlp::from_safetensors_bytes(&bytes, path)
+    }
+
+    /// [`Mlp::from_safetensors`] of a file's bytes (a policy compiled into a binary); `path`
+    /// names it in errors.
+    pub fn from_safetensors_bytes(bytes: &[u8], path: &Path) -> Result<Mlp, Error> {
+        let (mut map, md) = TensorMap::parse(bytes, path)?;
         let get = |k: &str| {
             md.get(k)
                 .ok_or_else(|| Error::checkpoint(path, format!("metadata key `{k}` is missing")))

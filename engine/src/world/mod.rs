@@ -430,6 +430,19 @@ impl WorldBatch {
         self.seed
     }
 
+    /// Changes the seed and resets every world w to (new seed, index w, episode 0): the same
+    /// worlds as a new batch with that seed, keeping this batch's buffers (a view of
+    /// `features` stays valid) and its registered option formulas.
+    pub fn reseed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.reset_all();
+    }
+
+    /// What happens to a world whose episode ended.
+    pub fn auto_reset(&self) -> AutoReset {
+        self.auto_reset
+    }
+
     /// Resets every world w to (seed, index w, episode 0).
     pub fn reset_all(&mut self) {
         let n = self.n_worlds;
@@ -641,6 +654,12 @@ impl WorldBatch {
     /// The reward terms of world w's last step (`REWARD_TERMS` order, unweighted).
     pub fn reward_terms(&self, w: usize) -> [f32; REWARD_TERMS.len()] {
         self.chunks[w / LANES].terms[w % LANES]
+    }
+
+    /// The ego's predicate bits in world w (`Predicate` bit order), read without building a
+    /// `VehicleView` (the Python infos read it for every world on every step).
+    pub fn ego_mask(&self, w: usize) -> u32 {
+        self.chunks[w / LANES].mask[0][w % LANES]
     }
 
     /// Monitor states of world w: one per global rule, then the option formula's.

@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::cli::BadInput;
-use tamp::record::draw::{self, BLACK_, Canvas, Rgba, WHITE_};
-use tamp::record::read::LayoutInfo;
+use tamp::record::draw::{self, BLACK_, Rgba, WHITE_};
+use tamp::record::picture::{self, GRASS, View, footprint, kind_rgba, road_rect};
 use tamp::record::{Recording, TreeRecord, scene};
 
 #[derive(Args, Debug)]
@@ -80,40 +80,6 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-const GRASS: Rgba = Rgba(0.86, 0.9, 0.84, 1.0);
-
-/// World-to-pixel transform.
-struct View {
-    x0: f32,
-    y1: f32,
-    scale: f32,
-    margin: f32,
-    top: f32,
-}
-
-impl View {
-    fn p(&self, x: f32, y: f32) -> (f32, f32) {
-        (
-            self.margin + (x - self.x0) * self.scale,
-            self.top + (self.y1 - y) * self.scale,
-        )
-    }
-}
-
-fn footprint(l: &LayoutInfo, cx: f32, cy: f32, theta: f32) -> [(f32, f32); 4] {
-    let (s, c) = theta.sin_cos();
-    let (hl, hw) = (0.5 * l.vehicle_length, 0.5 * l.vehicle_width);
-    [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)].map(|(u, v)| (cx + u * c - v * s, cy + u * s + v * c))
-}
-
-fn kind_rgba(kind: &str) -> Rgba {
-    match kind {
-        "ego" => scene::EGO.into(),
-        "parked" => scene::PARKED.into(),
-        _ => scene::TRAFFIC.into(),
-    }
-}
-
 fn render_episode(args: &RenderArgs, rec: &Recording) -> anyhow::Result<()> {
     let l = &rec.layout;
     let (rx, _) = road_rect(l, 0);
@@ -167,26 +133,7 @@ fn render_episode(args: &RenderArgs, rec: &Recording) -> anyhow::Result<()> {
     };
     draw::save(&args.out, (w, h), |c| {
         c.rect((0.0, 0.0), (w as f32, h as f32), GRASS)?;
-        // Road surfaces, stop regions, the box.
-        for road in 0..2 {
-            let (x, y) = road_rect(l, road);
-            let (a, b) = (view.p(x[0], y[1]), view.p(x[1], y[0]));
-            c.rect(a, b, scene::ROAD.into())?;
-        }
-        for road in 0..2 {
-            let (x, y) = stop_rect(l, road);
-            c.rect(
-                view.p(x[0], y[1]),
-                view.p(x[1], y[0]),
-                Rgba::from(scene::STOP).with_alpha(0.55),
-            )?;
-        }
-        c.rect(
-            view.p(l.box_x[0], l.box_y[1]),
-            view.p(l.box_x[1], l.box_y[0]),
-            Rgba::from(scene::BOX).with_alpha(0.5),
-        )?;
-        markings(c, l, &view)?;
+        picture::road(c, l, &view)?;
 
         // Footprints every `every` seconds, fading in with time; others first, the ego on top.
         let stride = ((args.every / dt).round() as usize).max(1);
@@ -289,57 +236,6 @@ fn render_episode(args: &RenderArgs, rec: &Recording) -> anyhow::Result<()> {
         c.text(&note, (x, y + 3.0), 1.0, BLACK_)?;
         Ok(())
     })
-}
-
-fn road_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
-    let (s, lat) = (l.section[road], l.surface_lat[road]);
-    if road == 0 {
-        (s, lat)
-    } else {
-        ([-lat[1], -lat[0]], s)
-    }
-}
-
-fn stop_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
-    let (s, lat) = (l.stop_region[road], l.surface_lat[road]);
-    if road == 0 {
-        (s, lat)
-    } else {
-        ([-lat[1], -lat[0]], s)
-    }
-}
-
-fn box_s(l: &LayoutInfo, road: usize) -> [f32; 2] {
-    if road == 0 { l.box_x } else { l.box_y }
-}
-
-/// Edge lines, dashed lane dividers (not across the box) and stop lines.
-fn markings(c: &dyn Canvas, l: &LayoutInfo, view: &View) -> anyhow::Result<()> {
-    let white = Rgba(0.97, 0.97, 0.97, 1.0);
-    for road in 0..2 {
-        let to_w = |s: f32, lat: f32| if road == 0 { (s, lat) } else { (-lat, s) };
-        let (s, lat, bs) = (l.section[road], l.surface_lat[road], box_s(l, road));
-        for edge in lat {
-            for (a, b) in [(s[0], bs[0]), (bs[1], s[1])] {
-                let (p, q) = (to_w(a, edge), to_w(b, edge));
-                c.polyline(&[view.p(p.0, p.1), view.p(q.0, q.1)], white, 2)?;
-            }
-        }
-        let mid = 0.5 * (lat[0] + lat[1]);
-        let mut a = s[0];
-        while a < s[1] {
-            let b = (a + 3.0).min(s[1]);
-            if !(b > bs[0] && a < bs[1]) {
-                let (p, q) = (to_w(a, mid), to_w(b, mid));
-                c.polyline(&[view.p(p.0, p.1), view.p(q.0, q.1)], white, 1)?;
-            }
-            a += 6.0;
-        }
-        let sr = l.stop_region[road][1];
-        let (p, q) = (to_w(sr, lat[0]), to_w(sr, lat[1]));
-        c.polyline(&[view.p(p.0, p.1), view.p(q.0, q.1)], white, 3)?;
-    }
-    Ok(())
 }
 
 /// The letter drawn for an option (Finish is E, for "end", so it differs from Follow).

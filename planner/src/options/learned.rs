@@ -535,6 +535,16 @@ pub fn load_policy(path: &Path, out_dim: usize) -> anyhow::Result<Mlp> {
         );
     }
     let mlp = Mlp::from_safetensors(path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    check_widths(mlp, path, out_dim)
+}
+
+/// [`load_policy`] of a policy file's bytes (one compiled into a binary); `path` names it.
+pub fn load_policy_bytes(bytes: &[u8], path: &Path, out_dim: usize) -> anyhow::Result<Mlp> {
+    let mlp = Mlp::from_safetensors_bytes(bytes, path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    check_widths(mlp, path, out_dim)
+}
+
+fn check_widths(mlp: Mlp, path: &Path, out_dim: usize) -> anyhow::Result<Mlp> {
     if mlp.in_dim() != FEATURES || mlp.out_dim() != out_dim {
         anyhow::bail!(
             "policy file {}: network is {} -> {}, expected {FEATURES} -> {out_dim}",
@@ -566,11 +576,20 @@ pub fn set_name(control: Control) -> &'static str {
 /// The eight options under `control`; actors (pure, residual) from
 /// `dir/<Control::stem>.safetensors`.
 pub fn option_set(dir: &Path, control: Control) -> anyhow::Result<OptionSet> {
+    option_set_with(control, |stem| load_policy(&policy_path(dir, stem), 2))
+}
+
+/// The eight options under `control`, each actor (pure, residual) from `actor(stem)` with
+/// the policy file stem of `Control::stem` (the Python package reads compiled-in policies).
+pub fn option_set_with(
+    control: Control,
+    mut actor: impl FnMut(&str) -> anyhow::Result<Mlp>,
+) -> anyhow::Result<OptionSet> {
     let mut options: Vec<Arc<dyn DrivingOption>> = Vec::new();
     for spec in specs(control) {
         let actor = match control {
             Control::BaseLaw => None,
-            _ => Some(load_policy(&policy_path(dir, &control.stem(spec.name())), 2)?),
+            _ => Some(actor(&control.stem(spec.name()))?),
         };
         options.push(Arc::new(LearnedOption { spec, actor }));
     }

@@ -128,6 +128,19 @@ pub fn supported(path: &Path) -> bool {
     )
 }
 
+/// Draws a `size` picture with `f` on a white background into memory: `[height, width, 3]`
+/// RGB bytes, row-major.
+pub fn rgb(size: (u32, u32), f: impl FnOnce(&dyn Canvas) -> anyhow::Result<()>) -> anyhow::Result<Vec<u8>> {
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        f(&Area(&root))?;
+        root.present().map_err(err)?;
+    }
+    Ok(buf)
+}
+
 /// Draws a `size` picture with `f` on a white background and writes it to `path` (PNG or SVG
 /// by extension).
 pub fn save(

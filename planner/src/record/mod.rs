@@ -72,6 +72,7 @@
 pub mod draw;
 pub mod font;
 mod json;
+pub mod picture;
 pub mod read;
 pub mod scene;
 mod schemas;

@@ -158,6 +158,29 @@ fn f32_of_bits(x: &Value) -> Option<f32> {
     u32_of(x).map(f32::from_bits)
 }
 
+/// `waiting` of a saved state (absent in checkpoints written before the reset modes: none).
+fn waiting_of(v: &Value, n: usize) -> Result<Vec<bool>, String> {
+    if v.get("waiting").is_none() {
+        return Ok(vec![false; n]);
+    }
+    list(v, "waiting", n, Value::as_bool)
+}
+
+/// The outputs of a world that waits for its reset: `NextStep` resets it now (`reset` returns
+/// the new episode's first observation), `Disabled` keeps reporting the terminal observation.
+fn wait_or_reset<'a>(mode: AutoReset, w: usize, out: &mut StepOut, reset: impl FnOnce() -> &'a [f32]) {
+    let row = w * FEATURES..(w + 1) * FEATURES;
+    if mode == AutoReset::NextStep {
+        let first = reset();
+        out.obs[row.clone()].copy_from_slice(first);
+        out.final_obs[row].copy_from_slice(first);
+    }
+    out.reward[w] = 0.0;
+    out.terminated[w] = false;
+    out.truncated[w] = false;
+    out.duration[w] = 0.0;
+}
+
 fn check_seed(v: &Value, seed: u64) -> Result<(), String> {
     match v["seed"].as_u64() {
         Some(s) if s == seed => Ok(()),
@@ -172,7 +195,8 @@ fn check_seed(v: &Value, seed: u64) -> Result<(), String> {
 /// (terminal, + goal reward), a training failure (terminal, + penalty), a world termination
 /// (collision, violation of the global rules or phi_o, off road, exit: the world's penalties
 /// and bonuses), or the option's time limit / the world's 60 s (truncations). Finished worlds
-/// are regenerated in the same step as (seed, world index, next episode).
+/// are regenerated as (seed, world index, next episode): in the same step by default (what
+/// training uses), or as `with_auto_reset` says.
 pub struct OptionEnv {
     spec: Arc<dyn OptionSpec>,
     cfg: EngineConfig,
@@ -182,6 +206,9 @@ pub struct OptionEnv {
     episode: Vec<u32>,
     start_x: Vec<f32>,
     controls: Vec<[f32; 2]>,
+    auto_reset: AutoReset,
+    /// Worlds whose episode ended and that wait for their reset (see `with_auto_reset`).
+    waiting: Vec<bool>,
     /// Outcome of each world's most recent finished episode, and how many it finished.
     pub last_outcome: Vec<Option<Outcome>>,
     pub finished: Vec<u32>,
@@ -204,6 +231,8 @@ impl OptionEnv {
             episode: vec![0; n],
             start_x: vec![0.0; n],
             controls: vec![[0.0; 2]; n],
+            auto_reset: AutoReset::SameStep,
+            waiting: vec![false; n],
             last_outcome: vec![None; n],
             finished: vec![0; n],
         };
@@ -237,6 +266,24 @@ impl OptionEnv {
         &self.batch
     }
 
+    /// When a finished world starts its next episode (gymnasium's modes): `SameStep` (the
+    /// default) in the step that ended it, `out.obs` the new episode's and `out.final_obs`
+    /// the terminal observation; `NextStep` in the step after, which ignores its action and
+    /// reports reward 0, duration 0 and the new episode's first observation; `Disabled` only
+    /// on `reset_world`, the world reporting its terminal observation and reward 0 until then.
+    pub fn with_auto_reset(mut self, mode: AutoReset) -> OptionEnv {
+        self.auto_reset = mode;
+        self
+    }
+
+    /// Starts world w's next episode now.
+    pub fn reset_world(&mut self, w: usize) {
+        self.waiting[w] = false;
+        self.episode[w] += 1;
+        self.batch.reset_world(w, w as u64, self.episode[w]);
+        self.begin(w);
+    }
+
     /// Steps with explicit controls; fills `out` (see the type's docs).
     pub fn step_controls(&mut self, out: &mut StepOut) {
         self.batch.step(Some(&self.controls));
@@ -244,6 +291,13 @@ impl OptionEnv {
         let max_ticks = self.spec.max_ticks();
         for w in 0..n {
             let row = w * FEATURES..(w + 1) * FEATURES;
+            if self.waiting[w] {
+                wait_or_reset(self.auto_reset, w, out, || {
+                    self.reset_world(w);
+                    &self.batch.features()[row.clone()]
+                });
+                continue;
+            }
             let mut r = self.batch.rewards()[w];
             let mut terminated = self.batch.terminated()[w];
             let mut truncated = self.batch.truncated()[w];
@@ -273,9 +327,10 @@ impl OptionEnv {
             if outcome.is_some() {
                 self.last_outcome[w] = outcome;
                 self.finished[w] += 1;
-                self.episode[w] += 1;
-                self.batch.reset_world(w, w as u64, self.episode[w]);
-                self.begin(w);
+                match self.auto_reset {
+                    AutoReset::SameStep => self.reset_world(w),
+                    _ => self.waiting[w] = true,
+                }
             }
             out.obs[row.clone()].copy_from_slice(&self.batch.features()[row]);
             out.reward[w] = r;
@@ -307,6 +362,7 @@ impl VecEnv for OptionEnv {
             self.batch.reset_all();
         }
         self.episode.fill(0);
+        self.waiting.fill(false);
         self.last_outcome.fill(None);
         self.finished.fill(0);
         self.begin_all();
@@ -321,6 +377,7 @@ impl VecEnv for OptionEnv {
             "controls": self.controls.iter().map(|c| [c[0].to_bits(), c[1].to_bits()]).collect::<Vec<_>>(),
             "last_outcome": self.last_outcome.iter().map(|o| outcome_code(*o)).collect::<Vec<_>>(),
             "finished": self.finished,
+            "waiting": self.waiting,
         }))
     }
     fn load_state(&mut self, v: &Value) -> Result<(), String> {
@@ -333,7 +390,9 @@ impl VecEnv for OptionEnv {
         })?;
         let last_outcome = list(v, "last_outcome", n, |c| outcome_of_code(c.as_u64()?).ok())?;
         let finished = list(v, "finished", n, u32_of)?;
+        let waiting = waiting_of(v, n)?;
         load_worlds(&mut self.batch, &v["worlds"])?;
+        self.waiting = waiting;
         self.episode = episode;
         self.start_x = start_x;
         self.controls = controls;
@@ -364,7 +423,8 @@ pub fn action_space(cfg: &EngineConfig) -> ActionSpace {
 /// The high-level semi-MDP on the full-task worlds: one step runs the chosen option of `set`
 /// until its goal, `option_ticks` ticks, or the end of the episode; reward the sum over those
 /// ticks, duration their number. An option whose initiation condition fails runs the set's
-/// default option instead (the planner never offers it there either).
+/// default option instead (the planner never offers it there either). Finished worlds start
+/// their next episode as `OptionEnv::with_auto_reset` describes (by default in the same step).
 pub struct HighLevelEnv {
     set: OptionSet,
     formulas: Vec<Option<u8>>,
@@ -375,6 +435,8 @@ pub struct HighLevelEnv {
     option_ticks: u32,
     episode: Vec<u32>,
     controls: Vec<[f32; 2]>,
+    auto_reset: AutoReset,
+    waiting: Vec<bool>,
     pub last_outcome: Vec<Option<Outcome>>,
     pub last_return: Vec<f32>,
     ret: Vec<f32>,
@@ -401,6 +463,8 @@ impl HighLevelEnv {
             option_ticks,
             episode: vec![0; n],
             controls: vec![[0.0; 2]; n],
+            auto_reset: AutoReset::SameStep,
+            waiting: vec![false; n],
             last_outcome: vec![None; n],
             last_return: vec![0.0; n],
             ret: vec![0.0; n],
@@ -414,6 +478,25 @@ impl HighLevelEnv {
 
     pub fn batch(&self) -> &WorldBatch {
         &self.batch
+    }
+
+    /// The option set the actions index.
+    pub fn options(&self) -> &OptionSet {
+        &self.set
+    }
+
+    /// See `OptionEnv::with_auto_reset`.
+    pub fn with_auto_reset(mut self, mode: AutoReset) -> HighLevelEnv {
+        self.auto_reset = mode;
+        self
+    }
+
+    /// Starts world w's next episode now.
+    pub fn reset_world(&mut self, w: usize) {
+        self.waiting[w] = false;
+        self.ret[w] = 0.0;
+        self.episode[w] += 1;
+        self.batch.reset_world(w, w as u64, self.episode[w]);
     }
 }
 
@@ -444,6 +527,7 @@ impl VecEnv for HighLevelEnv {
             self.batch.reset_all();
         }
         self.episode.fill(0);
+        self.waiting.fill(false);
         self.last_outcome.fill(None);
         self.ret.fill(0.0);
         obs.copy_from_slice(self.batch.features());
@@ -457,6 +541,7 @@ impl VecEnv for HighLevelEnv {
             "last_outcome": self.last_outcome.iter().map(|o| outcome_code(*o)).collect::<Vec<_>>(),
             "last_return": f32_bits(&self.last_return),
             "ret": f32_bits(&self.ret),
+            "waiting": self.waiting,
         }))
     }
     fn load_state(&mut self, v: &Value) -> Result<(), String> {
@@ -469,7 +554,9 @@ impl VecEnv for HighLevelEnv {
         let last_outcome = list(v, "last_outcome", n, |c| outcome_of_code(c.as_u64()?).ok())?;
         let last_return = list(v, "last_return", n, f32_of_bits)?;
         let ret = list(v, "ret", n, f32_of_bits)?;
+        let waiting = waiting_of(v, n)?;
         load_worlds(&mut self.batch, &v["worlds"])?;
+        self.waiting = waiting;
         self.episode = episode;
         self.controls = controls;
         self.last_outcome = last_outcome;
@@ -490,13 +577,20 @@ impl VecEnv for HighLevelEnv {
             };
             chosen[w] = o;
         }
-        let formulas = &self.formulas;
-        self.batch
-            .begin_options(chosen.iter().enumerate().map(|(w, &o)| (w, formulas[o])));
-        let mut running = vec![true; n];
+        let (formulas, waiting) = (&self.formulas, &self.waiting);
+        self.batch.begin_options(
+            chosen
+                .iter()
+                .enumerate()
+                .filter(|&(w, _)| !waiting[w])
+                .map(|(w, &o)| (w, formulas[o])),
+        );
+        let mut running: Vec<bool> = self.waiting.iter().map(|w| !w).collect();
         let mut reward = vec![0.0f32; n];
         let mut ticks = vec![0u32; n];
         let mut done = vec![false; n];
+        let mut held: Vec<(usize, WorldSnapshot)> = Vec::new();
+        let mut ended = vec![(false, Reason::Running); n];
         for _ in 0..self.option_ticks {
             if !running.iter().any(|r| *r) {
                 break;
@@ -508,10 +602,9 @@ impl VecEnv for HighLevelEnv {
                     [0.0; 2]
                 };
             }
-            // Worlds that are not running are frozen only if done; others must not move:
-            // every world runs its option for the same ticks unless it stopped early, in which
-            // case it keeps driving its option until the others finish is avoided by stepping
-            // all worlds only while any runs (n = 1 in training, so this is exact there).
+            // The batch steps every world; one whose option reached its goal earlier is put
+            // back to that state after the loop (`held`), so a world's step never depends on
+            // the other worlds of the batch. (A finished episode is frozen by the engine.)
             self.batch.step(Some(&self.controls));
             for w in 0..n {
                 if !running[w] {
@@ -522,25 +615,38 @@ impl VecEnv for HighLevelEnv {
                 if self.batch.terminated()[w] || self.batch.truncated()[w] {
                     running[w] = false;
                     done[w] = true;
+                    // Read now: a finished world's later outputs read "not active".
+                    ended[w] = (self.batch.terminated()[w], self.batch.reasons()[w]);
                 } else if self.set.options[chosen[w]].goal(&EgoObs::of(&self.batch, w)) {
                     running[w] = false;
+                    held.push((w, self.batch.snapshot(w)));
                 }
             }
         }
+        self.batch.restore_many(held.iter().map(|(w, s)| (*w, s)));
         for w in 0..n {
             let row = w * FEATURES..(w + 1) * FEATURES;
+            if self.waiting[w] {
+                wait_or_reset(self.auto_reset, w, out, || {
+                    self.reset_world(w);
+                    &self.batch.features()[row.clone()]
+                });
+                continue;
+            }
             out.final_obs[row.clone()].copy_from_slice(&self.batch.features()[row.clone()]);
             out.reward[w] = reward[w];
             out.duration[w] = ticks[w].max(1) as f32;
             self.ret[w] += reward[w];
-            out.terminated[w] = done[w] && self.batch.terminated()[w];
-            out.truncated[w] = done[w] && !self.batch.terminated()[w];
+            let (terminated, reason) = ended[w];
+            out.terminated[w] = done[w] && terminated;
+            out.truncated[w] = done[w] && !terminated;
             if done[w] {
-                self.last_outcome[w] = Some(outcome_of(self.batch.reasons()[w]));
+                self.last_outcome[w] = Some(outcome_of(reason));
                 self.last_return[w] = self.ret[w];
-                self.ret[w] = 0.0;
-                self.episode[w] += 1;
-                self.batch.reset_world(w, w as u64, self.episode[w]);
+                match self.auto_reset {
+                    AutoReset::SameStep => self.reset_world(w),
+                    _ => self.waiting[w] = true,
+                }
             }
             out.obs[row.clone()].copy_from_slice(&self.batch.features()[row]);
         }

@@ -116,6 +116,15 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The engine config an option's training worlds run under: `engine` with the
+    /// `[option_reward.<stem>]` weights of the option's policy file stem, if any.
+    pub fn option_engine(&self, engine: &EngineConfig, stem: &str) -> EngineConfig {
+        match self.option_reward.get(stem) {
+            Some(w) => w.apply(engine),
+            None => engine.clone(),
+        }
+    }
+
     pub fn from_toml(text: &str, what: &str) -> anyhow::Result<TrainConfig> {
         let c: TrainConfig = toml::from_str(text).map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
         c.option_ddpg
@@ -611,10 +620,7 @@ pub fn train_option_job(
         spec.spread = tc.start_spread;
     }
     let spec: Arc<dyn OptionSpec> = Arc::new(spec);
-    let engine = match tc.option_reward.get(&stem) {
-        Some(w) => w.apply(engine),
-        None => engine.clone(),
-    };
+    let engine = tc.option_engine(engine, &stem);
     train_ddpg_job(
         &engine,
         spec,
