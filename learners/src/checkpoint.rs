@@ -352,6 +352,43 @@ impl Mlp {
     }
 }
 
+/// The `format` tag of every learner checkpoint's `state.json`.
+pub(crate) const STATE_FORMAT: &str = "tamp-learners-checkpoint-v1";
+
+/// Reads `dir/state.json` of a checkpoint of `algo` ("ddpg", "dqn"; `name` in messages): the
+/// parsed state, or an error naming the file (missing, corrupt, another format or algorithm).
+pub(crate) fn read_state<T: serde::de::DeserializeOwned>(
+    dir: &Path,
+    algo: &str,
+    name: &str,
+) -> Result<T, Error> {
+    let state_p = dir.join(STATE);
+    let text = std::fs::read(&state_p).map_err(|e| Error::Io {
+        path: state_p.clone(),
+        source: e,
+    })?;
+    let v: serde_json::Value = serde_json::from_slice(&text)
+        .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
+    let (format, found) = (
+        v["format"].as_str().unwrap_or("?"),
+        v["algo"].as_str().unwrap_or("?"),
+    );
+    if format != STATE_FORMAT || found != algo {
+        return Err(Error::checkpoint(
+            &state_p,
+            format!("not a {name} checkpoint (format `{format}`, algo `{found}`)"),
+        ));
+    }
+    serde_json::from_value(v).map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))
+}
+
+/// Writes `state` as `dir/state.json`, the checkpoint's last file.
+pub(crate) fn write_state<T: Serialize>(dir: &Path, state: &T) -> Result<(), Error> {
+    let state_p = dir.join(STATE);
+    let json = serde_json::to_vec_pretty(state).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
+    atomic_write(&state_p, &json)
+}
+
 /// `state.json`: counters, generator, noise, environment state, manifest (written last).
 pub const STATE: &str = "state.json";
 /// The fast engine's networks and Adam moments.

@@ -39,6 +39,22 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, Error> {
     parse_toml(&text, path)
 }
 
+/// Reads the config file at `path` (missing keys take the defaults, unknown keys are errors)
+/// and range-checks it with `validate`; a range error names the file.
+pub(crate) fn load_validated<T: DeserializeOwned>(
+    path: &Path,
+    validate: impl FnOnce(&T) -> Result<(), String>,
+) -> Result<T, Error> {
+    let c: T = load_toml(path)?;
+    validate(&c).map_err(|m| Error::Config {
+        path: path.to_path_buf(),
+        line: None,
+        key: None,
+        message: m,
+    })?;
+    Ok(c)
+}
+
 /// Replay capacity at most, transitions (a transition of the driving task is about 0.8 kB).
 pub const MAX_REPLAY: usize = 10_000_000;
 /// Environments collected from at once, and the minibatch, at most.

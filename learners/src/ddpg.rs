@@ -20,7 +20,8 @@ use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
 use crate::noise::OuNoise;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
-use crate::train::{CurveRow, EpisodeStats, Progress, TrainHook, TrainReport};
+use crate::run::LoopState;
+use crate::train::{CurveRow, TrainHook, TrainReport};
 use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
 
 /// Which implementation performs the gradient updates.
@@ -117,17 +118,9 @@ impl Default for DdpgConfig {
 impl DdpgConfig {
     /// Load from a TOML file (missing keys take the defaults above; unknown keys are errors).
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
-        let c: Self = crate::config::load_toml(path.as_ref())?;
-        c.validate().map_err(|m| Error::Config {
-            path: path.as_ref().to_path_buf(),
-            line: None,
-            key: None,
-            message: m,
-        })?;
-        Ok(c)
+        crate::config::load_validated(path.as_ref(), Self::validate)
     }
 
-    /// Check value ranges.
     /// The config with `checkpoint_every` cleared: what determines the trained result (how
     /// often a run is checkpointed does not), as exports record it and resumes compare it.
     pub fn without_checkpointing(&self) -> Self {
@@ -137,6 +130,7 @@ impl DdpgConfig {
         }
     }
 
+    /// Check value ranges.
     pub fn validate(&self) -> Result<(), String> {
         let bad = |k: &str, why: &str| Err(format!("`{k}` {why}"));
         crate::config::check_shared(
@@ -253,14 +247,9 @@ struct State {
     low: Vec<f32>,
     high: Vec<f32>,
     seed: u64,
-    step: u64,
-    updates: u64,
-    credit: f64,
-    rng: Rng,
+    #[serde(flatten)]
+    run: LoopState,
     noise: OuNoise,
-    started: bool,
-    obs: Vec<f32>,
-    stats: EpisodeStats,
     last_loss: (f32, f32),
     actor_adam_time: u64,
     critic_adam_time: u64,
@@ -285,14 +274,8 @@ pub struct Ddpg {
     seed: u64,
     nets: Nets,
     replay: ReplayBuffer,
-    rng: Rng,
+    run: LoopState,
     noise: OuNoise,
-    step: u64,
-    updates: u64,
-    credit: f64,
-    started: bool,
-    obs: Vec<f32>,
-    stats: EpisodeStats,
     last_loss: (f32, f32),
     batch: Batch,
     checkpoint_dir: Option<PathBuf>,
@@ -334,7 +317,7 @@ impl Ddpg {
         let n = cfg.num_envs;
         Ok(Self {
             replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim, act_dim),
-            rng: Rng::derive(seed, 1),
+            run: LoopState::new(n, obs_dim, Rng::derive(seed, 1)),
             noise: OuNoise::new(
                 n * act_dim,
                 cfg.ou_theta,
@@ -343,8 +326,6 @@ impl Ddpg {
                 cfg.ou_sigma_end,
                 cfg.ou_sigma_anneal_steps,
             ),
-            stats: EpisodeStats::new(n),
-            obs: vec![0.0; n * obs_dim],
             cfg,
             obs_dim,
             act_dim,
@@ -352,10 +333,6 @@ impl Ddpg {
             high: action_high.to_vec(),
             seed,
             nets,
-            step: 0,
-            updates: 0,
-            credit: 0.0,
-            started: false,
             last_loss: (0.0, 0.0),
             batch: Batch::default(),
             checkpoint_dir: None,
@@ -403,18 +380,18 @@ impl Ddpg {
 
     /// Environment steps collected so far.
     pub fn steps(&self) -> u64 {
-        self.step
+        self.run.step
     }
 
     /// Gradient updates so far.
     pub fn updates(&self) -> u64 {
-        self.updates
+        self.run.updates
     }
 
     /// Every curve row logged since step 0 (a resumed learner has the rows of the run it
     /// continues).
     pub fn curve(&self) -> &[CurveRow] {
-        &self.stats.curve
+        &self.run.stats.curve
     }
 
     /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of `train`.
@@ -461,7 +438,7 @@ impl Ddpg {
     pub fn update(&mut self) -> Option<(f32, f32)> {
         if !self
             .replay
-            .sample(self.cfg.batch_size, &mut self.rng, &mut self.batch)
+            .sample(self.cfg.batch_size, &mut self.run.rng, &mut self.batch)
         {
             return None;
         }
@@ -473,7 +450,7 @@ impl Ddpg {
 
     /// One gradient update on a given batch.
     pub fn update_on(&mut self, b: &Batch) -> (f32, f32) {
-        self.updates += 1;
+        self.run.updates += 1;
         match &mut self.nets {
             Nets::Fast(f) => f.update(b, self.obs_dim, self.act_dim, self.cfg.tau),
             Nets::Burn(n) => n.update(b, self.cfg.tau),
@@ -497,15 +474,6 @@ impl Ddpg {
         steps: u64,
         hook: &mut dyn TrainHook,
     ) -> Result<TrainReport, Error> {
-        let n = env.num_envs();
-        if n != self.cfg.num_envs || env.obs_dim() != self.obs_dim {
-            return Err(Error::InvalidArgument(format!(
-                "env has {n} envs of obs_dim {}, learner expects {} of {}",
-                env.obs_dim(),
-                self.cfg.num_envs,
-                self.obs_dim
-            )));
-        }
         match env.action_space() {
             ActionSpace::Continuous { low, high } if low == self.low && high == self.high => {}
             other => {
@@ -514,12 +482,10 @@ impl Ddpg {
                 )));
             }
         }
-        if !self.started {
-            env.reset(self.seed, &mut self.obs);
-            self.started = true;
-        }
+        self.run.begin(env, self.cfg.num_envs, self.obs_dim, self.seed)?;
+        let n = env.num_envs();
         let (od, ad) = (self.obs_dim, self.act_dim);
-        let target = self.step + steps;
+        let target = self.run.step + steps;
         let mut out = StepOut::new(n, od);
         let mut act = vec![0.0f32; n * ad];
         let mut report = TrainReport::default();
@@ -527,16 +493,20 @@ impl Ddpg {
             Nets::Fast(f) => f.actor.clone(),
             Nets::Burn(b) => b.actor_mlp(),
         };
-        while self.step < target {
+        while self.run.step < target {
             // Act.
-            if self.step < self.cfg.warmup_steps {
+            if self.run.step < self.cfg.warmup_steps {
                 for (k, a) in act.iter_mut().enumerate() {
                     let d = k % ad;
-                    *a = self.rng.uniform_range(self.low[d] as f64, self.high[d] as f64) as f32;
+                    *a = self
+                        .run
+                        .rng
+                        .uniform_range(self.low[d] as f64, self.high[d] as f64)
+                        as f32;
                 }
             } else {
-                policy.forward_batch(&self.obs, n, &mut act);
-                let noise = self.noise.sample(self.step, &mut self.rng);
+                policy.forward_batch(&self.run.obs, n, &mut act);
+                let noise = self.noise.sample(self.run.step, &mut self.run.rng);
                 for (k, a) in act.iter_mut().enumerate() {
                     let d = k % ad;
                     let half = 0.5 * (self.high[d] - self.low[d]);
@@ -544,33 +514,19 @@ impl Ddpg {
                 }
             }
             env.step(Actions::Continuous(&act), &mut out);
+            self.run.push(&mut self.replay, &act, ad, &out, self.cfg.gamma);
             for i in 0..n {
-                let disc = if out.terminated[i] {
-                    0.0
-                } else {
-                    self.cfg.gamma.powf(out.duration[i])
-                };
-                self.replay.push(
-                    &self.obs[i * od..(i + 1) * od],
-                    &act[i * ad..(i + 1) * ad],
-                    out.reward[i],
-                    &out.final_obs[i * od..(i + 1) * od],
-                    disc,
-                );
                 if out.terminated[i] || out.truncated[i] {
                     self.noise.reset_env(i, ad);
                 }
             }
-            self.stats.record(&out, hook);
-            std::mem::swap(&mut self.obs, &mut out.obs);
-            let before = self.step;
-            self.step += n as u64;
+            let before = self.run.advance(&mut out, hook);
             // Learn.
-            if self.step > self.cfg.warmup_steps {
-                self.credit += self.cfg.updates_per_step * n as f64;
+            if self.run.step > self.cfg.warmup_steps {
+                self.run.credit += self.cfg.updates_per_step * n as f64;
                 let mut updated = false;
-                while self.credit >= 1.0 {
-                    self.credit -= 1.0;
+                while self.run.credit >= 1.0 {
+                    self.run.credit -= 1.0;
                     if let Some((c, a)) = self.update() {
                         if !c.is_finite() || !a.is_finite() {
                             return Err(Error::NonFinite {
@@ -579,7 +535,7 @@ impl Ddpg {
                                 } else {
                                     "critic loss"
                                 },
-                                step: self.step,
+                                step: self.run.step,
                                 last_checkpoint: self.checkpoint_dir.clone(),
                             });
                         }
@@ -591,38 +547,21 @@ impl Ddpg {
                     policy = self.actor_mlp();
                 }
             }
-            let p = Progress {
-                step: self.step,
-                target_step: target,
-                updates: self.updates,
-                episodes: self.stats.episodes,
-                recent_return: self.stats.recent_mean(),
-                loss: self.last_loss.0,
-                actor_loss: self.last_loss.1,
-            };
-            hook.on_step(&p);
-            let le = self.cfg.log_every.max(1);
-            if before / le != self.step / le {
-                let row = CurveRow {
-                    step: self.step,
-                    updates: self.updates,
-                    episodes: self.stats.episodes,
-                    recent_return: p.recent_return.unwrap_or(f64::NAN),
-                    loss: p.loss,
-                    actor_loss: p.actor_loss,
-                };
-                hook.on_log(&row);
-                self.stats.curve.push(row.clone());
-                report.curve.push(row);
-            }
-            let ce = self.cfg.checkpoint_every;
-            if let Some(dir) = self.checkpoint_dir.clone()
-                && ce > 0
-                && before / ce != self.step / ce
+            let after = self.run.after_step(
+                before,
+                target,
+                self.last_loss,
+                self.cfg.log_every,
+                self.cfg.checkpoint_every,
+                hook,
+                &mut report,
+            );
+            if after.checkpoint
+                && let Some(dir) = self.checkpoint_dir.clone()
             {
                 self.save_checkpoint(&dir, Some(&*env))?;
             }
-            if hook.stop() {
+            if after.stop {
                 report.stopped = true;
                 break;
             }
@@ -630,11 +569,7 @@ impl Ddpg {
         if let Some(dir) = self.checkpoint_dir.clone() {
             self.save_checkpoint(&dir, Some(&*env))?;
         }
-        report.steps = self.step;
-        report.updates = self.updates;
-        report.episodes = self.stats.episodes;
-        report.recent_return = self.stats.recent_mean();
-        Ok(report)
+        Ok(self.run.finish(report))
     }
 
     /// The fast engine's networks and Adam moments as named tensors.
@@ -702,7 +637,7 @@ impl Ddpg {
     /// engine; atomic per file; `state.json`, with the manifest of the other files, is written
     /// last). `env`'s state is included when it provides one.
     pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
-        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let (_, tensors_p, replay_p) = checkpoint::files(dir);
         let mut out = CheckpointWriter::new(dir);
         let mut optimizer_tensors = BTreeMap::new();
         let (ao, co) = match &self.nets {
@@ -726,7 +661,7 @@ impl Ddpg {
         let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
         out.write(checkpoint::REPLAY, &bytes)?;
         let st = State {
-            format: "tamp-learners-checkpoint-v1".into(),
+            format: checkpoint::STATE_FORMAT.into(),
             algo: "ddpg".into(),
             config: self.cfg.clone(),
             obs_dim: self.obs_dim,
@@ -734,14 +669,8 @@ impl Ddpg {
             low: self.low.clone(),
             high: self.high.clone(),
             seed: self.seed,
-            step: self.step,
-            updates: self.updates,
-            credit: self.credit,
-            rng: self.rng.clone(),
+            run: self.run.clone(),
             noise: self.noise.clone(),
-            started: self.started,
-            obs: self.obs.clone(),
-            stats: self.stats.clone(),
             last_loss: self.last_loss,
             actor_adam_time: ao,
             critic_adam_time: co,
@@ -751,32 +680,14 @@ impl Ddpg {
             files: out.manifest,
             optimizer_tensors,
         };
-        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
-        checkpoint::atomic_write(&state_p, &json)
+        checkpoint::write_state(dir, &st)
     }
 
     /// Load a checkpoint written by [`Ddpg::save_checkpoint`]; restores `env`'s state too when
     /// the checkpoint holds one.
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
+        let st: State = checkpoint::read_state(dir, "ddpg", "DDPG")?;
         let state_p = dir.join(checkpoint::STATE);
-        let text = std::fs::read(&state_p).map_err(|e| Error::Io {
-            path: state_p.clone(),
-            source: e,
-        })?;
-        let v: serde_json::Value = serde_json::from_slice(&text)
-            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        let (format, algo) = (
-            v["format"].as_str().unwrap_or("?"),
-            v["algo"].as_str().unwrap_or("?"),
-        );
-        if format != "tamp-learners-checkpoint-v1" || algo != "ddpg" {
-            return Err(Error::checkpoint(
-                &state_p,
-                format!("not a DDPG checkpoint (format `{format}`, algo `{algo}`)"),
-            ));
-        }
-        let st: State = serde_json::from_value(v)
-            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
         let mut me = Self::new(
             st.config.clone(),
             st.obs_dim,
@@ -793,28 +704,17 @@ impl Ddpg {
             }
             Nets::Burn(b) => b.load_burnpack(dir, &st.files, &st.optimizer_tensors)?,
         }
-        let (replay_p, bytes) = checkpoint::read_checked(dir, checkpoint::REPLAY, &st.files)?;
-        me.replay =
-            crate::replay_io::from_bytes(&bytes, &replay_p, st.replay_head, st.replay_len, &me.replay)?;
-        if st.obs.len() != me.obs.len() {
-            return Err(Error::checkpoint(
-                &state_p,
-                "observation buffer length differs from num_envs * obs_dim",
-            ));
-        }
-        me.step = st.step;
-        me.updates = st.updates;
-        me.credit = st.credit;
-        me.rng = st.rng;
+        me.run.restore(
+            st.run,
+            dir,
+            &st.files,
+            &mut me.replay,
+            (st.replay_head, st.replay_len),
+            env,
+            st.env_state.as_ref(),
+        )?;
         me.noise = st.noise;
-        me.started = st.started;
-        me.obs = st.obs;
-        me.stats = st.stats;
         me.last_loss = st.last_loss;
-        if let (Some(env), Some(es)) = (env, &st.env_state) {
-            env.load_state(es)
-                .map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
-        }
         Ok(me)
     }
 

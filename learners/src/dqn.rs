@@ -19,7 +19,8 @@ use crate::ddpg::Engine;
 use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
-use crate::train::{CurveRow, EpisodeStats, Progress, TrainHook, TrainReport};
+use crate::run::LoopState;
+use crate::train::{CurveRow, TrainHook, TrainReport};
 use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
 
 /// Exploration rule.
@@ -115,17 +116,9 @@ impl Default for DqnConfig {
 impl DqnConfig {
     /// Load from a TOML file (missing keys take the defaults; unknown keys are errors).
     pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
-        let c: Self = crate::config::load_toml(path.as_ref())?;
-        c.validate().map_err(|m| Error::Config {
-            path: path.as_ref().to_path_buf(),
-            line: None,
-            key: None,
-            message: m,
-        })?;
-        Ok(c)
+        crate::config::load_validated(path.as_ref(), Self::validate)
     }
 
-    /// Check value ranges.
     /// The config with `checkpoint_every` cleared: what determines the trained result (how
     /// often a run is checkpointed does not), as exports record it and resumes compare it.
     pub fn without_checkpointing(&self) -> Self {
@@ -135,6 +128,7 @@ impl DqnConfig {
         }
     }
 
+    /// Check value ranges.
     pub fn validate(&self) -> Result<(), String> {
         let bad = |k: &str, why: &str| Err(format!("`{k}` {why}"));
         crate::config::check_shared(
@@ -246,13 +240,8 @@ struct State {
     obs_dim: usize,
     num_actions: usize,
     seed: u64,
-    step: u64,
-    updates: u64,
-    credit: f64,
-    rng: Rng,
-    started: bool,
-    obs: Vec<f32>,
-    stats: EpisodeStats,
+    #[serde(flatten)]
+    run: LoopState,
     last_loss: f32,
     adam_time: u64,
     replay_head: usize,
@@ -274,13 +263,7 @@ pub struct Dqn {
     seed: u64,
     nets: Nets,
     replay: ReplayBuffer,
-    rng: Rng,
-    step: u64,
-    updates: u64,
-    credit: f64,
-    started: bool,
-    obs: Vec<f32>,
-    stats: EpisodeStats,
+    run: LoopState,
     last_loss: f32,
     batch: Batch,
     checkpoint_dir: Option<PathBuf>,
@@ -302,18 +285,12 @@ impl Dqn {
         let n = cfg.num_envs;
         Ok(Self {
             replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim, 1),
-            rng: Rng::derive(seed, 1),
-            stats: EpisodeStats::new(n),
-            obs: vec![0.0; n * obs_dim],
+            run: LoopState::new(n, obs_dim, Rng::derive(seed, 1)),
             cfg,
             obs_dim,
             num_actions,
             seed,
             nets,
-            step: 0,
-            updates: 0,
-            credit: 0.0,
-            started: false,
             last_loss: 0.0,
             batch: Batch::default(),
             checkpoint_dir: None,
@@ -352,18 +329,18 @@ impl Dqn {
 
     /// Environment steps so far.
     pub fn steps(&self) -> u64 {
-        self.step
+        self.run.step
     }
 
     /// Gradient updates so far.
     pub fn updates(&self) -> u64 {
-        self.updates
+        self.run.updates
     }
 
     /// Every curve row logged since step 0 (a resumed learner has the rows of the run it
     /// continues).
     pub fn curve(&self) -> &[CurveRow] {
-        &self.stats.curve
+        &self.run.stats.curve
     }
 
     /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of `train`.
@@ -401,7 +378,7 @@ impl Dqn {
     pub fn update(&mut self) -> Option<f32> {
         if !self
             .replay
-            .sample(self.cfg.batch_size, &mut self.rng, &mut self.batch)
+            .sample(self.cfg.batch_size, &mut self.run.rng, &mut self.batch)
         {
             return None;
         }
@@ -413,7 +390,7 @@ impl Dqn {
 
     /// One update on a given batch (`b.act` holds action indices as `f32`).
     pub fn update_on(&mut self, b: &Batch) -> f32 {
-        self.updates += 1;
+        self.run.updates += 1;
         match &mut self.nets {
             Nets::Fast(f) => f.update(b, self.num_actions),
             Nets::Burn(n) => n.update(b),
@@ -439,7 +416,7 @@ impl Dqn {
     }
 
     fn epsilon(&self) -> f64 {
-        let t = self.step.saturating_sub(self.cfg.warmup_steps);
+        let t = self.run.step.saturating_sub(self.cfg.warmup_steps);
         if self.cfg.epsilon_decay_steps == 0 {
             return self.cfg.epsilon_end;
         }
@@ -454,15 +431,6 @@ impl Dqn {
         steps: u64,
         hook: &mut dyn TrainHook,
     ) -> Result<TrainReport, Error> {
-        let n = env.num_envs();
-        if n != self.cfg.num_envs || env.obs_dim() != self.obs_dim {
-            return Err(Error::InvalidArgument(format!(
-                "env has {n} envs of obs_dim {}, learner expects {} of {}",
-                env.obs_dim(),
-                self.cfg.num_envs,
-                self.obs_dim
-            )));
-        }
         if env.action_space() != ActionSpace::Discrete(self.num_actions) {
             return Err(Error::InvalidArgument(format!(
                 "env action space {:?} is not Discrete({})",
@@ -470,73 +438,59 @@ impl Dqn {
                 self.num_actions
             )));
         }
-        if !self.started {
-            env.reset(self.seed, &mut self.obs);
-            self.started = true;
-        }
+        self.run.begin(env, self.cfg.num_envs, self.obs_dim, self.seed)?;
+        let n = env.num_envs();
         let (od, na) = (self.obs_dim, self.num_actions);
-        let target = self.step + steps;
+        let target = self.run.step + steps;
         let mut out = StepOut::new(n, od);
         let mut act = vec![0u32; n];
+        let mut act_f32 = vec![0.0f32; n];
         let mut qv = vec![0.0f32; n * na];
         let mut report = TrainReport::default();
         let mut policy = self.q_mlp();
-        while self.step < target {
-            if self.step < self.cfg.warmup_steps {
+        while self.run.step < target {
+            if self.run.step < self.cfg.warmup_steps {
                 for a in act.iter_mut() {
-                    *a = self.rng.below(na) as u32;
+                    *a = self.run.rng.below(na) as u32;
                 }
             } else {
-                policy.forward_batch(&self.obs, n, &mut qv);
+                policy.forward_batch(&self.run.obs, n, &mut qv);
                 let eps = self.epsilon();
                 for (i, act_i) in act.iter_mut().enumerate() {
                     let row = &qv[i * na..(i + 1) * na];
                     *act_i = match self.cfg.exploration {
                         Exploration::EpsilonGreedy => {
-                            if self.rng.uniform() < eps {
-                                self.rng.below(na) as u32
+                            if self.run.rng.uniform() < eps {
+                                self.run.rng.below(na) as u32
                             } else {
                                 argmax(row) as u32
                             }
                         }
                         Exploration::Boltzmann => {
-                            boltzmann(row, self.cfg.temperature as f64, &mut self.rng) as u32
+                            boltzmann(row, self.cfg.temperature as f64, &mut self.run.rng) as u32
                         }
                     };
                 }
             }
             env.step(Actions::Discrete(&act), &mut out);
-            for (i, a) in act.iter().enumerate() {
-                let disc = if out.terminated[i] {
-                    0.0
-                } else {
-                    self.cfg.gamma.powf(out.duration[i])
-                };
-                self.replay.push(
-                    &self.obs[i * od..(i + 1) * od],
-                    &[*a as f32],
-                    out.reward[i],
-                    &out.final_obs[i * od..(i + 1) * od],
-                    disc,
-                );
+            for (f, a) in act_f32.iter_mut().zip(&act) {
+                *f = *a as f32;
             }
-            self.stats.record(&out, hook);
-            std::mem::swap(&mut self.obs, &mut out.obs);
-            let before = self.step;
-            self.step += n as u64;
+            self.run.push(&mut self.replay, &act_f32, 1, &out, self.cfg.gamma);
+            let before = self.run.advance(&mut out, hook);
             let te = self.cfg.train_every.max(1);
-            if self.step > self.cfg.warmup_steps {
-                self.credit += self.cfg.updates_per_step * n as f64;
+            if self.run.step > self.cfg.warmup_steps {
+                self.run.credit += self.cfg.updates_per_step * n as f64;
             }
-            if self.step > self.cfg.warmup_steps && before / te != self.step / te {
+            if self.run.step > self.cfg.warmup_steps && before / te != self.run.step / te {
                 let mut updated = false;
-                while self.credit >= 1.0 {
-                    self.credit -= 1.0;
+                while self.run.credit >= 1.0 {
+                    self.run.credit -= 1.0;
                     if let Some(l) = self.update() {
                         if !l.is_finite() {
                             return Err(Error::NonFinite {
                                 what: "Q loss",
-                                step: self.step,
+                                step: self.run.step,
                                 last_checkpoint: self.checkpoint_dir.clone(),
                             });
                         }
@@ -549,41 +503,24 @@ impl Dqn {
                 }
             }
             let tu = self.cfg.target_update_every.max(1);
-            if before / tu != self.step / tu {
+            if before / tu != self.run.step / tu {
                 self.hard_update_target();
             }
-            let p = Progress {
-                step: self.step,
-                target_step: target,
-                updates: self.updates,
-                episodes: self.stats.episodes,
-                recent_return: self.stats.recent_mean(),
-                loss: self.last_loss,
-                actor_loss: 0.0,
-            };
-            hook.on_step(&p);
-            let le = self.cfg.log_every.max(1);
-            if before / le != self.step / le {
-                let row = CurveRow {
-                    step: self.step,
-                    updates: self.updates,
-                    episodes: self.stats.episodes,
-                    recent_return: p.recent_return.unwrap_or(f64::NAN),
-                    loss: p.loss,
-                    actor_loss: 0.0,
-                };
-                hook.on_log(&row);
-                self.stats.curve.push(row.clone());
-                report.curve.push(row);
-            }
-            let ce = self.cfg.checkpoint_every;
-            if let Some(dir) = self.checkpoint_dir.clone()
-                && ce > 0
-                && before / ce != self.step / ce
+            let after = self.run.after_step(
+                before,
+                target,
+                (self.last_loss, 0.0),
+                self.cfg.log_every,
+                self.cfg.checkpoint_every,
+                hook,
+                &mut report,
+            );
+            if after.checkpoint
+                && let Some(dir) = self.checkpoint_dir.clone()
             {
                 self.save_checkpoint(&dir, Some(&*env))?;
             }
-            if hook.stop() {
+            if after.stop {
                 report.stopped = true;
                 break;
             }
@@ -591,18 +528,14 @@ impl Dqn {
         if let Some(dir) = self.checkpoint_dir.clone() {
             self.save_checkpoint(&dir, Some(&*env))?;
         }
-        report.steps = self.step;
-        report.updates = self.updates;
-        report.episodes = self.stats.episodes;
-        report.recent_return = self.stats.recent_mean();
-        Ok(report)
+        Ok(self.run.finish(report))
     }
 
     /// Write a resumable checkpoint into `dir` (see [`crate::checkpoint`] for the files of each
     /// engine; atomic per file; `state.json`, with the manifest of the other files, is written
     /// last).
     pub fn save_checkpoint(&self, dir: &Path, env: Option<&dyn VecEnv>) -> Result<(), Error> {
-        let (state_p, tensors_p, replay_p) = checkpoint::files(dir);
+        let (_, tensors_p, replay_p) = checkpoint::files(dir);
         let mut out = CheckpointWriter::new(dir);
         let mut optimizer_tensors = BTreeMap::new();
         let adam_time = match &self.nets {
@@ -633,19 +566,13 @@ impl Dqn {
         let bytes = crate::replay_io::to_bytes(&self.replay).map_err(|e| Error::checkpoint(&replay_p, e))?;
         out.write(checkpoint::REPLAY, &bytes)?;
         let st = State {
-            format: "tamp-learners-checkpoint-v1".into(),
+            format: checkpoint::STATE_FORMAT.into(),
             algo: "dqn".into(),
             config: self.cfg.clone(),
             obs_dim: self.obs_dim,
             num_actions: self.num_actions,
             seed: self.seed,
-            step: self.step,
-            updates: self.updates,
-            credit: self.credit,
-            rng: self.rng.clone(),
-            started: self.started,
-            obs: self.obs.clone(),
-            stats: self.stats.clone(),
+            run: self.run.clone(),
             last_loss: self.last_loss,
             adam_time,
             replay_head: self.replay.head,
@@ -654,31 +581,13 @@ impl Dqn {
             files: out.manifest,
             optimizer_tensors,
         };
-        let json = serde_json::to_vec_pretty(&st).map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
-        checkpoint::atomic_write(&state_p, &json)
+        checkpoint::write_state(dir, &st)
     }
 
     /// Load a checkpoint written by [`Dqn::save_checkpoint`] (and restore `env`'s state).
     pub fn load_checkpoint(dir: &Path, env: Option<&mut dyn VecEnv>) -> Result<Self, Error> {
+        let st: State = checkpoint::read_state(dir, "dqn", "DQN")?;
         let state_p = dir.join(checkpoint::STATE);
-        let text = std::fs::read(&state_p).map_err(|e| Error::Io {
-            path: state_p.clone(),
-            source: e,
-        })?;
-        let v: serde_json::Value = serde_json::from_slice(&text)
-            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
-        let (format, algo) = (
-            v["format"].as_str().unwrap_or("?"),
-            v["algo"].as_str().unwrap_or("?"),
-        );
-        if format != "tamp-learners-checkpoint-v1" || algo != "dqn" {
-            return Err(Error::checkpoint(
-                &state_p,
-                format!("not a DQN checkpoint (format `{format}`, algo `{algo}`)"),
-            ));
-        }
-        let st: State = serde_json::from_value(v)
-            .map_err(|e| Error::checkpoint(&state_p, format!("corrupt state: {e}")))?;
         let mut me = Self::new(st.config.clone(), st.obs_dim, st.num_actions, st.seed)
             .map_err(|e| Error::checkpoint(&state_p, e.to_string()))?;
         match &mut me.nets {
@@ -704,27 +613,16 @@ impl Dqn {
             }
             Nets::Burn(b) => b.load_burnpack(dir, &st.files, &st.optimizer_tensors)?,
         }
-        let (replay_p, bytes) = checkpoint::read_checked(dir, checkpoint::REPLAY, &st.files)?;
-        me.replay =
-            crate::replay_io::from_bytes(&bytes, &replay_p, st.replay_head, st.replay_len, &me.replay)?;
-        if st.obs.len() != me.obs.len() {
-            return Err(Error::checkpoint(
-                &state_p,
-                "observation buffer length differs from num_envs * obs_dim",
-            ));
-        }
-        me.step = st.step;
-        me.updates = st.updates;
-        me.credit = st.credit;
-        me.rng = st.rng;
-        me.started = st.started;
-        me.obs = st.obs;
-        me.stats = st.stats;
+        me.run.restore(
+            st.run,
+            dir,
+            &st.files,
+            &mut me.replay,
+            (st.replay_head, st.replay_len),
+            env,
+            st.env_state.as_ref(),
+        )?;
         me.last_loss = st.last_loss;
-        if let (Some(env), Some(es)) = (env, &st.env_state) {
-            env.load_state(es)
-                .map_err(|e| Error::checkpoint(&state_p, format!("environment state: {e}")))?;
-        }
         Ok(me)
     }
 
@@ -770,11 +668,11 @@ mod tests {
             ..Default::default()
         };
         let mut d = Dqn::new(cfg, 2, 3, 0).unwrap();
-        d.step = 100;
+        d.run.step = 100;
         assert_eq!(d.epsilon(), 1.0);
-        d.step = 600;
+        d.run.step = 600;
         assert!((d.epsilon() - (1.0 - 0.5 * 0.95)).abs() < 1e-12);
-        d.step = 5000;
+        d.run.step = 5000;
         assert!((d.epsilon() - 0.05).abs() < 1e-12);
         d.observe(&[0.0, 0.0], 1, 1.0, &[0.0, 0.0], false, 3.0);
         d.observe(&[0.0, 0.0], 1, 1.0, &[0.0, 0.0], true, 3.0);

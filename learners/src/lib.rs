@@ -22,6 +22,7 @@ pub mod noise;
 pub mod replay;
 mod replay_io;
 pub mod rng;
+mod run;
 pub mod textbook;
 pub mod train;
 pub mod vec_env;
