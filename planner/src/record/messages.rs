@@ -141,7 +141,13 @@ pub(super) fn write_vehicle_states(out: &mut Vec<u8>, head: &[u8], vehicles: &[V
 }
 
 /// `/predicates` (`tamp.Predicates`): the ego's predicates, and every other vehicle's.
-pub(super) fn write_predicates(out: &mut Vec<u8>, text: &Text, head: &[u8], ego_mask: u32, vehicles: &[VehicleView]) {
+pub(super) fn write_predicates(
+    out: &mut Vec<u8>,
+    text: &Text,
+    head: &[u8],
+    ego_mask: u32,
+    vehicles: &[VehicleView],
+) {
     out.extend_from_slice(head);
     json::raw(out, ",\"ego\":");
     write_preds(out, text, ego_mask);
@@ -236,4 +242,3 @@ pub(super) fn write_option(out: &mut Vec<u8>, head: &[u8], running_option: Optio
     json::uint(out, u64::from(option_ticks));
     out.push(b'}');
 }
-

@@ -245,7 +245,11 @@ pub(super) fn run_jobs(
 }
 
 /// Does one job (on the writer thread, or inline on the calling thread).
-pub(super) fn run_job(w: &mut Mcap, job: Job, spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>) -> std::io::Result<()> {
+pub(super) fn run_job(
+    w: &mut Mcap,
+    job: Job,
+    spare: &mpsc::Sender<(Vec<u8>, Vec<MessageAt>)>,
+) -> std::io::Result<()> {
     match job {
         Job::Messages {
             data,
@@ -336,4 +340,3 @@ pub(super) fn finish_inline(mut inline: Inline) -> std::io::Result<()> {
     }
     result
 }
-

@@ -1,0 +1,180 @@
+//! The `[LANES, FEATURES]` features of a chunk (SPEC 8), written column-wise and stored as rows.
+
+use super::*;
+
+impl Chunk {
+    /// Writes the `[LANES, FEATURES]` block of this chunk (live lanes only).
+    #[inline(always)]
+    pub fn write_features(&self, p: &Params, out: &mut [f32]) {
+        let lay = &p.layout;
+        let inv_h = 1.0 / p.horizon;
+        // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none.
+        let mut best = [I8::splat(-1); 6];
+        let mut best_d = [F8::splat(f32::INFINITY); 6];
+        let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
+        let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
+        let occ = self.occupied();
+        for j in (1..SLOTS).filter(|&j| occ[j]) {
+            let alive = M8::from_bools(&self.alive[j]);
+            let (dx, dy) = (F8(self.cx[j]) - ex, F8(self.cy[j]) - ey);
+            let main = M8::eq_u8(&self.road[j], 0);
+            let same = M8::eq_u8s(&self.lane[j], &self.lane[0]);
+            let behind = dx.le(F8::splat(0.0));
+            let left = F8(self.cy[j]).ge(mid_y);
+            let d = main.select(dx.abs(), (dx * dx + dy * dy).sqrt());
+            let main_same = main & same;
+            let main_other = main.and_not(same);
+            let cross = !main;
+            let roles = [
+                main_same.and_not(behind),
+                main_same & behind,
+                main_other.and_not(behind),
+                main_other & behind,
+                cross & left,
+                cross.and_not(left),
+            ];
+            for (r, role) in roles.into_iter().enumerate() {
+                let better = alive & role & d.lt(best_d[r]);
+                best_d[r] = better.select(d, best_d[r]);
+                best[r] = better.select_i(I8::splat(j as i32), best[r]);
+            }
+        }
+        // Every feature is computed for the eight lanes at once (one column per feature),
+        // then the columns are transposed into the rows of `out`.
+        let splat = F8::splat;
+        let zero = splat(0.0);
+        let mut col = [zero; FEATURES];
+        let (v, psi, mask) = (F8(self.v[0]), F8(self.psi[0]), self.mask[0]);
+        let lat = ey;
+        let main_lane_lat = |lane: F8| lay.surface_lat[0][0] + (lane + 0.5) * lay.lane_width;
+        let reference = main_lane_lat(F8::from_u8(&self.ref_lane));
+        let nearest = main_lane_lat(F8::from_u8(&self.lane[0]));
+        let v_ref = F8(self.v_ref);
+        let a_scale = p.accel_max.max(-p.accel_min);
+        col[0] = v / p.v_max;
+        col[1] = v_ref / p.v_max;
+        col[REF_LANE_FEATURE] = (lat - reference) / (1.5 * lay.lane_width);
+        col[3] = psi / p.psi_max;
+        col[4] = v * tan8(psi) / p.wheelbase / p.max_yaw_rate;
+        col[5] = wrap_angle8(F8(self.theta[0])) / std::f32::consts::PI;
+        col[6] = F8::from_u8(&self.lane[0]);
+        col[7] = (lat - nearest) / (0.5 * lay.lane_width);
+        col[8] = F8(self.acc[0]) / a_scale;
+        col[9] = F8(self.steer_rate[0]) / p.psi_dot_max;
+        predicate_columns(
+            &mask,
+            &mut col[features::EGO..features::EGO + features::PREDICATES],
+        );
+        let tick = I8(std::array::from_fn(|l| self.tick[l] as i32));
+        for role in 0..6 {
+            // Gather the neighbour's fields per lane (slot 0 where there is none; masked below).
+            let present = !best[role].lt(I8::splat(0));
+            let j: [usize; LANES] = std::array::from_fn(|l| best[role].0[l].max(0) as usize);
+            let gather = |a: &[[f32; LANES]; SLOTS]| F8(std::array::from_fn(|l| a[j[l]][l]));
+            let m: [u32; LANES] = std::array::from_fn(|l| self.mask[j[l]][l]);
+            let stop_tick = I8(std::array::from_fn(|l| self.stop_tick[j[l]][l]));
+            let cleared = M8(std::array::from_fn(|l| {
+                (self.cleared[j[l]][l] as u32).wrapping_neg()
+            }));
+            let waiting = M8::has_bit(&m, P::HasStoppedInStopRegion.bit()).and_not(cleared);
+            let waited = (tick - stop_tick).to_f32() * p.dt / p.waited_scale;
+            let mut block = [zero; features::NEIGHBOUR];
+            block[0] = horizon_response8(ex - gather(&self.cx), inv_h);
+            block[1] = horizon_response8(ey - gather(&self.cy), inv_h);
+            block[2] = gather(&self.v) / p.v_max;
+            block[3] = gather(&self.acc) / a_scale;
+            block[4] = waiting.select(waited.min(splat(1.0)), zero);
+            predicate_columns(&m, &mut block[5..]);
+            // Selected in registers, then stored: a select into memory can become a masked
+            // store, which is slow (microcoded) on AMD.
+            let o = features::neighbour_offset(role);
+            for (c, x) in col[o..o + features::NEIGHBOUR].iter_mut().zip(block) {
+                *c = present.select(x, zero);
+            }
+        }
+        if self.live.iter().all(|&l| l) {
+            clamped_rows(&col, out);
+        } else {
+            // The last chunk of a batch: only its live lanes have rows.
+            for l in (0..LANES).filter(|&l| self.live[l]) {
+                let row = &mut out[l * FEATURES..(l + 1) * FEATURES];
+                for (o, x) in row.iter_mut().zip(&col) {
+                    *o = clamp(x.0[l], -1.0, 1.0);
+                }
+            }
+        }
+    }
+
+    /// Lane `l`'s `REF_LANE_FEATURE` after an option start that left its nearest lane as it
+    /// was (then it is the only feature the start changes), by `write_features`' arithmetic:
+    /// the same f32 operations, so the same bits as a full rewrite (tested).
+    pub(crate) fn ref_lane_feature(&self, p: &Params, l: usize) -> f32 {
+        let lay = &p.layout;
+        let reference = lay.surface_lat[0][0] + (self.ref_lane[l] as f32 + 0.5) * lay.lane_width;
+        clamp((self.cy[0][l] - reference) / (1.5 * lay.lane_width), -1.0, 1.0)
+    }
+}
+
+/// Writes the feature columns (one `F8` per feature, one lane per world), clamped to
+/// [-1, 1], as the eight rows of `out`: `out[l * FEATURES + f] = clamp(col[f].0[l])`.
+/// The transpose is pure data movement, so every instruction set gives the same bits. On
+/// x86-64 it runs as 4x4 SSE transposes (SSE is baseline there, so both copies of the step
+/// can use it): a quarter of the stores and none of the lane extracts of the scalar loop,
+/// which took a fifth of the step. The clamp is done here, four columns at a time, because
+/// a separate clamp loop over all 96 columns was loop-vectorised across columns into a
+/// mess of shuffles (another tenth of the step).
+#[inline(always)]
+fn clamped_rows(col: &[F8; FEATURES], out: &mut [f32]) {
+    let out = &mut out[..LANES * FEATURES];
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_loadu_ps, _mm_movehl_ps, _mm_movelh_ps, _mm_storeu_ps};
+        use std::arch::x86_64::{_mm_unpackhi_ps, _mm_unpacklo_ps};
+        const { assert!(FEATURES.is_multiple_of(4) && LANES == 8) };
+        for f in (0..FEATURES).step_by(4) {
+            for half in [0, 4] {
+                // SAFETY: every pointer is in bounds: `half + 4 <= LANES` floats of a column,
+                // and `f + 4 <= FEATURES` floats of a row of `out` (length checked above).
+                let c: [F8; 4] = std::array::from_fn(|i| clamp8(col[f + i], -1.0, 1.0));
+                unsafe {
+                    let r: [_; 4] = std::array::from_fn(|i| _mm_loadu_ps(c[i].0.as_ptr().add(half)));
+                    let lo01 = _mm_unpacklo_ps(r[0], r[1]); // f0l0 f1l0 f0l1 f1l1
+                    let lo23 = _mm_unpacklo_ps(r[2], r[3]);
+                    let hi01 = _mm_unpackhi_ps(r[0], r[1]); // f0l2 f1l2 f0l3 f1l3
+                    let hi23 = _mm_unpackhi_ps(r[2], r[3]);
+                    let rows = [
+                        _mm_movelh_ps(lo01, lo23),
+                        _mm_movehl_ps(lo23, lo01),
+                        _mm_movelh_ps(hi01, hi23),
+                        _mm_movehl_ps(hi23, hi01),
+                    ];
+                    for (i, row) in rows.into_iter().enumerate() {
+                        _mm_storeu_ps(out.as_mut_ptr().add((half + i) * FEATURES + f), row);
+                    }
+                }
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (l, row) in out.chunks_exact_mut(FEATURES).enumerate() {
+        for (o, x) in row.iter_mut().zip(col) {
+            *o = clamp(x.0[l], -1.0, 1.0);
+        }
+    }
+}
+
+/// Distance response of the features, `math::horizon_response` on eight lanes.
+#[inline(always)]
+fn horizon_response8(d: F8, inv_h: f32) -> F8 {
+    let zero = F8::splat(0.0);
+    let m = (1.0 - d.abs() * inv_h).max(zero);
+    d.lt(zero).select(-m, d.gt(zero).select(m, F8::splat(1.0)))
+}
+
+/// The `Predicate::FEATURE_BLOCK` bits of `mask` as 0/1 columns.
+#[inline(always)]
+fn predicate_columns(mask: &[u32; LANES], out: &mut [F8]) {
+    for (o, p) in out.iter_mut().zip(P::FEATURE_BLOCK) {
+        *o = M8::has_bit(mask, p.bit()).select(F8::splat(1.0), F8::splat(0.0));
+    }
+}

@@ -1,0 +1,116 @@
+//! The ego's outcome of a tick: collisions, the LTL monitors' steps, leaving the road or the
+//! section, the time limit, and the reward terms.
+
+use super::*;
+
+impl Chunk {
+    /// Collision, off-road, goal and timeout checks, reward and monitors for the ego.
+    #[inline(always)]
+    pub(super) fn ego_outcome(
+        &mut self,
+        ctx: &StepCtx,
+        active: &[bool; LANES],
+        prev_acc: &[f32; LANES],
+        prev_steer: &[f32; LANES],
+    ) {
+        let p = ctx.p;
+        let lay = &p.layout;
+        // Collisions of the ego with any other vehicle (broad phase on centre distance; the
+        // exact test only where some lane is near, which is rare).
+        let mut hit = M8::FALSE;
+        let reach2 = (2.0 * lay.half_length).powi(2) + (2.0 * lay.half_width).powi(2);
+        let (ex, ey, ec, es) = (F8(self.cx[0]), F8(self.cy[0]), F8(self.cos[0]), F8(self.sin[0]));
+        let occ = self.occupied();
+        for j in (1..SLOTS).filter(|&j| occ[j]) {
+            let (jx, jy) = (F8(self.cx[j]), F8(self.cy[j]));
+            let (dx, dy) = (jx - ex, jy - ey);
+            let near = M8::from_bools(&self.alive[j]) & (dx * dx + dy * dy).le(F8::splat(reach2));
+            if near.any() {
+                let (jc, js) = (F8(self.cos[j]), F8(self.sin[j]));
+                hit = hit
+                    | (near & obb_overlap8(ex, ey, ec, es, jx, jy, jc, js, lay.half_length, lay.half_width));
+            }
+        }
+        let hit = hit.to_bools();
+        let w = &p.weights;
+        for l in 0..LANES {
+            if !active[l] {
+                continue;
+            }
+            let mask = self.mask[0][l];
+            // Monitors: global rules, then the running option's formula.
+            let mut violated = false;
+            for (m, table) in ctx.rules.global.iter().enumerate() {
+                let s = table.step(self.monitors[l][m], mask);
+                self.monitors[l][m] = s;
+                violated |= table.is_reject(s);
+            }
+            self.option_ticks[l] += 1;
+            if let Some(table) = ctx.rules.options.get(self.option_formula[l] as usize) {
+                let s = table.step(self.monitors[l][MAX_MONITORS - 1], mask);
+                self.monitors[l][MAX_MONITORS - 1] = s;
+                violated |= table.is_reject(s);
+            }
+            // Reward terms.
+            let x = self.cx[0][l];
+            let lat = self.cy[0][l];
+            let v = self.v[0][l];
+            let nearest = lay.lane_centre_lat(
+                crate::layout::Road::Main,
+                lay.nearest_lane(crate::layout::Road::Main, lat),
+            );
+            let stopped = P::HasStoppedInStopRegion.holds(mask);
+            let v_ref = self.v_ref[l];
+            let a = self.acc[0][l];
+            let sr = self.steer_rate[0][l];
+            let terms = [
+                lat - nearest,
+                wrap_angle(self.theta[0][l]),
+                v - v_ref,
+                (v_ref - v).min(0.0),
+                a,
+                (a - prev_acc[l]) / p.dt,
+                sr,
+                (sr - prev_steer[l]) / p.dt,
+                v * v * tan(self.psi[0][l]) / p.wheelbase,
+            ];
+            let mut r = 0.0f32;
+            for t in 0..N_TERMS {
+                r -= w[t] * terms[t] * terms[t];
+            }
+            self.terms[l] = terms;
+            // Goal bonus for the first stop in the stop region.
+            let first_stop = stopped && self.stop_tick[0][l] == self.tick[l] as i32;
+            if first_stop {
+                r += p.stop_bonus;
+            }
+            // Termination, most severe first.
+            let off_road = lat < lay.surface_lat[0][0]
+                || lat > lay.surface_lat[0][1]
+                || x < lay.section[0][0] - lay.half_length;
+            let reason = if hit[l] {
+                r += p.collision_penalty;
+                Reason::Collision
+            } else if violated {
+                r += p.violation_penalty;
+                Reason::Violation
+            } else if off_road {
+                r += p.off_road_penalty;
+                Reason::OffRoad
+            } else if x > lay.section[0][1] {
+                r += p.exit_bonus;
+                Reason::Goal
+            } else if self.tick[l] >= p.max_ticks {
+                Reason::Timeout
+            } else {
+                Reason::Running
+            };
+            self.reward[l] = r;
+            self.episode_return[l] += r;
+            if reason != Reason::Running {
+                self.done[l] = true;
+                self.reason[l] = reason as u8;
+            }
+        }
+    }
+}
