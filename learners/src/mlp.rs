@@ -1,6 +1,8 @@
 //! The plain `f32` MLP: fast inference for the simulator and planner, and the exact-gradient
 //! training path (hand-written backprop + Adam) for small networks. The inference kernels are
-//! here; the training kernels (fused multiply-adds, register tiles over the batch) in `mlp/train.rs`.
+//! here (their x86-64 versions in `mlp/simd.rs`); backpropagation in `mlp/backward.rs`, Adam in
+//! `mlp/adam.rs`, and the training kernels they call (fused multiply-adds, register tiles over
+//! the batch) in `mlp/train.rs`.
 //!
 //! Layout follows PyTorch: layer `l` has `weight [out, in]` row-major and `bias [out]`; hidden
 //! layers use ReLU; the output is either linear (Q-networks) or `offset + scale * tanh(z)`
