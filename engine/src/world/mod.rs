@@ -9,6 +9,8 @@
 //!   removes the per-tick fork-join (measured 30-50% of a tick at W = 4096).
 
 mod chunk;
+mod ending;
+mod params;
 pub mod rules;
 
 use std::sync::Arc;
@@ -17,184 +19,16 @@ use rayon::prelude::*;
 
 use chunk::{Chunk, StepCtx};
 pub use chunk::{EgoControl, REWARD_TERMS, WorldSnapshot};
+pub use ending::{AutoReset, Reason};
+pub use params::Params;
 pub use rules::{MonitorTable, RuleError, Rules};
 
 use crate::config::{ConfigError, EngineConfig};
 use crate::features::FEATURES;
-use crate::layout::{Layout, Road};
+use crate::layout::Road;
 use crate::predicates::Predicate;
 use crate::scenario::{Generator, Kind, WorldSpec};
 use crate::{LANES, SLOTS};
-
-/// Why an episode ended (or `Running`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-#[repr(u8)]
-pub enum Reason {
-    Running = 0,
-    /// The ego's centre passed the end of the section.
-    Goal = 1,
-    /// The ego's footprint overlapped another vehicle's.
-    Collision = 2,
-    /// A monitored LTL formula was rejected.
-    Violation = 3,
-    /// The ego's centre left the road surface.
-    OffRoad = 4,
-    /// The episode reached `time.max_time` (a truncation, not a termination).
-    Timeout = 5,
-}
-
-impl Reason {
-    pub const ALL: [Reason; 6] = [
-        Reason::Running,
-        Reason::Goal,
-        Reason::Collision,
-        Reason::Violation,
-        Reason::OffRoad,
-        Reason::Timeout,
-    ];
-
-    /// The reason whose `name()` is `name`.
-    pub fn from_name(name: &str) -> Option<Reason> {
-        Reason::ALL.into_iter().find(|r| r.name() == name)
-    }
-
-    pub fn from_u8(x: u8) -> Reason {
-        match x {
-            1 => Reason::Goal,
-            2 => Reason::Collision,
-            3 => Reason::Violation,
-            4 => Reason::OffRoad,
-            5 => Reason::Timeout,
-            _ => Reason::Running,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Reason::Running => "running",
-            Reason::Goal => "goal",
-            Reason::Collision => "collision",
-            Reason::Violation => "violation",
-            Reason::OffRoad => "off_road",
-            Reason::Timeout => "timeout",
-        }
-    }
-
-    /// A failure is a collision, a violation or leaving the road (SPEC 11, the paper's
-    /// Table 1 arithmetic); a timeout is neither a success nor a failure.
-    pub fn is_failure(self) -> bool {
-        matches!(self, Reason::Collision | Reason::Violation | Reason::OffRoad)
-    }
-}
-
-/// What happens to a world whose episode ended (gymnasium's vector-env modes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AutoReset {
-    /// The world stays frozen (its outputs read "not active") until `reset_world`.
-    Disabled,
-    /// The step after the terminal one resets the world instead of stepping it, ignores its
-    /// control, and reports reward 0 and the new episode's first features.
-    NextStep,
-    /// The terminal step itself resets the world: `features` holds the new episode's first
-    /// features and `final_features` the terminal ones.
-    SameStep,
-}
-
-/// Derived constants of the step, computed once from the config.
-#[derive(Clone, Debug)]
-pub struct Params {
-    pub cfg: EngineConfig,
-    pub layout: Layout,
-    pub dt: f32,
-    pub model: crate::dynamics::Model,
-    pub max_ticks: u32,
-    pub speed_limit: f32,
-    pub v_max: f32,
-    pub psi_max: f32,
-    pub psi_dot_max: f32,
-    pub accel_min: f32,
-    pub accel_max: f32,
-    pub wheelbase: f32,
-    pub length: f32,
-    pub stop_speed: f32,
-    pub idm_a: f32,
-    pub idm_b: f32,
-    pub max_brake: f32,
-    pub min_gap: f32,
-    pub time_headway: f32,
-    pub follow_band: f32,
-    pub lateral_gain: f32,
-    pub heading_gain: f32,
-    pub steer_gain: f32,
-    /// Reward weights in `REWARD_TERMS` order.
-    pub weights: [f32; chunk::N_TERMS],
-    pub stop_bonus: f32,
-    pub exit_bonus: f32,
-    pub violation_penalty: f32,
-    pub collision_penalty: f32,
-    pub off_road_penalty: f32,
-    pub horizon: f32,
-    pub waited_scale: f32,
-    /// v_max tan(psi_max) / L, rad/s: the yaw-rate feature's scale.
-    pub max_yaw_rate: f32,
-}
-
-impl Params {
-    pub fn new(cfg: &EngineConfig) -> Params {
-        let v = &cfg.vehicle;
-        let t = &cfg.traffic;
-        let r = &cfg.reward;
-        Params {
-            cfg: cfg.clone(),
-            layout: Layout::new(cfg),
-            dt: cfg.time.dt,
-            model: crate::dynamics::Model {
-                dt: cfg.time.dt,
-                wheelbase: v.wheelbase,
-                v_max: v.v_max,
-                psi_max: v.psi_max,
-            },
-            max_ticks: cfg.max_ticks(),
-            speed_limit: cfg.road.speed_limit,
-            v_max: v.v_max,
-            psi_max: v.psi_max,
-            psi_dot_max: v.psi_dot_max,
-            accel_min: v.accel_min,
-            accel_max: v.accel_max,
-            wheelbase: v.wheelbase,
-            length: v.length,
-            stop_speed: v.stop_speed,
-            idm_a: t.preferred_accel,
-            idm_b: t.comfortable_decel,
-            max_brake: t.max_brake,
-            min_gap: t.min_gap,
-            time_headway: t.time_headway,
-            follow_band: t.follow_band,
-            lateral_gain: t.lateral_gain,
-            heading_gain: t.heading_gain,
-            steer_gain: t.steer_gain,
-            weights: [
-                r.w_lateral,
-                r.w_heading,
-                r.w_speed,
-                r.w_overspeed,
-                r.w_accel,
-                r.w_jerk,
-                r.w_steer_rate,
-                r.w_steer_accel,
-                r.w_lateral_accel,
-            ],
-            stop_bonus: r.stop_bonus,
-            exit_bonus: r.exit_bonus,
-            violation_penalty: r.violation_penalty,
-            collision_penalty: r.collision_penalty,
-            off_road_penalty: r.off_road_penalty,
-            horizon: cfg.features.horizon,
-            waited_scale: cfg.features.waited_scale,
-            max_yaw_rate: v.v_max * v.psi_max.tan() / v.wheelbase,
-        }
-    }
-}
 
 /// One chunk's slice of the per-step outputs.
 pub(crate) struct StepOut<'a> {
