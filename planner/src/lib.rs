@@ -16,6 +16,7 @@ pub mod eval;
 pub mod mcts;
 pub mod options;
 pub mod progress;
-pub mod record;
+/// Recordings and pictures: the `tamp-record` crate.
+pub use tamp_record as record;
 pub mod setup;
 pub mod train;

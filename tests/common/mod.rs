@@ -42,8 +42,8 @@ pub fn python_record_check(path: &std::path::Path) -> Option<String> {
     let out = match Command::new("python3")
         .arg(root.join("tests/record_check.py"))
         .arg(path)
-        .arg(root.join("planner/src/record/SceneUpdate.json"))
-        .arg(root.join("planner/src/record/FrameTransforms.json"))
+        .arg(root.join("record/src/SceneUpdate.json"))
+        .arg(root.join("record/src/FrameTransforms.json"))
         .output()
     {
         Ok(o) => o,

@@ -1,9 +1,12 @@
-//! Recordings: one world's episode as an MCAP file that Foxglove (and every MCAP reader) opens.
+//! tamp-record: recordings of the road world and its pictures. A recording is one world's
+//! episode as an MCAP file that Foxglove (and every MCAP reader) opens; `read` reads one back,
+//! `draw` and `picture` make the top-down pictures (`tamp render`, the Python frames). The crate
+//! knows the engine only; the planner reports its search trees as `TreeRecord`s.
 //!
 //! ```no_run
-//! # fn main() -> Result<(), tamp::record::RecordError> {
+//! # fn main() -> Result<(), tamp_record::RecordError> {
 //! # let batch: tamp_engine::WorldBatch = unimplemented!();
-//! use tamp::record::Recorder;
+//! use tamp_record::Recorder;
 //! let mut rec = Recorder::create("episode.mcap", &batch)?;   // static scene, layout
 //! rec.record_info(&[("scenario", "stopped-car"), ("seed", "3")])?;
 //! rec.record_tick(&batch, 0, None, None)?;                   // tick 0, then after every step
@@ -39,9 +42,10 @@
 //! killed process leaves a file readable up to the last closed chunk (the schemas and channels,
 //! uncompressed, and the first chunk, with the layout and road, are written as soon as the
 //! writer thread has them); `finish` (or dropping the recorder, as a panic does) writes the
-//! index and footer. Long loops that record should stop when their `tamp::cancel::Cancel` flag
-//! (set by the command line's signal handler) says so, then `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a kill
-//! in a `tamp plan`, where 2 s simulated is two searches of wall time.
+//! index and footer. Long loops that record should stop when their cancellation flag (the
+//! planner's `tamp::cancel::Cancel`, set by the command line's signal handler) says so, then
+//! `finish`. The period stays 20 ticks (2 s simulated), not worth a longer window lost to a
+//! kill in a `tamp plan`, where 2 s simulated is two searches of wall time.
 //!
 //! The file is written by `writer.rs` (not the `mcap` crate's writer, which the reader and the
 //! tests still use): each message is a whole MCAP record as soon as it is written, a batch of
