@@ -74,6 +74,7 @@
 //! start (the writer thread, the file).
 
 pub mod draw;
+pub mod figures;
 pub mod font;
 mod json;
 mod messages;
