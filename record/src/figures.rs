@@ -60,7 +60,7 @@ pub fn episode(rec: &Recording, every: f32, scale: f32, out: &Path) -> anyhow::R
         parts.push(reason.replace('_', " "));
         parts.join("  ")
     };
-    draw::save(&out, (w, h), |c| {
+    draw::save(out, (w, h), |c| {
         c.rect((0.0, 0.0), (w as f32, h as f32), GRASS)?;
         picture::road(c, l, &view)?;
 
@@ -249,7 +249,7 @@ pub fn tree(step: usize, time_s: f64, tree: &TreeRecord, out: &Path) -> anyhow::
     let on_path: Vec<bool> = (0..n).map(|i| tree.chosen_path.contains(&i)).collect();
     let blue = Rgba(0.1, 0.35, 0.9, 1.0);
     let grey = Rgba(0.55, 0.55, 0.55, 1.0);
-    draw::save(&out, (w, h), |c| {
+    draw::save(out, (w, h), |c| {
         let title = format!("planning step {step}  t {time_s:.1} s  {n} nodes");
         c.text(&title, (margin, 14.0), 2.0, BLACK_)?;
         for i in 0..n {
