@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Subcommand};
 
 use crate::cli::BadInput;
-use tamp::record::draw::{self, BLACK_, Rgba};
+use tamp::record::draw;
+use tamp::record::figures::{self, Curves};
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {
@@ -36,18 +37,6 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
         PlotCommand::Curves(a) => curves(a),
     }
 }
-
-/// One CSV file: its columns (after `step`) and rows.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Curves {
-    pub name: String,
-    pub columns: Vec<String>,
-    pub step: Vec<f64>,
-    /// `values[c][row]`; unparsable cells are NaN.
-    pub values: Vec<Vec<f64>>,
-}
-
-const SKIP: [&str; 2] = ["updates", "episodes"];
 
 /// Reads a `step,...` CSV.
 pub fn read_csv(path: &Path) -> anyhow::Result<Curves> {
@@ -97,21 +86,6 @@ pub fn read_csv(path: &Path) -> anyhow::Result<Curves> {
     })
 }
 
-fn fmt_num(v: f64) -> String {
-    let a = v.abs();
-    if v == 0.0 {
-        "0".into()
-    } else if !(1e-2..1e4).contains(&a) {
-        format!("{v:.1e}")
-    } else if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 1.0 {
-        format!("{v:.2}")
-    } else {
-        format!("{v:.3}")
-    }
-}
-
 fn curves(args: CurvesArgs) -> anyhow::Result<()> {
     if !draw::supported(&args.out) {
         return Err(BadInput(format!("--out {}: must end in .png or .svg", args.out.display())).into());
@@ -139,103 +113,7 @@ fn curves(args: CurvesArgs) -> anyhow::Result<()> {
         return Err(BadInput(format!("{}: no .csv files", dir.display())).into());
     }
     let sets: Vec<Curves> = files.iter().map(|f| read_csv(f)).collect::<anyhow::Result<_>>()?;
-    let panels: Vec<Vec<usize>> = sets
-        .iter()
-        .map(|s| {
-            (0..s.columns.len())
-                .filter(|&c| !SKIP.contains(&s.columns[c].as_str()))
-                .collect()
-        })
-        .collect();
-    let ncols = panels.iter().map(Vec::len).max().unwrap_or(1).max(1);
-    let (pw, ph) = (380.0f32, 230.0f32);
-    let w = (ncols as f32 * pw) as u32;
-    let h = (sets.len() as f32 * ph) as u32;
-    let line = Rgba(0.12, 0.42, 0.95, 1.0);
-    let frame = Rgba(0.3, 0.3, 0.3, 1.0);
-    let grid = Rgba(0.88, 0.88, 0.88, 1.0);
-    draw::save(&args.out, (w, h), |c| {
-        for (row, set) in sets.iter().enumerate() {
-            for (k, &col) in panels[row].iter().enumerate() {
-                let (ox, oy) = (k as f32 * pw, row as f32 * ph);
-                let (l, t, r, b) = (ox + 64.0, oy + 30.0, ox + pw - 16.0, oy + ph - 34.0);
-                c.text(
-                    &format!("{}: {}", set.name, set.columns[col]),
-                    (ox + 10.0, oy + 8.0),
-                    2.0,
-                    BLACK_,
-                )?;
-                let pts: Vec<(f64, f64)> = set
-                    .step
-                    .iter()
-                    .zip(&set.values[col])
-                    .filter(|(s, v)| s.is_finite() && v.is_finite())
-                    .map(|(&s, &v)| (s, v))
-                    .collect();
-                for q in 1..4 {
-                    let y = t + (b - t) * q as f32 / 4.0;
-                    c.polyline(&[(l, y), (r, y)], grid, 1)?;
-                }
-                c.polyline(&[(l, t), (r, t), (r, b), (l, b), (l, t)], frame, 1)?;
-                if pts.is_empty() {
-                    c.text_centred("no data", (0.5 * (l + r), 0.5 * (t + b)), 2.0, frame)?;
-                    continue;
-                }
-                let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
-                let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
-                for &(x, y) in &pts {
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-                if x1 <= x0 {
-                    x1 = x0 + 1.0;
-                }
-                if y1 <= y0 {
-                    let pad = y0.abs().max(1.0) * 0.05;
-                    y0 -= pad;
-                    y1 += pad;
-                }
-                let map = |x: f64, y: f64| {
-                    (
-                        l + ((x - x0) / (x1 - x0)) as f32 * (r - l),
-                        b - ((y - y0) / (y1 - y0)) as f32 * (b - t),
-                    )
-                };
-                let poly: Vec<(f32, f32)> = pts.iter().map(|&(x, y)| map(x, y)).collect();
-                if poly.len() == 1 {
-                    c.circle(poly[0], 3.0, line)?;
-                } else {
-                    c.polyline(&poly, line, 2)?;
-                }
-                let ytop = fmt_num(y1);
-                let ybot = fmt_num(y0);
-                c.text(
-                    &ytop,
-                    (l - 6.0 - tamp::record::font::width(&ytop) as f32, t),
-                    1.0,
-                    BLACK_,
-                )?;
-                c.text(
-                    &ybot,
-                    (l - 6.0 - tamp::record::font::width(&ybot) as f32, b - 7.0),
-                    1.0,
-                    BLACK_,
-                )?;
-                c.text(&fmt_num(x0), (l, b + 6.0), 1.0, BLACK_)?;
-                let xr = fmt_num(x1);
-                c.text(
-                    &xr,
-                    (r - tamp::record::font::width(&xr) as f32, b + 6.0),
-                    1.0,
-                    BLACK_,
-                )?;
-                c.text_centred("step", (0.5 * (l + r), b + 20.0), 1.0, frame)?;
-            }
-        }
-        Ok(())
-    })?;
+    figures::curves(&sets, &args.out)?;
     eprintln!("wrote {}", args.out.display());
     Ok(())
 }
