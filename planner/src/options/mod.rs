@@ -7,9 +7,15 @@
 //! learned policies were trained on, and the ego's physical state for hand-coded ones.
 
 pub mod default;
+pub mod finish;
+pub mod follow;
+pub mod lane_change;
 pub mod learned;
+pub mod pass;
 pub mod simple;
+pub mod stop;
 pub mod training;
+pub mod wait;
 
 use std::sync::Arc;
 
