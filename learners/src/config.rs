@@ -108,3 +108,24 @@ pub(crate) fn check_shared(
     }
     Ok(())
 }
+
+/// `from_toml_file` and `without_checkpointing` of a learner config (a struct with
+/// `validate(&self) -> Result<(), String>` and a `checkpoint_every` field), written once.
+macro_rules! config_file_methods {
+    () => {
+        /// Load from a TOML file (missing keys take the defaults; unknown keys are errors).
+        pub fn from_toml_file(path: impl AsRef<std::path::Path>) -> Result<Self, $crate::Error> {
+            $crate::config::load_validated(path.as_ref(), Self::validate)
+        }
+
+        /// The config with `checkpoint_every` cleared: what determines the trained result (how
+        /// often a run is checkpointed does not), as exports record it and resumes compare it.
+        pub fn without_checkpointing(&self) -> Self {
+            Self {
+                checkpoint_every: 0,
+                ..self.clone()
+            }
+        }
+    };
+}
+pub(crate) use config_file_methods;

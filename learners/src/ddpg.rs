@@ -21,7 +21,7 @@ use crate::noise::OuNoise;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
 use crate::run::LoopState;
-use crate::train::{CurveRow, TrainHook, TrainReport};
+use crate::train::{TrainHook, TrainReport};
 use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
 
 /// Which implementation performs the gradient updates.
@@ -116,19 +116,7 @@ impl Default for DdpgConfig {
 }
 
 impl DdpgConfig {
-    /// Load from a TOML file (missing keys take the defaults above; unknown keys are errors).
-    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
-        crate::config::load_validated(path.as_ref(), Self::validate)
-    }
-
-    /// The config with `checkpoint_every` cleared: what determines the trained result (how
-    /// often a run is checkpointed does not), as exports record it and resumes compare it.
-    pub fn without_checkpointing(&self) -> Self {
-        Self {
-            checkpoint_every: 0,
-            ..self.clone()
-        }
-    }
+    crate::config::config_file_methods!();
 
     /// Check value ranges.
     pub fn validate(&self) -> Result<(), String> {
@@ -373,31 +361,7 @@ impl Ddpg {
         }
     }
 
-    /// The config.
-    pub fn config(&self) -> &DdpgConfig {
-        &self.cfg
-    }
-
-    /// Environment steps collected so far.
-    pub fn steps(&self) -> u64 {
-        self.run.step
-    }
-
-    /// Gradient updates so far.
-    pub fn updates(&self) -> u64 {
-        self.run.updates
-    }
-
-    /// Every curve row logged since step 0 (a resumed learner has the rows of the run it
-    /// continues).
-    pub fn curve(&self) -> &[CurveRow] {
-        &self.run.stats.curve
-    }
-
-    /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of `train`.
-    pub fn set_checkpoint_dir(&mut self, dir: Option<PathBuf>) {
-        self.checkpoint_dir = dir;
-    }
+    crate::run::loop_accessors!(DdpgConfig);
 
     /// The current actor as a plain MLP (for the simulator and planner).
     pub fn actor_mlp(&self) -> Mlp {

@@ -20,7 +20,7 @@ use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
 use crate::run::LoopState;
-use crate::train::{CurveRow, TrainHook, TrainReport};
+use crate::train::{TrainHook, TrainReport};
 use crate::vec_env::{ActionSpace, Actions, StepOut, VecEnv};
 
 /// Exploration rule.
@@ -114,19 +114,7 @@ impl Default for DqnConfig {
 }
 
 impl DqnConfig {
-    /// Load from a TOML file (missing keys take the defaults; unknown keys are errors).
-    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, Error> {
-        crate::config::load_validated(path.as_ref(), Self::validate)
-    }
-
-    /// The config with `checkpoint_every` cleared: what determines the trained result (how
-    /// often a run is checkpointed does not), as exports record it and resumes compare it.
-    pub fn without_checkpointing(&self) -> Self {
-        Self {
-            checkpoint_every: 0,
-            ..self.clone()
-        }
-    }
+    crate::config::config_file_methods!();
 
     /// Check value ranges.
     pub fn validate(&self) -> Result<(), String> {
@@ -322,31 +310,7 @@ impl Dqn {
         }
     }
 
-    /// The config.
-    pub fn config(&self) -> &DqnConfig {
-        &self.cfg
-    }
-
-    /// Environment steps so far.
-    pub fn steps(&self) -> u64 {
-        self.run.step
-    }
-
-    /// Gradient updates so far.
-    pub fn updates(&self) -> u64 {
-        self.run.updates
-    }
-
-    /// Every curve row logged since step 0 (a resumed learner has the rows of the run it
-    /// continues).
-    pub fn curve(&self) -> &[CurveRow] {
-        &self.run.stats.curve
-    }
-
-    /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of `train`.
-    pub fn set_checkpoint_dir(&mut self, dir: Option<PathBuf>) {
-        self.checkpoint_dir = dir;
-    }
+    crate::run::loop_accessors!(DqnConfig);
 
     /// The online Q-network as a plain MLP.
     pub fn q_mlp(&self) -> Mlp {

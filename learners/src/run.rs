@@ -191,3 +191,37 @@ impl LoopState {
         Ok(())
     }
 }
+
+/// The accessors both learners expose of their loop (`self.cfg`, `self.run`,
+/// `self.checkpoint_dir`), written once.
+macro_rules! loop_accessors {
+    ($config:ty) => {
+        /// The config.
+        pub fn config(&self) -> &$config {
+            &self.cfg
+        }
+
+        /// Environment steps collected so far.
+        pub fn steps(&self) -> u64 {
+            self.run.step
+        }
+
+        /// Gradient updates so far.
+        pub fn updates(&self) -> u64 {
+            self.run.updates
+        }
+
+        /// Every curve row logged since step 0 (a resumed learner has the rows of the run it
+        /// continues).
+        pub fn curve(&self) -> &[$crate::train::CurveRow] {
+            &self.run.stats.curve
+        }
+
+        /// Save a checkpoint into `dir` every `checkpoint_every` steps and at the end of
+        /// `train`.
+        pub fn set_checkpoint_dir(&mut self, dir: Option<std::path::PathBuf>) {
+            self.checkpoint_dir = dir;
+        }
+    };
+}
+pub(crate) use loop_accessors;
