@@ -2,6 +2,9 @@
 // Each test crate includes this module and uses a part of it.
 #![allow(dead_code)]
 
+pub mod eval;
+pub mod record;
+
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
