@@ -75,12 +75,12 @@
 
 pub mod draw;
 pub mod figures;
-pub mod font;
+mod font;
 mod json;
 mod messages;
 pub mod picture;
 mod pipeline;
-pub mod read;
+mod read;
 pub mod scene;
 mod schemas;
 mod writer;
@@ -99,7 +99,7 @@ use tamp_engine::{Kind, Predicate, WorldBatch};
 use writer::{Mcap, MessageAt};
 
 pub use pipeline::{WriterMode, two_cores_available};
-pub use read::{Recording, TickFrame, VehicleFrame};
+pub use read::{LayoutInfo, ReadError, Recording, TickFrame, VehicleFrame};
 
 use messages::*;
 use pipeline::*;

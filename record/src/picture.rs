@@ -8,11 +8,11 @@ use super::draw::{self, BLACK_, Canvas, Rgba, WHITE_};
 use super::read::LayoutInfo;
 use super::scene;
 
-pub const GRASS: Rgba = Rgba(0.86, 0.9, 0.84, 1.0);
+pub(crate) const GRASS: Rgba = Rgba(0.86, 0.9, 0.84, 1.0);
 
 /// World-to-pixel transform: `x0` and `y1` (m) are the left and top edges of the road
 /// drawing, `scale` pixels per metre, `margin` and `top` pixels before it.
-pub struct View {
+pub(crate) struct View {
     pub x0: f32,
     pub y1: f32,
     pub scale: f32,
@@ -29,13 +29,13 @@ impl View {
     }
 }
 
-pub fn footprint(l: &LayoutInfo, cx: f32, cy: f32, theta: f32) -> [(f32, f32); 4] {
+pub(crate) fn footprint(l: &LayoutInfo, cx: f32, cy: f32, theta: f32) -> [(f32, f32); 4] {
     let (s, c) = theta.sin_cos();
     let (hl, hw) = (0.5 * l.vehicle_length, 0.5 * l.vehicle_width);
     [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)].map(|(u, v)| (cx + u * c - v * s, cy + u * s + v * c))
 }
 
-pub fn kind_rgba(kind: &str) -> Rgba {
+pub(crate) fn kind_rgba(kind: &str) -> Rgba {
     match kind {
         "ego" => scene::EGO.into(),
         "parked" => scene::PARKED.into(),
@@ -43,7 +43,7 @@ pub fn kind_rgba(kind: &str) -> Rgba {
     }
 }
 
-pub fn road_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
+pub(crate) fn road_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
     let (s, lat) = (l.section[road], l.surface_lat[road]);
     if road == 0 {
         (s, lat)
@@ -52,7 +52,7 @@ pub fn road_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
     }
 }
 
-pub fn stop_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
+pub(crate) fn stop_rect(l: &LayoutInfo, road: usize) -> ([f32; 2], [f32; 2]) {
     let (s, lat) = (l.stop_region[road], l.surface_lat[road]);
     if road == 0 {
         (s, lat)
@@ -66,7 +66,7 @@ fn box_s(l: &LayoutInfo, road: usize) -> [f32; 2] {
 }
 
 /// Edge lines, dashed lane dividers (not across the box) and stop lines.
-pub fn markings(c: &dyn Canvas, l: &LayoutInfo, view: &View) -> anyhow::Result<()> {
+pub(crate) fn markings(c: &dyn Canvas, l: &LayoutInfo, view: &View) -> anyhow::Result<()> {
     let white = Rgba(0.97, 0.97, 0.97, 1.0);
     for road in 0..2 {
         let to_w = |s: f32, lat: f32| if road == 0 { (s, lat) } else { (-lat, s) };
@@ -95,7 +95,7 @@ pub fn markings(c: &dyn Canvas, l: &LayoutInfo, view: &View) -> anyhow::Result<(
 }
 
 /// The road surfaces, the stop regions, the intersection box and the markings.
-pub fn road(c: &dyn Canvas, l: &LayoutInfo, view: &View) -> anyhow::Result<()> {
+pub(crate) fn road(c: &dyn Canvas, l: &LayoutInfo, view: &View) -> anyhow::Result<()> {
     for road in 0..2 {
         let (x, y) = road_rect(l, road);
         let (a, b) = (view.p(x[0], y[1]), view.p(x[1], y[0]));
