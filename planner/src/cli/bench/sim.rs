@@ -30,6 +30,10 @@ pub struct SimBenchArgs {
     /// Turn the LTL rules off (to measure what the monitors cost).
     #[arg(long)]
     pub no_rules: bool,
+    /// Also measure the scaling: one thread in this process, and two independent one-thread
+    /// processes side by side (this machine's two-core ceiling), against `--threads`.
+    #[arg(long)]
+    pub scaling: bool,
     #[command(flatten)]
     pub world: WorldArgs,
 }
@@ -87,8 +91,30 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
             "in-worker rollout"
         }
     );
-    let best = with_threads(Some(threads), || -> anyhow::Result<f64> {
-        let mut batch = WorldBatch::new(&cfg, generator, args.worlds, 1, AutoReset::SameStep)?;
+    let best = best_run(&args, &cfg, &generator, threads)?;
+    let world_steps = (args.worlds * args.steps) as f64;
+    let rate = world_steps / best;
+    println!(
+        "  best run {:.3} s; {:.1} ns per world-step per core",
+        best,
+        best * 1e9 * threads as f64 / world_steps
+    );
+    if args.scaling {
+        scaling(&args, &cfg, &generator, threads, rate)?;
+    }
+    println!("world_steps_per_s: {rate:.0}");
+    Ok(())
+}
+
+/// The best of `--repeats` timed runs on `threads` threads, seconds.
+fn best_run(
+    args: &SimBenchArgs,
+    cfg: &tamp_engine::EngineConfig,
+    generator: &std::sync::Arc<TrafficScenario>,
+    threads: usize,
+) -> anyhow::Result<f64> {
+    with_threads(Some(threads), || -> anyhow::Result<f64> {
+        let mut batch = WorldBatch::new(cfg, generator.clone(), args.worlds, 1, AutoReset::SameStep)?;
         batch.rollout_manual(50); // warm-up
         let mut best = f64::INFINITY;
         for _ in 0..args.repeats {
@@ -103,14 +129,84 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
             best = best.min(t.elapsed().as_secs_f64());
         }
         Ok(best)
-    })??;
+    })?
+}
+
+/// `--scaling`: one thread here, then two `tamp bench sim --threads 1` children at once (the
+/// same worlds and runs), against the `threads`-thread `rate` measured above.
+fn scaling(
+    args: &SimBenchArgs,
+    cfg: &tamp_engine::EngineConfig,
+    generator: &std::sync::Arc<TrafficScenario>,
+    threads: usize,
+    rate: f64,
+) -> anyhow::Result<()> {
     let world_steps = (args.worlds * args.steps) as f64;
-    let rate = world_steps / best;
+    let one = world_steps / best_run(args, cfg, generator, 1)?;
+    let exe = std::env::current_exe()?;
+    let mut child_args: Vec<String> = ["bench", "sim", "--threads", "1"].map(String::from).to_vec();
+    for (flag, v) in [
+        ("--worlds", args.worlds),
+        ("--steps", args.steps),
+        ("--repeats", args.repeats),
+    ] {
+        child_args.extend([flag.to_string(), v.to_string()]);
+    }
+    if args.per_tick {
+        child_args.push("--per-tick".into());
+    }
+    if args.no_rules {
+        child_args.push("--no-rules".into());
+    }
+    for (flag, path) in [
+        ("--engine-config", &args.world.engine_config),
+        ("--scenarios", &args.world.scenarios),
+    ] {
+        if let Some(p) = path {
+            child_args.extend([flag.to_string(), p.display().to_string()]);
+        }
+    }
+    let spawn = || {
+        std::process::Command::new(&exe)
+            .args(&child_args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+    };
+    let children = [spawn()?, spawn()?];
+    let mut together = 0.0;
+    for c in children {
+        let out = c.wait_with_output()?;
+        let text = String::from_utf8_lossy(&out.stdout);
+        let r: f64 = text
+            .lines()
+            .last()
+            .and_then(|l| l.strip_prefix("world_steps_per_s: "))
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| anyhow::anyhow!("a `bench sim --threads 1` child printed no rate:\n{text}"))?;
+        together += r;
+    }
+    let ns = |rate: f64, cores: usize| 1e9 * cores as f64 / rate;
     println!(
-        "  best run {:.3} s; {:.1} ns per world-step per core",
-        best,
-        best * 1e9 * threads as f64 / world_steps
+        "  scaling ({} worlds, {} steps, best of {}):",
+        args.worlds, args.steps, args.repeats
     );
-    println!("world_steps_per_s: {rate:.0}");
+    println!(
+        "    1 thread:                  {:.3} M world-steps/s, {:.1} ns per world-step per core",
+        one / 1e6,
+        ns(one, 1)
+    );
+    println!(
+        "    {threads} threads, this process:   {:.3} M world-steps/s, {:.1} ns per world-step per core ({:.2}x one thread)",
+        rate / 1e6,
+        ns(rate, threads),
+        rate / one
+    );
+    println!(
+        "    2 processes x 1 thread:    {:.3} M world-steps/s together ({:.2}x one thread)",
+        together / 1e6,
+        together / one
+    );
+    println!("    {threads} threads / 2 processes:   {:.3}", rate / together);
     Ok(())
 }
