@@ -11,8 +11,8 @@ use pyo3::types::PyDict;
 use tamp::options::OptionSet;
 use tamp::options::learned::{option_set, option_set_with, spec_by_name};
 use tamp::options::simple::simple_set;
-use tamp::options::training::{Control, Controlled, OptionSpec, Outcome};
-use tamp::train::env::{HighLevelEnv, OptionEnv};
+use tamp::options::training::{Control, Controlled, OptionSpec};
+use tamp::train::env::{HighLevelEnv, OptionEnv, outcome_code};
 use tamp::train::{PAPER_TOML, TrainConfig, full_task_generator};
 use tamp_engine::config::EngineConfig;
 use tamp_engine::ltl::Verdict;
@@ -46,19 +46,9 @@ struct Infos {
     verdicts: Vec<u8>,
 }
 
-/// Reason codes of the option and high-level environments (`Outcome` as the engine's names
-/// where they agree).
+/// Reason codes of the option and high-level environments (`train::env::outcome_code`'s, named
+/// as the engine names its reasons where they agree).
 const OUTCOME_NAMES: [&str; 5] = ["running", "goal", "violation", "collision", "other"];
-
-fn outcome_code(o: Option<Outcome>) -> u8 {
-    match o {
-        None => 0,
-        Some(Outcome::Success) => 1,
-        Some(Outcome::Violation) => 2,
-        Some(Outcome::Collision) => 3,
-        Some(Outcome::Other) => 4,
-    }
-}
 
 fn auto_reset_of(name: &str) -> PyResult<AutoReset> {
     match name {

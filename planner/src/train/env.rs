@@ -114,7 +114,8 @@ fn load_worlds(batch: &mut WorldBatch, v: &Value) -> Result<(), String> {
     Ok(())
 }
 
-fn outcome_code(o: Option<Outcome>) -> u8 {
+/// An outcome as a byte (0: none yet): checkpoints store it, the Python package reports it.
+pub fn outcome_code(o: Option<Outcome>) -> u8 {
     match o {
         None => 0,
         Some(Outcome::Success) => 1,
