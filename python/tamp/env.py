@@ -31,7 +31,7 @@ class TampEnv(gym.Env):
         self._worlds = _native.Worlds(
             env,
             1,
-            seed,
+            0 if seed is None else seed,
             "disabled",
             kwargs.pop("engine_config", None),
             kwargs.pop("scenarios", None),

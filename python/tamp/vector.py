@@ -68,10 +68,11 @@ class TampVectorEnv(gym.vector.VectorEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: only 'rgb_array' is supported")
         mode = as_mode(autoreset_mode)
+        seed = check_seed(seed)
         self._worlds = _native.Worlds(
             env,
             int(num_envs),
-            check_seed(seed),
+            0 if seed is None else seed,
             native_mode(mode),
             engine_config,
             scenarios,

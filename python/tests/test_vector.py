@@ -212,7 +212,6 @@ def test_infos_name_the_ending_and_the_rejected_rule():
         ended |= new
         if ended.all():
             break
-    reasons = set()
     assert seen_stop_region.any()
     assert ended.sum() > n // 2
 
@@ -226,6 +225,9 @@ def test_bad_input_raises_value_error():
         tamp.make_vec("stopped-car", 0)
     with pytest.raises(ValueError, match="seed"):
         tamp.make_vec("stopped-car", 2, seed=-1)
+    with pytest.raises(ValueError, match="seed"):
+        tamp.make_vec("stopped-car", 2, seed=1.5)
+    assert tamp.make_vec("stopped-car", 2, seed=None).reset()[0].shape == (2, 96)
     with pytest.raises(ValueError, match="autoreset_mode"):
         tamp.make_vec("stopped-car", 2, autoreset_mode="sometimes")
     with pytest.raises(ValueError, match="missing.toml"):
