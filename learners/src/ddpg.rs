@@ -1,5 +1,7 @@
 //! DDPG (Lillicrap et al. 2016) for the continuous low-level option policies, CleanRL style:
-//! config, networks, one update, the collection loop, checkpoints — all in this file.
+//! the config, the networks, one update, the action choice and update cadence of the collection
+//! loop, and the checkpoint's tensors are in this file; the loop's plumbing (counters, replay
+//! push, curve rows, checkpoint and stop cadence) is `run.rs`, shared with DQN.
 //!
 //! Per update: the critic regresses `Q(s, a)` on `y = r + discount * Q'(s', mu'(s'))` (MSE), the
 //! actor then ascends `Q(s, mu(s))` through the *updated* critic, and both targets move by

@@ -1,4 +1,5 @@
-//! Double DQN (van Hasselt et al. 2016) for the high-level policy over options, CleanRL style.
+//! Double DQN (van Hasselt et al. 2016) for the high-level policy over options, CleanRL style
+//! (the loop's plumbing shared with DDPG is `run.rs`).
 //!
 //! Per update: `a* = argmax_a Q(s', a)` (online), `y = r + discount * Q'(s', a*)` (target),
 //! Huber loss (delta 1) on `Q(s, a) - y`, Adam. The target copies the online network every
