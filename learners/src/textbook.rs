@@ -38,6 +38,35 @@ fn stats(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
+/// What a training run leaves for its evaluation.
+struct Trained {
+    name: &'static str,
+    train_steps: u64,
+    updates: u64,
+    train_seconds: f64,
+}
+
+impl Trained {
+    /// Evaluate `policy` over every episode of `eval` (one episode per env), with seeds disjoint
+    /// from training's.
+    fn evaluate(self, eval: &mut dyn VecEnv, policy: Policy<'_>, seed: u64, threshold: f64) -> CheckResult {
+        let episodes = eval.num_envs();
+        let r = evaluate(eval, policy, 1, seed.wrapping_add(1_000_003), 10_000);
+        let (mean_return, std_return) = stats(&r);
+        CheckResult {
+            name: self.name,
+            train_steps: self.train_steps,
+            updates: self.updates,
+            mean_return,
+            std_return,
+            episodes,
+            threshold,
+            passed: mean_return >= threshold,
+            train_seconds: self.train_seconds,
+        }
+    }
+}
+
 /// Train DDPG on `cfg.num_envs` pendulums for `steps` steps, then evaluate `episodes` episodes
 /// (evaluation seeds are disjoint from training's). Pass threshold: -200 (rl-zoo: -152 +/- 94).
 pub fn ddpg_pendulum(
@@ -59,26 +88,18 @@ pub fn ddpg_pendulum(
     let train_seconds = t0.elapsed().as_secs_f64();
     let actor = agent.actor_mlp();
     let f = |o: &[f32], n: usize, a: &mut [f32]| actor.forward_batch(o, n, a);
-    let mut eval = Pendulum::new(episodes);
-    let r = evaluate(
-        &mut eval,
-        Policy::Continuous(&f),
-        1,
-        seed.wrapping_add(1_000_003),
-        10_000,
-    );
-    let (mean_return, std_return) = stats(&r);
-    Ok(CheckResult {
+    let trained = Trained {
         name: "ddpg_pendulum",
         train_steps: agent.steps(),
         updates: agent.updates(),
-        mean_return,
-        std_return,
-        episodes,
-        threshold,
-        passed: mean_return >= threshold,
         train_seconds,
-    })
+    };
+    Ok(trained.evaluate(
+        &mut Pendulum::new(episodes),
+        Policy::Continuous(&f),
+        seed,
+        threshold,
+    ))
 }
 
 /// Train double DQN on `cfg.num_envs` cart-poles for `steps` steps, then evaluate greedily over
@@ -97,24 +118,16 @@ pub fn dqn_cartpole(
     agent.train(&mut env, steps, hook)?;
     let train_seconds = t0.elapsed().as_secs_f64();
     let f = |o: &[f32], n: usize, a: &mut [u32]| agent.act_greedy(o, n, a);
-    let mut eval = CartPole::new(episodes);
-    let r = evaluate(
-        &mut eval,
-        Policy::Discrete(&f),
-        1,
-        seed.wrapping_add(1_000_003),
-        10_000,
-    );
-    let (mean_return, std_return) = stats(&r);
-    Ok(CheckResult {
+    let trained = Trained {
         name: "dqn_cartpole",
         train_steps: agent.steps(),
         updates: agent.updates(),
-        mean_return,
-        std_return,
-        episodes,
-        threshold,
-        passed: mean_return >= threshold,
         train_seconds,
-    })
+    };
+    Ok(trained.evaluate(
+        &mut CartPole::new(episodes),
+        Policy::Discrete(&f),
+        seed,
+        threshold,
+    ))
 }

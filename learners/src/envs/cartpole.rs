@@ -136,15 +136,7 @@ impl VecEnv for CartPole {
         serde_json::to_value(&self.envs).ok()
     }
     fn load_state(&mut self, state: &Value) -> Result<(), String> {
-        let envs: Vec<One> = serde_json::from_value(state.clone()).map_err(|e| e.to_string())?;
-        if envs.len() != self.envs.len() {
-            return Err(format!(
-                "state has {} cart-poles, env has {}",
-                envs.len(),
-                self.envs.len()
-            ));
-        }
-        self.envs = envs;
+        self.envs = super::load_envs(state, self.envs.len(), "cart-poles")?;
         Ok(())
     }
 }
