@@ -19,15 +19,9 @@ pub const DEFAULT_SCENARIOS_TOML: &str =
 /// A configuration file that could not be read or understood.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
-    /// `message` is toml's own, which names the line, column and key.
-    #[error("{file}: {message}")]
-    Parse { file: String, message: String },
+    /// Unreadable, or not TOML of the config's shape: the file, line, column and key.
+    #[error(transparent)]
+    File(#[from] tamp_configfile::Error),
     #[error("{file}: {key}: {message}")]
     Invalid {
         file: String,
@@ -38,20 +32,12 @@ pub enum ConfigError {
 
 /// Parses `text` (from `file`, for messages) as a `T`, rejecting unknown keys.
 pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| ConfigError::Parse {
-        file: file.to_string(),
-        message: e.to_string().trim_end().to_string(),
-    })
+    Ok(tamp_configfile::parse(text, file)?)
 }
 
 /// Reads and parses a TOML file.
 pub fn read_toml<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ConfigError> {
-    let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    parse_toml(&text, &file)
+    Ok(tamp_configfile::read(path)?)
 }
 
 /// Time stepping.
@@ -439,12 +425,8 @@ impl ScenarioSet {
     }
 
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            file: file.clone(),
-            source,
-        })?;
-        ScenarioSet::from_toml(&text, &file)
+        let text = tamp_configfile::read_text(path)?;
+        ScenarioSet::from_toml(&text, &path.display().to_string())
     }
 
     /// Looks a scenario up; the error lists the known names.
@@ -475,9 +457,9 @@ mod tests {
     fn unknown_key_is_named_with_its_line() {
         let text = DEFAULT_ENGINE_TOML.replace("dt = 0.1", "dt = 0.1\nd_t = 0.2");
         let err = EngineConfig::from_toml(&text, "my.toml").unwrap_err().to_string();
-        assert!(err.starts_with("my.toml:"), "{err}");
-        assert!(err.contains("d_t"), "{err}");
-        assert!(err.contains("line"), "{err}");
+        let line = text.lines().position(|l| l.starts_with("d_t")).unwrap() + 1;
+        assert!(err.starts_with(&format!("my.toml:{line}:1: ")), "{err}");
+        assert!(err.contains("unknown field `d_t`"), "{err}");
     }
 
     #[test]

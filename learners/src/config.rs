@@ -6,51 +6,16 @@ use serde::de::DeserializeOwned;
 
 use crate::Error;
 
-/// Parse `text` (the contents of `path`) as a config `T`; unknown keys are errors.
-pub fn parse_toml<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, Error> {
-    toml::from_str(text).map_err(|e| {
-        let line = e
-            .span()
-            .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-        let key = e.span().and_then(|s| {
-            let line_text = text[..s.start.min(text.len())].lines().last().unwrap_or("");
-            let rest = &text[s.start.min(text.len())..];
-            let full = format!("{line_text}{}", rest.lines().next().unwrap_or(""));
-            full.split('=')
-                .next()
-                .map(|k| k.trim().to_string())
-                .filter(|k| !k.is_empty())
-        });
-        Error::Config {
-            path: path.to_path_buf(),
-            line,
-            key,
-            message: e.message().to_string(),
-        }
-    })
-}
-
-/// Read and parse the config file at `path`.
-pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, Error> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })?;
-    parse_toml(&text, path)
-}
-
 /// Reads the config file at `path` (missing keys take the defaults, unknown keys are errors)
 /// and range-checks it with `validate`; a range error names the file.
 pub(crate) fn load_validated<T: DeserializeOwned>(
     path: &Path,
     validate: impl FnOnce(&T) -> Result<(), String>,
 ) -> Result<T, Error> {
-    let c: T = load_toml(path)?;
-    validate(&c).map_err(|m| Error::Config {
+    let c: T = tamp_configfile::read(path)?;
+    validate(&c).map_err(|message| Error::Config {
         path: path.to_path_buf(),
-        line: None,
-        key: None,
-        message: m,
+        message,
     })?;
     Ok(c)
 }

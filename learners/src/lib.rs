@@ -13,19 +13,19 @@ use std::path::{Path, PathBuf};
 pub mod bench;
 pub mod burn_nets;
 pub mod checkpoint;
-pub mod config;
+mod config;
 pub mod ddpg;
 pub mod dqn;
 pub mod envs;
-pub mod mlp;
-pub mod noise;
-pub mod replay;
+mod mlp;
+mod noise;
+mod replay;
 mod replay_io;
-pub mod rng;
+mod rng;
 mod run;
 pub mod textbook;
-pub mod train;
-pub mod vec_env;
+mod train;
+mod vec_env;
 
 pub use checkpoint::{ExportMeta, export_safetensors};
 pub use ddpg::{Ddpg, DdpgConfig, Engine};
@@ -39,16 +39,15 @@ pub use vec_env::{ActionSpace, Actions, StepOut, VecEnv};
 /// Everything that can go wrong in the learners.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A config file failed to parse or validate.
-    #[error("{}{}{}: {message}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default(), key.as_ref().map(|k| format!(" (key `{k}`)")).unwrap_or_default())]
+    /// A config file could not be read or parsed: the file, line, column and key.
+    #[error(transparent)]
+    ConfigFile(#[from] tamp_configfile::Error),
+    /// A config file's values are out of range.
+    #[error("{}: {message}", path.display())]
     Config {
         /// The file.
         path: PathBuf,
-        /// 1-based line, when known.
-        line: Option<usize>,
-        /// The offending key, when known.
-        key: Option<String>,
-        /// What is wrong.
+        /// What is wrong, naming the key.
         message: String,
     },
     /// A file could not be read or written.

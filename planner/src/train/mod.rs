@@ -126,7 +126,7 @@ impl TrainConfig {
     }
 
     pub fn from_toml(text: &str, what: &str) -> anyhow::Result<TrainConfig> {
-        let c: TrainConfig = toml::from_str(text).map_err(|e| anyhow::anyhow!("{what}: {e}"))?;
+        let c: TrainConfig = tamp_engine::config::parse_toml(text, what)?;
         c.option_ddpg
             .validate()
             .map_err(|e| anyhow::anyhow!("{what}: [option_ddpg] {e}"))?;
