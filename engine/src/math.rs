@@ -7,7 +7,7 @@
 
 use std::f32::consts::{FRAC_2_PI, PI, TAU};
 
-pub mod simd;
+pub(crate) mod simd;
 
 use simd::F8;
 

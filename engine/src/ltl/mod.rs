@@ -22,7 +22,7 @@ mod error;
 mod hoa;
 mod monitor;
 mod nnf;
-pub mod parser;
+mod parser;
 mod tableau;
 
 pub use analysis::{Analysis, analyze};

@@ -11,10 +11,10 @@
 
 pub mod config;
 mod files;
-pub mod policy;
-pub mod report;
+mod policy;
+mod report;
 pub mod run;
-pub mod stats;
+mod stats;
 
 pub use files::{merge, output_files, policies_fingerprint, prepare_out, write_outputs};
 

@@ -9,10 +9,10 @@
 //! `Planner` ties them together for the road: `plan(snapshot)` runs one search.
 
 pub mod export;
-pub mod prior;
-pub mod road;
-pub mod search;
-pub mod tree;
+pub(crate) mod prior;
+pub(crate) mod road;
+pub(crate) mod search;
+pub(crate) mod tree;
 
 use std::sync::Arc;
 

@@ -6,16 +6,16 @@
 //! which the runner handles). Options see the ego through `EgoObs`: the feature vector the
 //! learned policies were trained on, and the ego's physical state for hand-coded ones.
 
-pub mod default;
-pub mod finish;
-pub mod follow;
-pub mod lane_change;
+mod default;
+mod finish;
+mod follow;
+mod lane_change;
 pub mod learned;
-pub mod pass;
+mod pass;
 pub mod simple;
-pub mod stop;
+mod stop;
 pub mod training;
-pub mod wait;
+mod wait;
 
 use std::sync::Arc;
 
