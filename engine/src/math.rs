@@ -21,19 +21,30 @@ pub fn round_nearest(x: f32) -> f32 {
     (x + ROUND_MAGIC) - ROUND_MAGIC
 }
 
+/// The low bits of `q = round_nearest(y)` as an integer, read from `y + ROUND_MAGIC`: that
+/// sum lies in [2^23, 2^24) for |y| < 2^22, where its mantissa is exactly `q + 2^22`, and
+/// 2^22 is a multiple of 4, so its bits agree with `q as i32` in the two low bits the
+/// quadrant needs (and in `+ 1` of them). An integer bit cast vectorises; a float-to-int
+/// conversion (`as i32`, with Rust's saturation and NaN rules) does not.
+#[inline(always)]
+fn quadrant_bits(shifted: f32) -> i32 {
+    shifted.to_bits() as i32
+}
+
 /// (sin x, cos x), absolute error below 4e-7 for |x| <= 1e3.
 #[inline(always)]
 pub fn sin_cos(x: f32) -> (f32, f32) {
     // Reduce to r in [-pi/4, pi/4] with x = q * pi/2 + r. Cody-Waite: pi/2 split in three
     // parts (Cephes' constants) whose first has few mantissa bits, so q * part is exact.
-    let q = round_nearest(x * FRAC_2_PI);
+    let shifted = x * FRAC_2_PI + ROUND_MAGIC;
+    let q = shifted - ROUND_MAGIC; // `round_nearest(x * FRAC_2_PI)`
     let r = ((x - q * 1.570_312_5) - q * 4.837_513e-4) - q * 7.549_79e-8;
     let r2 = r * r;
     // Taylor-derived polynomials truncated where the remainder is below f32 epsilon on
     // [-pi/4, pi/4].
     let s = r + r * r2 * (-1.666_666_6e-1 + r2 * (8.333_331e-3 + r2 * (-1.984_087e-4 + r2 * 2.752_6e-6)));
     let c = 1.0 + r2 * (-0.5 + r2 * (4.166_664_6e-2 + r2 * (-1.388_731_6e-3 + r2 * 2.443_315_7e-5)));
-    let qi = q as i32;
+    let qi = quadrant_bits(shifted);
     let swap = qi & 1 != 0;
     let (sv, cv) = if swap { (c, s) } else { (s, c) };
     // Quadrants 1 and 2 negate sin; quadrants 2 and 3 negate cos.
@@ -81,12 +92,13 @@ pub fn horizon_response(d: f32, inv_h: f32) -> f32 {
 /// bitwise equal to the scalar function's result (tested below).
 #[inline(always)]
 pub fn sin_cos8(x: F8) -> (F8, F8) {
-    let q = round_nearest8(x * FRAC_2_PI);
+    let shifted = x * FRAC_2_PI + ROUND_MAGIC;
+    let q = shifted - ROUND_MAGIC;
     let r = ((x - q * 1.570_312_5) - q * 4.837_513e-4) - q * 7.549_79e-8;
     let r2 = r * r;
     let s = r + r * r2 * (-1.666_666_6e-1 + r2 * (8.333_331e-3 + r2 * (-1.984_087e-4 + r2 * 2.752_6e-6)));
     let c = 1.0 + r2 * (-0.5 + r2 * (4.166_664_6e-2 + r2 * (-1.388_731_6e-3 + r2 * 2.443_315_7e-5)));
-    let qi = q.to_i32();
+    let qi = shifted.bits_i32(); // `quadrant_bits`
     let swap = qi.and(1).nonzero();
     let (sv, cv) = (swap.select(c, s), swap.select(s, c));
     let sin_neg = qi.and(2).nonzero();
@@ -140,6 +152,33 @@ mod tests {
             x += 0.000_731;
         }
         assert!(worst < 4e-7, "worst abs error {worst}");
+    }
+
+    #[test]
+    fn quadrant_bits_agree_with_the_rounded_integer() {
+        // The two low bits of `q` and of `q + 1` (all `sin_cos` reads), from the rounding's
+        // bits and from `q as i32`, over |y| < 2^21 on a dense grid and at every rounding
+        // boundary near the ends of the range sin_cos is used on.
+        let check = |y: f32| {
+            let shifted = y + ROUND_MAGIC;
+            let q = (shifted - ROUND_MAGIC) as i32;
+            let b = quadrant_bits(shifted);
+            assert_eq!(b & 3, q & 3, "y={y}");
+            assert_eq!(b.wrapping_add(1) & 2, q.wrapping_add(1) & 2, "y={y}");
+        };
+        let mut y = -2_097_152.0f32;
+        while y < 2_097_152.0 {
+            check(y);
+            y += 0.713;
+        }
+        for k in -2_000..2_000 {
+            let h = k as f32 + 0.5;
+            for y in [h, h.next_up(), h.next_down(), k as f32, (k as f32).next_down()] {
+                check(y);
+            }
+        }
+        check(0.0);
+        check(-0.0);
     }
 
     #[test]

@@ -103,15 +103,15 @@ impl F8 {
         F8(map::<f32>(|l| self.0[l].sqrt()))
     }
 
-    /// Truncating conversion (the callers' values are small integers).
-    #[inline(always)]
-    pub fn to_i32(self) -> I8 {
-        I8(map::<i32>(|l| self.0[l] as i32))
-    }
-
     #[inline(always)]
     pub fn bits(self) -> M8 {
         M8(map::<u32>(|l| self.0[l].to_bits()))
+    }
+
+    /// The lanes' bits as integers (a bit cast, no conversion).
+    #[inline(always)]
+    pub fn bits_i32(self) -> I8 {
+        I8(map::<i32>(|l| self.0[l].to_bits() as i32))
     }
 }
 
