@@ -19,7 +19,7 @@ use crate::dynamics::{Pose8, euler_step8};
 use crate::features::{self, FEATURES};
 use crate::layout::Layout;
 use crate::math::simd::{F8, I8, M8};
-use crate::math::{clamp, clamp8, sin_cos, sin_cos8, tan, tan8, wrap_angle, wrap_angle8};
+use crate::math::{clamp, clamp8, sin_cos, sin_cos8, tan8, wrap_angle8};
 use crate::predicates::Predicate as P;
 use crate::rng::Rng;
 use crate::scenario::{Generator, Kind, WorldSpec};

@@ -32,7 +32,30 @@ impl Chunk {
             }
         }
         let hit = hit.to_bools();
+        // The reward terms of the eight lanes at once: the scalar formulas' operations in
+        // their order, so each lane has the bits of the scalar computation.
         let w = &p.weights;
+        let (lat, v, v_ref) = (F8(self.cy[0]), F8(self.v[0]), F8(self.v_ref));
+        let (a, sr) = (F8(self.acc[0]), F8(self.steer_rate[0]));
+        // `layout::nearest_lane` and `lane_centre_lat` on the main road.
+        let upper = lat.ge(F8::splat(lay.surface_lat[0][0] + lay.lane_width));
+        let lane = upper.select(F8::splat(1.0), F8::splat(0.0));
+        let nearest = lay.surface_lat[0][0] + (lane + 0.5) * lay.lane_width;
+        let terms: [F8; N_TERMS] = [
+            lat - nearest,
+            wrap_angle8(F8(self.theta[0])),
+            v - v_ref,
+            (v_ref - v).min(F8::splat(0.0)),
+            a,
+            (a - F8(*prev_acc)) / p.dt,
+            sr,
+            (sr - F8(*prev_steer)) / p.dt,
+            v * v * tan8(F8(self.psi[0])) / p.wheelbase,
+        ];
+        let mut reward = F8::splat(0.0);
+        for t in 0..N_TERMS {
+            reward = reward - w[t] * terms[t] * terms[t];
+        }
         for l in 0..LANES {
             if !active[l] {
                 continue;
@@ -51,34 +74,11 @@ impl Chunk {
                 self.monitors[l][MAX_MONITORS - 1] = s;
                 violated |= table.is_reject(s);
             }
-            // Reward terms.
             let x = self.cx[0][l];
             let lat = self.cy[0][l];
-            let v = self.v[0][l];
-            let nearest = lay.lane_centre_lat(
-                crate::layout::Road::Main,
-                lay.nearest_lane(crate::layout::Road::Main, lat),
-            );
             let stopped = P::HasStoppedInStopRegion.holds(mask);
-            let v_ref = self.v_ref[l];
-            let a = self.acc[0][l];
-            let sr = self.steer_rate[0][l];
-            let terms = [
-                lat - nearest,
-                wrap_angle(self.theta[0][l]),
-                v - v_ref,
-                (v_ref - v).min(0.0),
-                a,
-                (a - prev_acc[l]) / p.dt,
-                sr,
-                (sr - prev_steer[l]) / p.dt,
-                v * v * tan(self.psi[0][l]) / p.wheelbase,
-            ];
-            let mut r = 0.0f32;
-            for t in 0..N_TERMS {
-                r -= w[t] * terms[t] * terms[t];
-            }
-            self.terms[l] = terms;
+            self.terms[l] = std::array::from_fn(|t| terms[t].0[l]);
+            let mut r = reward.0[l];
             // Goal bonus for the first stop in the stop region.
             let first_stop = stopped && self.stop_tick[0][l] == self.tick[l] as i32;
             if first_stop {
