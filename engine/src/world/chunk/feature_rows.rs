@@ -8,9 +8,19 @@ impl Chunk {
     pub fn write_features(&self, p: &Params, out: &mut [f32]) {
         let lay = &p.layout;
         let inv_h = 1.0 / p.horizon;
-        // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none.
+        // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none,
+        // and that slot's fields, selected as the scan goes (slot 0's where there is none;
+        // masked below). Selecting costs one blend per field and role; gathering by index
+        // afterwards cost one scalar insert per field, role and lane.
         let mut best = [I8::splat(-1); 6];
         let mut best_d = [F8::splat(f32::INFINITY); 6];
+        let mut n_cx = [F8(self.cx[0]); 6];
+        let mut n_cy = [F8(self.cy[0]); 6];
+        let mut n_v = [F8(self.v[0]); 6];
+        let mut n_acc = [F8(self.acc[0]); 6];
+        let mut n_mask = [self.mask[0]; 6];
+        let mut n_stop_tick = [I8(self.stop_tick[0]); 6];
+        let mut n_cleared = [M8::from_bools(&self.cleared[0]); 6];
         let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
         let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
         let occ = self.occupied();
@@ -33,10 +43,19 @@ impl Chunk {
                 cross & left,
                 cross.and_not(left),
             ];
+            let (cx, cy, v, acc) = (F8(self.cx[j]), F8(self.cy[j]), F8(self.v[j]), F8(self.acc[j]));
+            let (stop_tick, cleared) = (I8(self.stop_tick[j]), M8::from_bools(&self.cleared[j]));
             for (r, role) in roles.into_iter().enumerate() {
                 let better = alive & role & d.lt(best_d[r]);
                 best_d[r] = better.select(d, best_d[r]);
                 best[r] = better.select_i(I8::splat(j as i32), best[r]);
+                n_cx[r] = better.select(cx, n_cx[r]);
+                n_cy[r] = better.select(cy, n_cy[r]);
+                n_v[r] = better.select(v, n_v[r]);
+                n_acc[r] = better.select(acc, n_acc[r]);
+                n_mask[r] = better.select_u(self.mask[j], n_mask[r]);
+                n_stop_tick[r] = better.select_i(stop_tick, n_stop_tick[r]);
+                n_cleared[r] = M8(better.select_u(cleared.0, n_cleared[r].0));
             }
         }
         // Every feature is computed for the eight lanes at once (one column per feature),
@@ -67,22 +86,15 @@ impl Chunk {
         );
         let tick = I8(std::array::from_fn(|l| self.tick[l] as i32));
         for role in 0..6 {
-            // Gather the neighbour's fields per lane (slot 0 where there is none; masked below).
             let present = !best[role].lt(I8::splat(0));
-            let j: [usize; LANES] = std::array::from_fn(|l| best[role].0[l].max(0) as usize);
-            let gather = |a: &[[f32; LANES]; SLOTS]| F8(std::array::from_fn(|l| a[j[l]][l]));
-            let m: [u32; LANES] = std::array::from_fn(|l| self.mask[j[l]][l]);
-            let stop_tick = I8(std::array::from_fn(|l| self.stop_tick[j[l]][l]));
-            let cleared = M8(std::array::from_fn(|l| {
-                (self.cleared[j[l]][l] as u32).wrapping_neg()
-            }));
-            let waiting = M8::has_bit(&m, P::HasStoppedInStopRegion.bit()).and_not(cleared);
-            let waited = (tick - stop_tick).to_f32() * p.dt / p.waited_scale;
+            let m = n_mask[role];
+            let waiting = M8::has_bit(&m, P::HasStoppedInStopRegion.bit()).and_not(n_cleared[role]);
+            let waited = (tick - n_stop_tick[role]).to_f32() * p.dt / p.waited_scale;
             let mut block = [zero; features::NEIGHBOUR];
-            block[0] = horizon_response8(ex - gather(&self.cx), inv_h);
-            block[1] = horizon_response8(ey - gather(&self.cy), inv_h);
-            block[2] = gather(&self.v) / p.v_max;
-            block[3] = gather(&self.acc) / a_scale;
+            block[0] = horizon_response8(ex - n_cx[role], inv_h);
+            block[1] = horizon_response8(ey - n_cy[role], inv_h);
+            block[2] = n_v[role] / p.v_max;
+            block[3] = n_acc[role] / a_scale;
             block[4] = waiting.select(waited.min(splat(1.0)), zero);
             predicate_columns(&m, &mut block[5..]);
             // Selected in registers, then stored: a select into memory can become a masked

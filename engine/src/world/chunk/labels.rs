@@ -138,9 +138,12 @@ impl Chunk {
             return; // nobody waits in this chunk (the common case): no bit to set
         }
         let stop_tick: [I8; SLOTS] = std::array::from_fn(|k| I8(self.stop_tick[k]));
-        for i in 0..SLOTS {
+        // A slot that waits in no lane neither gets the bit nor blocks anyone: only the
+        // waiting slots take part (exactly the same result, a fraction of the pairs).
+        let waits: [bool; SLOTS] = std::array::from_fn(|k| waiting[k].any());
+        for i in (0..SLOTS).filter(|&i| waits[i]) {
             let mut first = waiting[i];
-            for j in 0..SLOTS {
+            for j in (0..SLOTS).filter(|&j| waits[j]) {
                 if j == i {
                     continue;
                 }

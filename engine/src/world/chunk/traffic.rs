@@ -62,6 +62,9 @@ impl Chunk {
                 continue;
             }
             let same = alive[j] & M8::eq_u8s(&self.road[j], &self.road[i]);
+            if !same.any() {
+                continue; // on another road (or dead) in every lane: no candidate here
+            }
             let ds = F8(self.along[j]) - s_i;
             let g = ds - p.length;
             let beside = (F8(self.lat[j]) - lat_i).abs().lt(splat(p.follow_band));
