@@ -597,6 +597,54 @@ mod tests {
             .collect()
     }
 
+    /// First come, first served, against its definition pair by pair: a waiting vehicle has
+    /// priority when no other waiting vehicle stopped earlier, or at the same tick from a
+    /// lower slot. Random waits, clears, deaths and stop ticks (ties on purpose).
+    #[test]
+    fn priority_is_the_earliest_stop_lowest_slot_first() {
+        let mut rng = Rng::new(17);
+        for _ in 0..2_000 {
+            let mut c = Chunk::new();
+            for k in 0..SLOTS {
+                for l in 0..LANES {
+                    c.alive[k][l] = rng.chance(0.8);
+                    c.cleared[k][l] = rng.chance(0.2);
+                    c.stop_tick[k][l] = rng.below(4) as i32 - 1;
+                    let stopped = rng.chance(0.6);
+                    let clear = rng.chance(0.5);
+                    c.mask[k][l] = (stopped as u32 * P::HasStoppedInStopRegion.bit())
+                        | (clear as u32 * P::IntersectionIsClear.bit());
+                }
+            }
+            let before = c.clone();
+            let alive = c.alive_masks();
+            c.label_priority(&alive);
+            let waiting = |k: usize, l: usize| {
+                before.alive[k][l]
+                    && P::HasStoppedInStopRegion.holds(before.mask[k][l])
+                    && !before.cleared[k][l]
+            };
+            for k in 0..SLOTS {
+                for l in 0..LANES {
+                    let tick = |j: usize| before.stop_tick[j][l];
+                    let first = waiting(k, l)
+                        && (0..SLOTS).all(|j| {
+                            j == k
+                                || !waiting(j, l)
+                                || if j < k {
+                                    tick(j) > tick(k)
+                                } else {
+                                    tick(j) >= tick(k)
+                                }
+                        });
+                    let clear = P::IntersectionIsClear.holds(before.mask[k][l]);
+                    assert_eq!(P::HigherPriority.holds(c.mask[k][l]), first, "slot {k} lane {l}");
+                    assert_eq!(c.released[k][l], before.released[k][l] || (first && clear));
+                }
+            }
+        }
+    }
+
     /// `step` (dispatched: the AVX2 copy on a CPU that has it) and `step_impl` called here
     /// (compiled for the build's baseline target) must agree bit for bit, over manual and
     /// given controls and both auto-reset modes. On a CPU without AVX2 both run the portable

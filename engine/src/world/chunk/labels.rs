@@ -137,24 +137,22 @@ impl Chunk {
         if !waiting.iter().fold(M8::FALSE, |a, &w| a | w).any() {
             return; // nobody waits in this chunk (the common case): no bit to set
         }
-        let stop_tick: [I8; SLOTS] = std::array::from_fn(|k| I8(self.stop_tick[k]));
-        // A slot that waits in no lane neither gets the bit nor blocks anyone: only the
-        // waiting slots take part (exactly the same result, a fraction of the pairs).
+        // The earliest stop wins, a lower slot on ties: per lane, the first slot in slot order
+        // whose stop tick is below every earlier waiting slot's (one pass, instead of testing
+        // every pair; the same winner).
         let waits: [bool; SLOTS] = std::array::from_fn(|k| waiting[k].any());
+        let mut found = M8::FALSE;
+        let mut best_tick = I8::splat(0);
+        let mut best_slot = I8::splat(-1);
+        for k in (0..SLOTS).filter(|&k| waits[k]) {
+            let stop_tick = I8(self.stop_tick[k]);
+            let better = waiting[k] & (!found | stop_tick.lt(best_tick));
+            best_tick = better.select_i(stop_tick, best_tick);
+            best_slot = better.select_i(I8::splat(k as i32), best_slot);
+            found = found | waiting[k];
+        }
         for i in (0..SLOTS).filter(|&i| waits[i]) {
-            let mut first = waiting[i];
-            for j in (0..SLOTS).filter(|&j| waits[j]) {
-                if j == i {
-                    continue;
-                }
-                // The tie rule is known per pair: a lower slot wins ties.
-                let earlier = if j < i {
-                    stop_tick[j].le(stop_tick[i])
-                } else {
-                    stop_tick[j].lt(stop_tick[i])
-                };
-                first = first.and_not(waiting[j] & earlier);
-            }
+            let first = waiting[i] & best_slot.plus(-(i as i32)).eq_zero();
             let mask = first.bit(P::HigherPriority.bit());
             self.mask[i] = std::array::from_fn(|l| self.mask[i][l] | mask[l]);
             let release = first & M8::has_bit(&self.mask[i], P::IntersectionIsClear.bit());
