@@ -46,7 +46,11 @@ impl Chunk {
             let (cx, cy, v, acc) = (F8(self.cx[j]), F8(self.cy[j]), F8(self.v[j]), F8(self.acc[j]));
             let (stop_tick, cleared) = (I8(self.stop_tick[j]), M8::from_bools(&self.cleared[j]));
             for (r, role) in roles.into_iter().enumerate() {
-                let better = alive & role & d.lt(best_d[r]);
+                let candidate = alive & role;
+                if !candidate.any() {
+                    continue; // in this role in no lane: nothing to update
+                }
+                let better = candidate & d.lt(best_d[r]);
                 best_d[r] = better.select(d, best_d[r]);
                 best[r] = better.select_i(I8::splat(j as i32), best[r]);
                 n_cx[r] = better.select(cx, n_cx[r]);
