@@ -380,27 +380,36 @@ impl Chunk {
     /// Runtime CPU dispatch: the default build targets baseline x86-64 (SSE2, 4-wide), where
     /// each 8-lane operation takes two instructions; on a CPU with AVX2 the same code,
     /// compiled a second time for AVX2 + FMA, takes one. Every callee of `step_impl` is
-    /// `#[inline(always)]` so that it is compiled into (and for) each copy. The copies give
-    /// bitwise-identical results (see `simd` and the test `dispatched_step_equals_portable_step`).
+    /// `#[inline(always)]` so that it is compiled into (and for) each copy, except the
+    /// features' 8x8 AVX transpose, a function of its own compiled for AVX (`AVX` picks it).
+    /// The copies give bitwise-identical results (see `simd` and the test
+    /// `dispatched_step_equals_portable_step`).
     pub fn step(&mut self, ego: EgoControl, ctx: &StepCtx, out: &mut StepOut, spec: &mut WorldSpec) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has the features `step_avx2` is compiled for.
             return unsafe { self.step_avx2(ego, ctx, out, spec) };
         }
-        self.step_impl(ego, ctx, out, spec)
+        self.step_impl::<false>(ego, ctx, out, spec)
     }
 
     /// `step_impl` compiled for AVX2 + FMA (no FMA is emitted: Rust never contracts `a * b + c`).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     fn step_avx2(&mut self, ego: EgoControl, ctx: &StepCtx, out: &mut StepOut, spec: &mut WorldSpec) {
-        self.step_impl(ego, ctx, out, spec)
+        self.step_impl::<true>(ego, ctx, out, spec)
     }
 
-    /// The step itself, for whichever target the caller is compiled for.
+    /// The step itself, for whichever target the caller is compiled for; `AVX` (true only in
+    /// `step_avx2`) lets the features use AVX instructions the portable copy may not.
     #[inline(always)]
-    fn step_impl(&mut self, ego: EgoControl, ctx: &StepCtx, out: &mut StepOut, spec: &mut WorldSpec) {
+    fn step_impl<const AVX: bool>(
+        &mut self,
+        ego: EgoControl,
+        ctx: &StepCtx,
+        out: &mut StepOut,
+        spec: &mut WorldSpec,
+    ) {
         let p = ctx.p;
         // 1. Next-step auto-reset: the step that follows a terminal step only resets.
         let mut fresh = [false; LANES];
@@ -432,7 +441,7 @@ impl Chunk {
         // 6. The ego's outcome.
         self.ego_outcome(ctx, &active, &prev_acc, &prev_steer);
         // 7. Features, outputs, same-step auto-reset.
-        self.write_features(p, out.features);
+        self.write_features::<AVX>(p, out.features);
         for l in 0..LANES {
             if !self.live[l] {
                 continue;
@@ -465,7 +474,7 @@ impl Chunk {
                     }
                 }
                 self.start_episodes(reset, ctx);
-                self.write_features(p, out.features);
+                self.write_features::<AVX>(p, out.features);
             }
         }
     }
@@ -687,7 +696,7 @@ mod tests {
                     EgoControl::Given(&u)
                 };
                 a.step(ego, &ctx, &mut out_a.chunk(0), &mut spec);
-                b.step_impl(ego, &ctx, &mut out_b.chunk(0), &mut spec);
+                b.step_impl::<false>(ego, &ctx, &mut out_b.chunk(0), &mut spec);
                 // Debug prints every f32 in its shortest round-trip form: equal text is equal bits.
                 assert_eq!(format!("{a:?}"), format!("{b:?}"), "{auto_reset:?} tick {t}");
                 assert_eq!(bits(&mut out_a), bits(&mut out_b), "{auto_reset:?} tick {t}");

@@ -295,7 +295,7 @@ impl WorldBatch {
                     }
                 }
                 chunk.start_episodes(fresh, &ctx);
-                chunk.write_features(ctx.p, out.features);
+                chunk.write_features::<false>(ctx.p, out.features);
                 clear_outputs(&mut out);
             });
     }
@@ -312,7 +312,7 @@ impl WorldBatch {
         fresh[l] = true;
         chunk.start_episodes(fresh, &ctx);
         let out = self.out.chunk(c);
-        chunk.write_features(&self.params, out.features);
+        chunk.write_features::<false>(&self.params, out.features);
         out.reward[l] = 0.0;
         out.terminated[l] = false;
         out.truncated[l] = false;
@@ -332,7 +332,7 @@ impl WorldBatch {
         let mut fresh = [false; LANES];
         fresh[l] = true;
         chunk.start_episodes(fresh, &ctx);
-        chunk.write_features(&self.params, self.out.chunk(c).features);
+        chunk.write_features::<false>(&self.params, self.out.chunk(c).features);
     }
 
     /// One tick of every world. `ego` gives one `[a, psi_dot]` per world, or `None` for the
@@ -585,7 +585,7 @@ impl WorldBatch {
     fn write_dirty_features(&mut self) {
         for c in 0..self.chunks.len() {
             if std::mem::take(&mut self.dirty[c]) {
-                self.chunks[c].write_features(&self.params, self.out.chunk(c).features);
+                self.chunks[c].write_features::<false>(&self.params, self.out.chunk(c).features);
             }
         }
     }

@@ -3,9 +3,10 @@
 use super::*;
 
 impl Chunk {
-    /// Writes the `[LANES, FEATURES]` block of this chunk (live lanes only).
+    /// Writes the `[LANES, FEATURES]` block of this chunk (live lanes only). `AVX` (where the
+    /// caller is compiled for AVX2, `Chunk::step_avx2`) transposes with AVX instructions.
     #[inline(always)]
-    pub fn write_features(&self, p: &Params, out: &mut [f32]) {
+    pub fn write_features<const AVX: bool>(&self, p: &Params, out: &mut [f32]) {
         let lay = &p.layout;
         let inv_h = 1.0 / p.horizon;
         // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none,
@@ -109,6 +110,13 @@ impl Chunk {
             }
         }
         if self.live.iter().all(|&l| l) {
+            #[cfg(target_arch = "x86_64")]
+            // The detection is a cached load: kept so that no call can be unsound.
+            if AVX && std::arch::is_x86_feature_detected!("avx") {
+                // SAFETY: the CPU has AVX.
+                unsafe { clamped_rows_avx(&col, out) };
+                return;
+            }
             clamped_rows(&col, out);
         } else {
             // The last chunk of a batch: only its live lanes have rows.
@@ -134,8 +142,9 @@ impl Chunk {
 /// Writes the feature columns (one `F8` per feature, one lane per world), clamped to
 /// [-1, 1], as the eight rows of `out`: `out[l * FEATURES + f] = clamp(col[f].0[l])`.
 /// The transpose is pure data movement, so every instruction set gives the same bits. On
-/// x86-64 it runs as 4x4 SSE transposes (SSE is baseline there, so both copies of the step
-/// can use it): a quarter of the stores and none of the lane extracts of the scalar loop,
+/// x86-64 it runs as 4x4 SSE transposes (SSE is baseline there, so the portable copy of the
+/// step can use it; the AVX2 copy uses `clamped_rows_avx`): a quarter of the stores and none
+/// of the lane extracts of the scalar loop,
 /// which took a fifth of the step. The clamp is done here, four columns at a time, because
 /// a separate clamp loop over all 96 columns was loop-vectorised across columns into a
 /// mess of shuffles (another tenth of the step).
@@ -176,6 +185,64 @@ fn clamped_rows(col: &[F8; FEATURES], out: &mut [f32]) {
         for (o, x) in row.iter_mut().zip(col) {
             *o = clamp(x.0[l], -1.0, 1.0);
         }
+    }
+}
+
+/// `clamped_rows` as 8x8 AVX transposes, for the AVX2 copy of the step: half the shuffles,
+/// loads and stores of the 4x4 SSE ones, and the same data movement, so the same bits. A
+/// function of its own with the feature enabled (and no closures, which would not inherit it),
+/// so the intrinsics inline into it; the step calls it once per chunk.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn clamped_rows_avx(col: &[F8; FEATURES], out: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let out = &mut out[..LANES * FEATURES];
+    const { assert!(FEATURES.is_multiple_of(8) && LANES == 8) };
+    let (lo, hi) = (_mm256_set1_ps(-1.0), _mm256_set1_ps(1.0));
+    let mut f = 0;
+    while f < FEATURES {
+        // SAFETY (whole block): the caller runs on AVX; every pointer is in bounds (eight
+        // floats of a column; `f + 8 <= FEATURES` floats of a row of `out`).
+        unsafe {
+            // `clamp8`: x < lo ? lo : x, then x > hi ? hi : x (the same compare-and-select).
+            let mut c = [_mm256_setzero_ps(); 8];
+            for i in 0..8 {
+                let x = _mm256_loadu_ps(col[f + i].0.as_ptr());
+                let x = _mm256_blendv_ps(x, lo, _mm256_cmp_ps::<_CMP_LT_OQ>(x, lo));
+                c[i] = _mm256_blendv_ps(x, hi, _mm256_cmp_ps::<_CMP_GT_OQ>(x, hi));
+            }
+            let t0 = _mm256_unpacklo_ps(c[0], c[1]);
+            let t1 = _mm256_unpackhi_ps(c[0], c[1]);
+            let t2 = _mm256_unpacklo_ps(c[2], c[3]);
+            let t3 = _mm256_unpackhi_ps(c[2], c[3]);
+            let t4 = _mm256_unpacklo_ps(c[4], c[5]);
+            let t5 = _mm256_unpackhi_ps(c[4], c[5]);
+            let t6 = _mm256_unpacklo_ps(c[6], c[7]);
+            let t7 = _mm256_unpackhi_ps(c[6], c[7]);
+            // u_k: four features of lanes k and k + 4.
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let rows = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for l in 0..LANES {
+                _mm256_storeu_ps(out.as_mut_ptr().add(l * FEATURES + f), rows[l]);
+            }
+        }
+        f += 8;
     }
 }
 
