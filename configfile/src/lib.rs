@@ -126,7 +126,7 @@ fn locate(text: &str, file: &str, e: &toml::de::Error) -> ParseError {
         };
     };
     // toml's spans are byte offsets; a span at the end of the text points past its last line.
-    let start = floor_char_boundary(text, span.start.min(text.len()));
+    let start = text.floor_char_boundary(span.start);
     let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
     let line_end = text[start..].find('\n').map_or(text.len(), |i| start + i);
     let line_text = text[line_start..line_end].trim_end_matches('\r');
@@ -143,13 +143,6 @@ fn locate(text: &str, file: &str, e: &toml::de::Error) -> ParseError {
         message,
         source_line: Some(line_text.to_string()),
     }
-}
-
-fn floor_char_boundary(text: &str, mut i: usize) -> usize {
-    while !text.is_char_boundary(i) {
-        i -= 1;
-    }
-    i
 }
 
 #[cfg(test)]
