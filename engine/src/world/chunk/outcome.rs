@@ -37,10 +37,8 @@ impl Chunk {
         let w = &p.weights;
         let (lat, v, v_ref) = (F8(self.cy[0]), F8(self.v[0]), F8(self.v_ref));
         let (a, sr) = (F8(self.acc[0]), F8(self.steer_rate[0]));
-        // `layout::nearest_lane` and `lane_centre_lat` on the main road.
-        let upper = lat.ge(F8::splat(lay.surface_lat[0][0] + lay.lane_width));
-        let lane = upper.select(F8::splat(1.0), F8::splat(0.0));
-        let nearest = lay.surface_lat[0][0] + (lane + 0.5) * lay.lane_width;
+        // The centre of the ego's nearest lane (`label_ego_lanes` has just set `lane[0]` to it).
+        let nearest = lay.surface_lat[0][0] + (F8::from_u8(&self.lane[0]) + 0.5) * lay.lane_width;
         let terms: [F8; N_TERMS] = [
             lat - nearest,
             wrap_angle8(F8(self.theta[0])),
