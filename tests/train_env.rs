@@ -222,3 +222,44 @@ fn option_env_reset_modes_agree() {
     }
     assert!(checked > 0, "some episode ended and was reset");
 }
+
+/// An actor whose every output is the constant `t` in tanh units (zero weights; the bias
+/// `atanh(t)`), mapped to the ego's control bounds.
+fn constant_actor(t: [f32; 2]) -> tamp_learners::Mlp {
+    let cfg = EngineConfig::default();
+    let mut rng = tamp_learners::Rng::new(1);
+    let mut m =
+        tamp_learners::Mlp::new_random(&[FEATURES, 4, 2], tamp_learners::OutputActivation::Tanh, &mut rng);
+    for l in &mut m.layers {
+        l.weight.fill(0.0);
+        l.bias.fill(0.0);
+    }
+    let last = m.layers.last_mut().unwrap();
+    last.bias = t.iter().map(|x| x.atanh()).collect();
+    let v = &cfg.vehicle;
+    m.set_bounds(&[v.accel_min, -v.psi_dot_max], &[v.accel_max, v.psi_dot_max]);
+    m
+}
+
+/// `Rates::wound` counts the episodes in which the ego stood with its wheel turned: Wait's
+/// ego starts stopped at the line, so braking while turning at half the steering rate winds the
+/// wheel to `psi_max` within a second in every world, and braking straight never does; nor does
+/// driving on while turning (Default's worlds start at speed).
+#[test]
+fn wound_steering_is_counted_where_the_ego_stands() {
+    let cfg = EngineConfig::default();
+    let spec = |name: &str| -> Arc<dyn tamp::options::training::OptionSpec> {
+        let s = all_specs().into_iter().find(|s| s.name() == name).unwrap();
+        Arc::new(tamp::options::training::Controlled::new(
+            s,
+            tamp::options::training::Control::Pure,
+        ))
+    };
+    let wait = |t| tamp::train::eval_option(&cfg, spec("Wait"), &constant_actor(t), 24).unwrap();
+    let turning = wait([-0.99, 0.5]);
+    assert_eq!((turning.worlds, turning.wound), (24, 24), "{turning:?}");
+    let straight = wait([-0.99, 0.0]);
+    assert_eq!((straight.worlds, straight.wound), (24, 0), "{straight:?}");
+    let driving = tamp::train::eval_option(&cfg, spec("Default"), &constant_actor([0.0, 0.5]), 24).unwrap();
+    assert_eq!(driving.wound, 0, "{driving:?}");
+}

@@ -34,6 +34,22 @@ pub struct Rates {
     pub lane_offset_mean_m: Option<f64>,
     #[serde(default)]
     pub lane_offset_max_m: Option<f64>,
+    /// Episodes in which the ego stood (v <= the engine's `stop_speed`) with its wheel turned
+    /// at least `WOUND_STEER` of `psi_max`: a standing car's steering moves nothing, so an
+    /// actor may turn it to the stop, and the next option then starts swerving.
+    #[serde(default)]
+    pub wound: usize,
+}
+
+/// The share of `psi_max` at or above which a standing ego's steering counts as wound.
+pub const WOUND_STEER: f32 = 0.8;
+
+/// Whether world `w`'s ego stands with its wheel wound (`Rates::wound`).
+fn wound_now(batch: &WorldBatch, w: usize) -> bool {
+    let v = &batch.config().vehicle;
+    batch
+        .vehicle(w, 0)
+        .is_some_and(|e| e.v <= v.stop_speed && e.psi.abs() >= WOUND_STEER * v.psi_max)
 }
 
 impl Rates {
@@ -81,12 +97,18 @@ pub fn eval_option(
     let offset_m = |row: &[f32]| f64::from(row[k].abs() * 0.5 * engine.road.lane_width);
     let (mut offset_sum, mut offset_ticks, mut max_sum) = (0.0f64, 0u64, 0.0f64);
     let mut episode_max = vec![0.0f64; n];
+    let mut wound = vec![false; n];
     for _ in 0..(limit as usize) {
         actor.forward_batch(&obs, n, &mut act);
         tamp_learners::VecEnv::step(&mut env, tamp_learners::Actions::Continuous(&act), &mut out);
         for w in 0..n {
             if recorded[w] {
                 continue;
+            }
+            // A world that finished this step holds its next episode already: its last
+            // tick is not read (a wheel wound while standing stays wound for many ticks).
+            if env.finished[w] == 0 && wound_now(env.batch(), w) {
+                wound[w] = true;
             }
             ret[w] += out.reward[w] as f64;
             let e = offset_m(&out.final_obs[w * FEATURES..(w + 1) * FEATURES]);
@@ -97,6 +119,7 @@ pub fn eval_option(
                 recorded[w] = true;
                 max_sum += episode_max[w];
                 rates.add(env.last_outcome[w].unwrap_or(Outcome::Other), ret[w]);
+                rates.wound += usize::from(wound[w]);
             }
         }
         std::mem::swap(&mut obs, &mut out.obs);
@@ -143,6 +166,7 @@ pub fn eval_high_level(
     let mut rng = Rng::new(EVAL_SEED ^ 0x5EED);
     let mut q = [0.0f32; MAX_OPTIONS];
     let mut rates = Rates::default();
+    let mut wound = vec![false; n];
     let limit = (engine.time.max_time / engine.time.dt) as usize + 2;
     for _ in 0..limit {
         for w in 0..n {
@@ -184,8 +208,10 @@ pub fn eval_high_level(
                 continue;
             }
             ret[w] += batch.rewards()[w] as f64;
+            wound[w] |= wound_now(&batch, w);
             if batch.terminated()[w] || batch.truncated()[w] {
                 done[w] = true;
+                rates.wound += usize::from(wound[w]);
                 let o = match batch.reasons()[w] {
                     tamp_engine::Reason::Goal => Outcome::Success,
                     tamp_engine::Reason::Violation => Outcome::Violation,
@@ -207,6 +233,7 @@ pub fn eval_high_level(
     for w in 0..n {
         if !done[w] {
             rates.add(Outcome::Other, ret[w]);
+            rates.wound += usize::from(wound[w]);
         }
     }
     rates.finish();
@@ -270,7 +297,7 @@ pub fn eval_options(engine: &EngineConfig, dir: &Path, n: usize) -> anyhow::Resu
 /// A table of rates, one row per policy.
 pub fn rates_table(rows: &[(String, Rates)]) -> String {
     let mut s = format!(
-        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9} {:>11} {:>10}\n",
+        "{:<26} {:>6} {:>9} {:>10} {:>10} {:>8} {:>9} {:>11} {:>10} {:>7}\n",
         "policy",
         "worlds",
         "success%",
@@ -279,12 +306,13 @@ pub fn rates_table(rows: &[(String, Rates)]) -> String {
         "other%",
         "return",
         "|e_y| mean",
-        "|e_y| max"
+        "|e_y| max",
+        "wound%"
     );
     let m = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     for (name, r) in rows {
         s.push_str(&format!(
-            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1} {:>11} {:>10}\n",
+            "{:<26} {:>6} {:>9.1} {:>10.1} {:>10.1} {:>8.1} {:>9.1} {:>11} {:>10} {:>7.1}\n",
             name,
             r.worlds,
             r.pct(r.success),
@@ -293,7 +321,8 @@ pub fn rates_table(rows: &[(String, Rates)]) -> String {
             r.pct(r.other),
             r.mean_return,
             m(r.lane_offset_mean_m),
-            m(r.lane_offset_max_m)
+            m(r.lane_offset_max_m),
+            r.pct(r.wound)
         ));
     }
     s
