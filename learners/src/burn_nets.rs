@@ -182,6 +182,7 @@ pub struct BurnDdpg {
     critic_opt: ModuleOptimizer,
     actor_lr: f32,
     critic_lr: f32,
+    preactivation_l2: f32,
     scale: Vec<f32>,
     offset: Vec<f32>,
     /// `(scale, offset)` as `[1, act_dim]` tensors on the autodiff and the inner device.
@@ -212,10 +213,18 @@ impl BurnDdpg {
             critic_opt: adam(critic_adam),
             actor_lr: actor_adam.lr,
             critic_lr: critic_adam.lr,
+            preactivation_l2: 0.0,
             scale: actor.out_scale.clone(),
             offset: actor.out_offset.clone(),
             device,
         }
+    }
+
+    /// With the actor penalty `preactivation_l2 * mean(z^2)` on its pre-tanh outputs z
+    /// (`DdpgConfig::preactivation_l2`).
+    pub fn with_preactivation_l2(mut self, preactivation_l2: f32) -> Self {
+        self.preactivation_l2 = preactivation_l2;
+        self
     }
 
     fn act(&self, net: &BurnMlp, s: Tensor<2>, inner: bool) -> Tensor<2> {
@@ -246,8 +255,13 @@ impl BurnDdpg {
             .critic_opt
             .step(f64::from(self.critic_lr), self.critic.clone(), grads);
         // Actor.
-        let a_pi = self.act(&self.actor, s.clone(), false);
-        let aloss = -self.critic.forward(Tensor::cat(vec![s, a_pi], 1)).mean();
+        let (scale, offset) = self.affine[0].clone();
+        let z = self.actor.forward(s.clone());
+        let a_pi = tanh(z.clone()) * scale + offset;
+        let mut aloss = -self.critic.forward(Tensor::cat(vec![s, a_pi], 1)).mean();
+        if self.preactivation_l2 > 0.0 {
+            aloss = aloss + z.square().mean() * self.preactivation_l2;
+        }
         let aloss_v = aloss.clone().inner().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(aloss.backward(), &self.actor);
         self.actor = self

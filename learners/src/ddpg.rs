@@ -76,6 +76,12 @@ pub struct DdpgConfig {
     pub ou_sigma_end: f64,
     /// Steps over which sigma is annealed linearly.
     pub ou_sigma_anneal_steps: u64,
+    /// Weight of the actor's penalty on its pre-activations: the actor loss is
+    /// `-mean Q(s, mu(s)) + preactivation_l2 * mean(z^2)`, z the actor's output before its tanh.
+    /// 0 is the paper's DDPG. Without it a pure option's actor drives its outputs deep into
+    /// tanh's saturation, where their gradient vanishes, and stays there: a bang-bang
+    /// controller (docs/options.md, "Saturated actors").
+    pub preactivation_l2: f32,
     /// Total environment steps of a full training run (paper: 1,000,000 iterations).
     pub total_steps: u64,
     /// Environments collected from at once (1 = paper mode; more = fast mode).
@@ -108,6 +114,7 @@ impl Default for DdpgConfig {
             ou_sigma_start: 0.3,
             ou_sigma_end: 0.1,
             ou_sigma_anneal_steps: 500_000,
+            preactivation_l2: 0.0,
             total_steps: 1_000_000,
             num_envs: 1,
             engine: Engine::Fast,
@@ -141,6 +148,9 @@ impl DdpgConfig {
                 return bad(k, "must be a finite number >= 0");
             }
         }
+        if !(self.preactivation_l2.is_finite() && self.preactivation_l2 >= 0.0) {
+            return bad("preactivation_l2", "must be a finite number >= 0");
+        }
         if !(0.0..=1.0).contains(&self.tau) {
             return bad("tau", "must be in [0, 1]");
         }
@@ -169,6 +179,7 @@ struct FastNets {
     ga: Grads,
     gc: Grads,
     buf: Vec<Vec<f32>>,
+    preactivation_l2: f32,
 }
 
 fn concat_rows(a: &[f32], ad: usize, b: &[f32], bd: usize, n: usize, out: &mut Vec<f32>) {
@@ -208,12 +219,18 @@ impl FastNets {
         self.actor.forward_train(&b.obs, n, &mut self.ca, a_pi);
         concat_rows(&b.obs, od, a_pi, ad, n, x);
         self.critic.forward_train(x, n, &mut self.cc, q);
-        let aloss = -q.iter().sum::<f32>() / n as f32;
+        let mut aloss = -q.iter().sum::<f32>() / n as f32;
         dq.clear();
         dq.resize(n, -1.0 / n as f32);
         da.resize(n * ad, 0.0);
         self.critic.backward_input(&mut self.cc, dq, od..od + ad, da);
-        self.actor.backward(&mut self.ca, da, &mut self.ga, None);
+        if self.preactivation_l2 > 0.0 {
+            let l2 = self.preactivation_l2;
+            aloss += l2 * self.ca.output_preactivation_mean_square();
+            self.actor.backward_penalised(&mut self.ca, da, l2, &mut self.ga);
+        } else {
+            self.actor.backward(&mut self.ca, da, &mut self.ga, None);
+        }
         self.actor_opt.step(&mut self.actor, &self.ga);
         self.actor_t.soft_update_from(&self.actor, tau);
         self.critic_t.soft_update_from(&self.critic, tau);
@@ -352,14 +369,13 @@ impl Ddpg {
                     cc: Cache::default(),
                     ct: Cache::default(),
                     buf: vec![Vec::new(); 7],
+                    preactivation_l2: cfg.preactivation_l2,
                 }))
             }
-            Engine::Burn => Nets::Burn(Box::new(BurnDdpg::new(
-                &actor,
-                &critic,
-                s(cfg.actor_lr),
-                s(cfg.critic_lr),
-            ))),
+            Engine::Burn => Nets::Burn(Box::new(
+                BurnDdpg::new(&actor, &critic, s(cfg.actor_lr), s(cfg.critic_lr))
+                    .with_preactivation_l2(cfg.preactivation_l2),
+            )),
         }
     }
 

@@ -404,12 +404,25 @@ pub struct Cache {
     /// `acts[0]` is the input, `acts[l + 1]` layer `l`'s output (post-activation; for the tanh
     /// output layer, `tanh(z)` before scaling).
     acts: Vec<Vec<f32>>,
+    /// The tanh output layer's pre-activations z, `[n, out]` (empty for a linear output).
+    pre: Vec<f32>,
     /// The current layer's input transposed, `[in, n rounded up]` (the affine kernel's operand),
     /// and the next one's.
     input_t: Vec<f32>,
     next_t: Vec<f32>,
     delta: Vec<f32>,
     delta_prev: Vec<f32>,
+}
+
+impl Cache {
+    /// `mean(z^2)` over the tanh output layer's pre-activations of the last
+    /// [`Mlp::forward_train`] (0 for a linear output).
+    pub fn output_preactivation_mean_square(&self) -> f32 {
+        if self.pre.is_empty() {
+            return 0.0;
+        }
+        self.pre.iter().map(|z| z * z).sum::<f32>() / self.pre.len() as f32
+    }
 }
 
 #[cfg(test)]

@@ -74,11 +74,22 @@ fn batch(rng: &mut Rng, n: usize, od: usize, ad: usize, discrete: Option<usize>)
 
 #[test]
 fn fast_ddpg_updates_match_burn() {
+    fast_ddpg_updates_match_burn_with(0.0);
+}
+
+/// The pre-activation penalty's hand-written gradient against burn's autodiff of the same loss.
+#[test]
+fn fast_ddpg_updates_with_the_preactivation_penalty_match_burn() {
+    fast_ddpg_updates_match_burn_with(0.5);
+}
+
+fn fast_ddpg_updates_match_burn_with(preactivation_l2: f32) {
     let (od, ad, n) = (3, 2, 32);
     // tau = 0.1 so that the target networks move visibly.
     let cfg = DdpgConfig {
         hidden: vec![16, 8],
         tau: 0.1,
+        preactivation_l2,
         ..Default::default()
     };
     let mut fast = Ddpg::new(cfg.clone(), od, ad, &[-2.0, -1.0], &[2.0, 1.0], 11).unwrap();
@@ -93,7 +104,8 @@ fn fast_ddpg_updates_match_burn() {
         &fast.critic_mlp(),
         s(cfg.actor_lr),
         s(cfg.critic_lr),
-    );
+    )
+    .with_preactivation_l2(preactivation_l2);
     let mut rng = Rng::new(3);
     for k in 0..5 {
         let b = batch(&mut rng, n, od, ad, None);

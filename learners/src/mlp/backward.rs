@@ -31,7 +31,9 @@ impl Mlp {
         let last = &mut cache.acts[nl];
         out.clear();
         out.extend_from_slice(last);
+        cache.pre.clear();
         if self.output == OutputActivation::Tanh {
+            cache.pre.extend_from_slice(last);
             let o = self.out_dim();
             for v in last.iter_mut() {
                 *v = v.tanh();
@@ -46,7 +48,14 @@ impl Mlp {
     /// `grads` with `dL/dparams` and, if given, writes `dL/dx [n, in]` into `dx`.
     pub fn backward(&self, cache: &mut Cache, dout: &[f32], grads: &mut Grads, dx: Option<&mut [f32]>) {
         let cols = 0..self.in_dim();
-        self.backprop(cache, dout, Some(grads), dx.map(|dx| (dx, cols)));
+        self.backprop(cache, dout, 0.0, Some(grads), dx.map(|dx| (dx, cols)));
+    }
+
+    /// [`Mlp::backward`] of the loss plus `l2 * mean(z^2)`, z the tanh output layer's
+    /// pre-activations of the last [`Mlp::forward_train`] (`[n, out]`, the mean over all of
+    /// them): DDPG's `preactivation_l2`. A linear output has no penalty.
+    pub fn backward_penalised(&self, cache: &mut Cache, dout: &[f32], l2: f32, grads: &mut Grads) {
+        self.backprop(cache, dout, l2, Some(grads), None);
     }
 
     /// `dL/dx[:, cols]` only (`dx [n, cols.len()]`), for `dout = dL/dy [n, out]` through the last
@@ -65,13 +74,14 @@ impl Mlp {
             "input columns {cols:?} outside 0..{}",
             self.in_dim()
         );
-        self.backprop(cache, dout, None, Some((dx, cols)));
+        self.backprop(cache, dout, 0.0, None, Some((dx, cols)));
     }
 
     fn backprop(
         &self,
         cache: &mut Cache,
         dout: &[f32],
+        preactivation_l2: f32,
         mut grads: Option<&mut Grads>,
         dx: Option<(&mut [f32], std::ops::Range<usize>)>,
     ) {
@@ -86,6 +96,12 @@ impl Mlp {
             let t = &cache.acts[nl];
             for (k, d) in delta.iter_mut().enumerate() {
                 *d *= self.out_scale[k % o] * (1.0 - t[k] * t[k]);
+            }
+            if preactivation_l2 > 0.0 {
+                let k2 = 2.0 * preactivation_l2 / (n * o) as f32;
+                for (d, z) in delta.iter_mut().zip(&cache.pre) {
+                    *d += k2 * z;
+                }
             }
         }
         for l in (0..nl).rev() {
