@@ -78,9 +78,9 @@ pub struct DdpgConfig {
     pub ou_sigma_anneal_steps: u64,
     /// Weight of the actor's penalty on its pre-activations: the actor loss is
     /// `-mean Q(s, mu(s)) + preactivation_l2 * mean(z^2)`, z the actor's output before its tanh.
-    /// 0 is the paper's DDPG. Without it a pure option's actor drives its outputs deep into
-    /// tanh's saturation, where their gradient vanishes, and stays there: a bang-bang
-    /// controller (docs/options.md, "Saturated actors").
+    /// 0 is the paper's DDPG. Without it an actor may drive its outputs deep into tanh's
+    /// saturation, where their gradient vanishes, and stay there (the shipped pure Wait is a
+    /// bang-bang controller: docs/options.md, "Wound steering and saturated actors").
     pub preactivation_l2: f32,
     /// Total environment steps of a full training run (paper: 1,000,000 iterations).
     pub total_steps: u64,
