@@ -34,6 +34,10 @@ pub struct SimBenchArgs {
     /// processes side by side (this machine's two-core ceiling), against `--threads`.
     #[arg(long)]
     pub scaling: bool,
+    /// Print each timed run's wall-clock span (`run_ns: START END`, ns since the Unix epoch):
+    /// how `--scaling` keeps only the child runs that overlapped the other child's.
+    #[arg(long, hide = true)]
+    pub run_spans: bool,
     #[command(flatten)]
     pub world: WorldArgs,
 }
@@ -118,6 +122,7 @@ fn best_run(
         batch.rollout_manual(50); // warm-up
         let mut best = f64::INFINITY;
         for _ in 0..args.repeats {
+            let start_ns = unix_ns();
             let t = Instant::now();
             if args.per_tick {
                 for _ in 0..args.steps {
@@ -126,10 +131,44 @@ fn best_run(
             } else {
                 batch.rollout_manual(args.steps);
             }
-            best = best.min(t.elapsed().as_secs_f64());
+            let elapsed = t.elapsed().as_secs_f64();
+            best = best.min(elapsed);
+            if args.run_spans {
+                println!("run_ns: {start_ns} {}", unix_ns());
+            }
         }
         Ok(best)
     })?
+}
+
+/// Wall-clock now, ns since the Unix epoch: comparable across processes, unlike `Instant`.
+fn unix_ns() -> u128 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos())
+}
+
+/// One `--run-spans` child's timed runs, `(start_ns, end_ns)`.
+fn parse_spans(text: &str) -> Vec<(u128, u128)> {
+    text.lines()
+        .filter_map(|l| l.strip_prefix("run_ns: "))
+        .filter_map(|l| {
+            let (a, b) = l.split_once(' ')?;
+            Some((a.parse().ok()?, b.parse().ok()?))
+        })
+        .collect()
+}
+
+/// The shortest of `runs` (s) that lie inside `other`'s busy span, from its first run's start
+/// to its last run's end: a run the other process was stepping worlds beside the whole time.
+/// `None` if none did.
+fn best_overlapped(runs: &[(u128, u128)], other: &[(u128, u128)]) -> Option<f64> {
+    let busy_from = other.iter().map(|r| r.0).min()?;
+    let busy_to = other.iter().map(|r| r.1).max()?;
+    runs.iter()
+        .filter(|r| r.0 >= busy_from && r.1 <= busy_to)
+        .map(|r| (r.1 - r.0) as f64 * 1e-9)
+        .min_by(f64::total_cmp)
 }
 
 /// `--scaling`: one thread here, then two `tamp bench sim --threads 1` children at once (the
@@ -144,7 +183,9 @@ fn scaling(
     let world_steps = (args.worlds * args.steps) as f64;
     let one = world_steps / best_run(args, cfg, generator, 1)?;
     let exe = std::env::current_exe()?;
-    let mut child_args: Vec<String> = ["bench", "sim", "--threads", "1"].map(String::from).to_vec();
+    let mut child_args: Vec<String> = ["bench", "sim", "--threads", "1", "--run-spans"]
+        .map(String::from)
+        .to_vec();
     for (flag, v) in [
         ("--worlds", args.worlds),
         ("--steps", args.steps),
@@ -174,7 +215,11 @@ fn scaling(
             .spawn()
     };
     let children = [spawn()?, spawn()?];
-    let mut together = 0.0;
+    // Each child's best run counts only if the other child was running beside it: a best-of
+    // over runs that need not overlap lets a child's best be one it ran alone (while the other
+    // was still setting up or had finished), which inflates the two-process ceiling.
+    let mut spans = Vec::new();
+    let mut alone_best = Vec::new();
     for c in children {
         let out = c.wait_with_output()?;
         let text = String::from_utf8_lossy(&out.stdout);
@@ -184,8 +229,21 @@ fn scaling(
             .and_then(|l| l.strip_prefix("world_steps_per_s: "))
             .and_then(|v| v.parse().ok())
             .ok_or_else(|| anyhow::anyhow!("a `bench sim --threads 1` child printed no rate:\n{text}"))?;
-        together += r;
+        spans.push(parse_spans(&text));
+        alone_best.push(r);
     }
+    let mut together = 0.0;
+    let mut overlapped = 0;
+    for i in 0..2 {
+        match best_overlapped(&spans[i], &spans[1 - i]) {
+            Some(best) => {
+                together += world_steps / best;
+                overlapped += 1;
+            }
+            None => together += alone_best[i],
+        }
+    }
+    let any_best: f64 = alone_best.iter().sum();
     let ns = |rate: f64, cores: usize| 1e9 * cores as f64 / rate;
     println!(
         "  scaling ({} worlds, {} steps, best of {}):",
@@ -203,10 +261,44 @@ fn scaling(
         rate / one
     );
     println!(
-        "    2 processes x 1 thread:    {:.3} M world-steps/s together ({:.2}x one thread)",
+        "    2 processes x 1 thread:    {:.3} M world-steps/s together ({:.2}x one thread; each child's best run beside the other's{}; the best runs whenever: {:.3} M)",
         together / 1e6,
-        together / one
+        together / one,
+        if overlapped == 2 {
+            String::new()
+        } else {
+            format!(
+                ", {} of 2 children had none, their best overall counted",
+                2 - overlapped
+            )
+        },
+        any_best / 1e6
     );
     println!("    {threads} threads / 2 processes:   {:.3}", rate / together);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_runs_beside_the_other_process_count() {
+        let other = [(100, 200), (200, 300)];
+        // The 0.01 s run starts before the other child's first run; 0.05 s and 0.08 s lie inside.
+        let runs = [(90, 10_000_090), (110, 50_000_110), (120, 80_000_120)];
+        let s = |ns: u128| ns as f64 * 1e-9;
+        let busy = [(0, 100_000_000)];
+        assert_eq!(best_overlapped(&runs, &busy), Some(s(10_000_000)));
+        let late = [(100, 100_000_000)];
+        assert_eq!(best_overlapped(&runs, &late), Some(s(50_000_000)));
+        assert_eq!(best_overlapped(&runs, &other), None);
+        assert_eq!(best_overlapped(&runs, &[]), None);
+    }
+
+    #[test]
+    fn run_spans_parse_from_a_childs_output() {
+        let text = "bench sim: ...\nrun_ns: 5 9\nnoise\nrun_ns: 10 20\nworld_steps_per_s: 1\n";
+        assert_eq!(parse_spans(text), vec![(5, 9), (10, 20)]);
+    }
 }
