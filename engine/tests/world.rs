@@ -608,3 +608,130 @@ fn an_option_started_after_a_lane_change_sees_its_own_reference_lane() {
     assert!(!b.option_violated(0));
     assert_ne!(b.status(0).reason, Reason::Violation);
 }
+
+/// `spec` reflected across the main road's centre line: lanes swapped, lateral and heading
+/// offsets negated (the world has no cross-road vehicles, so nothing else tells the sides
+/// apart).
+fn mirrored(spec: &WorldSpec) -> WorldSpec {
+    let mut m = WorldSpec::default();
+    for (k, v) in spec.iter() {
+        let r = VehicleSpec {
+            lane: 1 - v.lane,
+            lat_offset: -v.lat_offset,
+            heading_offset: -v.heading_offset,
+            ..*v
+        };
+        if k == 0 {
+            m.set_ego(r);
+        } else {
+            assert!(m.push(r));
+        }
+    }
+    m.reference_lane = 1 - spec.reference_lane;
+    m
+}
+
+/// The main road is symmetric about its centre line (lanes, edges, stop region, box, reward,
+/// predicates; the cross road's span too), so a world of main-road vehicles and its mirror
+/// image, driven by mirrored controls, must trace mirrored trajectories with the same rewards,
+/// predicates and ends. An independent reference for every lane-indexed table: a lane or a
+/// side confused anywhere in dynamics, lane labels, followers, off-road edges or rewards
+/// breaks it.
+#[test]
+fn a_main_road_world_and_its_mirror_image_stay_mirrored() {
+    let cfg = EngineConfig::default();
+    let n = 64;
+    let mut rng = tamp_engine::rng::Rng::new(2026);
+    let mut a = WorldBatch::new(&cfg, scenario("no-stopped-car"), n, 0, AutoReset::Disabled).unwrap();
+    let mut b = WorldBatch::new(&cfg, scenario("no-stopped-car"), n, 0, AutoReset::Disabled).unwrap();
+    for w in 0..n {
+        let ego_s = rng.range_f32(0.0, 30.0);
+        let mut ego = ego_at(ego_s, rng.below(2) as u8, rng.range_f32(0.0, 11.0));
+        ego.lat_offset = rng.range_f32(-0.5, 0.5);
+        ego.heading_offset = rng.range_f32(-0.1, 0.1);
+        let mut others = Vec::new();
+        for k in 0..rng.below(5) {
+            let kind = if rng.below(4) == 0 {
+                Kind::Parked
+            } else {
+                Kind::Traffic
+            };
+            let s = ego_s + 12.0 * (k + 1) as f32 + rng.range_f32(-2.0, 2.0);
+            let v = if kind == Kind::Parked {
+                0.0
+            } else {
+                rng.range_f32(0.0, 11.0)
+            };
+            others.push(VehicleSpec::new(kind, Road::Main, rng.below(2) as u8, s, v));
+        }
+        let mut spec = spec_of(ego, &others);
+        spec.reference_lane = ego.lane;
+        a.load_world(w, &spec);
+        b.load_world(w, &mirrored(&spec));
+    }
+    // The sum of a vehicle's y and its mirror image's: twice the road's centre line.
+    let twice_centre = a.vehicle(0, 0).unwrap().py + b.vehicle(0, 0).unwrap().py;
+    let mut ua = vec![[0.0f32; 2]; n];
+    let mut ub = vec![[0.0f32; 2]; n];
+    let mut checked = 0usize;
+    for tick in 0..150 {
+        if tick % 10 == 0 {
+            for w in 0..n {
+                let (acc, steer) = (rng.range_f32(-2.0, 2.0), rng.range_f32(-0.3, 0.3));
+                ua[w] = [acc, steer];
+                ub[w] = [acc, -steer];
+            }
+        }
+        a.step(Some(&ua));
+        b.step(Some(&ub));
+        for w in 0..n {
+            let (sa, sb) = (a.status(w), b.status(w));
+            assert_eq!(
+                (sa.done, sa.reason, sa.tick),
+                (sb.done, sb.reason, sb.tick),
+                "world {w} tick {tick}"
+            );
+            let tol = 1e-3 * sa.last_reward.abs().max(1.0);
+            assert!(
+                (sa.last_reward - sb.last_reward).abs() <= tol,
+                "world {w} tick {tick}: reward {} against {}",
+                sa.last_reward,
+                sb.last_reward
+            );
+            assert_eq!(
+                a.ego_mask(w),
+                b.ego_mask(w),
+                "world {w} tick {tick}: ego predicates"
+            );
+            let (va, vb): (Vec<_>, Vec<_>) = (a.vehicles(w).collect(), b.vehicles(w).collect());
+            assert_eq!(va.len(), vb.len(), "world {w} tick {tick}");
+            for (x, y) in va.iter().zip(&vb) {
+                let what = format!("world {w} tick {tick} slot {}", x.slot);
+                assert_eq!((x.slot, x.kind, x.lane), (y.slot, y.kind, 1 - y.lane), "{what}");
+                assert!((x.px - y.px).abs() < 1e-3, "{what}: x {} against {}", x.px, y.px);
+                assert!(
+                    (x.py + y.py - twice_centre).abs() < 1e-3,
+                    "{what}: y {} against {}",
+                    x.py,
+                    y.py
+                );
+                assert!(
+                    (x.theta + y.theta).abs() < 1e-4,
+                    "{what}: theta {} against {}",
+                    x.theta,
+                    y.theta
+                );
+                assert!(
+                    (x.psi + y.psi).abs() < 1e-4,
+                    "{what}: psi {} against {}",
+                    x.psi,
+                    y.psi
+                );
+                assert!((x.v - y.v).abs() < 1e-3, "{what}: v {} against {}", x.v, y.v);
+                assert_eq!(x.mask, y.mask, "{what}: predicates");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 64 * 100, "too few vehicle-ticks compared: {checked}");
+}
