@@ -284,14 +284,16 @@ mod tests {
 
     #[test]
     fn only_runs_beside_the_other_process_count() {
-        let other = [(100, 200), (200, 300)];
-        // The 0.01 s run starts before the other child's first run; 0.05 s and 0.08 s lie inside.
+        // Three runs of 0.01, 0.05 and 0.08 s, starting at 90, 110 and 120 ns.
         let runs = [(90, 10_000_090), (110, 50_000_110), (120, 80_000_120)];
         let s = |ns: u128| ns as f64 * 1e-9;
         let busy = [(0, 100_000_000)];
         assert_eq!(best_overlapped(&runs, &busy), Some(s(10_000_000)));
+        // The other child starts at 100 ns: the 0.01 s run began before it, so it is out.
         let late = [(100, 100_000_000)];
         assert_eq!(best_overlapped(&runs, &late), Some(s(50_000_000)));
+        // The other child finished long before any run ended.
+        let other = [(100, 200), (200, 300)];
         assert_eq!(best_overlapped(&runs, &other), None);
         assert_eq!(best_overlapped(&runs, &[]), None);
     }
