@@ -219,7 +219,7 @@ fn scaling(
     // over runs that need not overlap lets a child's best be one it ran alone (while the other
     // was still setting up or had finished), which inflates the two-process ceiling.
     let mut spans = Vec::new();
-    let mut alone_best = Vec::new();
+    let mut best_whenever = Vec::new();
     for c in children {
         let out = c.wait_with_output()?;
         let text = String::from_utf8_lossy(&out.stdout);
@@ -230,7 +230,7 @@ fn scaling(
             .and_then(|v| v.parse().ok())
             .ok_or_else(|| anyhow::anyhow!("a `bench sim --threads 1` child printed no rate:\n{text}"))?;
         spans.push(parse_spans(&text));
-        alone_best.push(r);
+        best_whenever.push(r);
     }
     let mut together = 0.0;
     let mut overlapped = 0;
@@ -240,10 +240,10 @@ fn scaling(
                 together += world_steps / best;
                 overlapped += 1;
             }
-            None => together += alone_best[i],
+            None => together += best_whenever[i],
         }
     }
-    let any_best: f64 = alone_best.iter().sum();
+    let whenever: f64 = best_whenever.iter().sum();
     let ns = |rate: f64, cores: usize| 1e9 * cores as f64 / rate;
     println!(
         "  scaling ({} worlds, {} steps, best of {}):",
@@ -272,7 +272,7 @@ fn scaling(
                 2 - overlapped
             )
         },
-        any_best / 1e6
+        whenever / 1e6
     );
     println!("    {threads} threads / 2 processes:   {:.3}", rate / together);
     Ok(())
