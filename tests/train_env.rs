@@ -263,3 +263,41 @@ fn wound_steering_is_counted_where_the_ego_stands() {
     let driving = tamp::train::eval_option(&cfg, spec("Default"), &constant_actor([0.0, 0.5]), 24).unwrap();
     assert_eq!(driving.wound, 0, "{driving:?}");
 }
+
+/// Wait starts where the options before it leave the ego: standing in the stop region with
+/// its footprint short of the box, anywhere from the region's start to the box (SPEC 1, 6),
+/// not only at the stop point. Read through the engine's own predicates and geometry.
+#[test]
+fn wait_starts_anywhere_in_the_stop_region_short_of_the_box() {
+    use tamp_engine::{AutoReset, Predicate, WorldBatch};
+    let cfg = EngineConfig::default();
+    let spec = all_specs().into_iter().find(|s| s.name() == "Wait").unwrap();
+    let n = 256;
+    let batch = WorldBatch::new(&cfg, spec.generator(), n, 11, AutoReset::Disabled).unwrap();
+    let layout = tamp_engine::layout::Layout::new(&cfg);
+    let half = 0.5 * cfg.vehicle.length;
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for w in 0..n {
+        let ego = batch.vehicle(w, 0).unwrap();
+        assert_eq!(ego.v, 0.0, "world {w}");
+        assert!(
+            ego.holds(Predicate::HasStoppedInStopRegion),
+            "world {w}: cx {}",
+            ego.cx
+        );
+        assert!(!ego.holds(Predicate::InIntersection), "world {w}: cx {}", ego.cx);
+        assert!(
+            ego.cx + half <= layout.box_x[0] + 1e-4,
+            "world {w}: cx {}",
+            ego.cx
+        );
+        lo = lo.min(ego.cx);
+        hi = hi.max(ego.cx);
+    }
+    let [r0, _] = layout.stop_region[0];
+    // Spread over the region: within 0.1 m of both ends, so also well away from the stop point.
+    assert!(
+        lo < r0 + 0.1 && hi > layout.box_x[0] - half - 0.1,
+        "ego centres in [{lo}, {hi}]"
+    );
+}

@@ -56,16 +56,30 @@ impl OptionSpec for Wait {
     }
 }
 
-/// The ego stopped at its stop point (it just stopped), and 1-3 vehicles that stopped
-/// earlier (so have priority) waiting at the other stop positions: the cross road's two lanes
-/// and the main road's other lane; 0-2 more random vehicles.
+/// The ego just stopped somewhere in its stop region with its footprint short of the box
+/// (centre uniform over [stop region start, box start - half length], 40-43 m), and 1-3
+/// vehicles that stopped earlier (so have priority) waiting at the other stop positions: the
+/// cross road's two lanes and the main road's other lane; 0-2 more random vehicles.
+///
+/// The paper's Wait "starts in a stop region". Until session 13 the ego started at the stop
+/// point (42.5 m) only, but the options before Wait stop anywhere in the region: in
+/// Learned / Learned's validation episodes (tree seed 0) the ego first stood at 40.0-42.83 m,
+/// median 41.0 (docs/options.md, "Wait from where Stop leaves the ego"), where the Wait
+/// trained at the stop point succeeded in 75.7% of its worlds.
 pub struct WaitWorlds;
+
+/// Where Wait's training ego stands: its centre anywhere in the stop region from which its
+/// footprint is short of the intersection box, m along the main road.
+pub fn wait_start_range(layout: &Layout) -> [f32; 2] {
+    [layout.stop_region[0][0], layout.box_x[0] - layout.half_length]
+}
 
 impl Generator for WaitWorlds {
     fn generate(&self, cfg: &EngineConfig, layout: &Layout, rng: &mut Rng, out: &mut WorldSpec) {
         out.clear();
         let lane = rng.below(2) as u8;
-        let mut me = ego(lane, layout.stop_point[0], 0.0);
+        let [lo, hi] = wait_start_range(layout);
+        let mut me = ego(lane, rng.range_f32(lo, hi), 0.0);
         me.stopped_for = Some(0.0);
         out.set_ego(me);
         let slots = [(Road::Cross, 0u8), (Road::Cross, 1u8), (Road::Main, 1 - lane)];
