@@ -252,7 +252,11 @@ fn configs_parse_and_reject_unknown_keys() {
     assert!(TrainConfig::from_toml("options = [\"Fly\"]", "t").is_err());
     assert!(TrainConfig::from_toml("jobs = 0", "t").is_err());
     // Per-option training rewards: a known policy stem, known weights, sane values.
-    assert_eq!(paper.option_reward["wait"].w_speed, Some(0.00578));
+    assert_eq!(paper.option_reward["default"].w_lateral, Some(1.0));
+    assert!(
+        !paper.option_reward.contains_key("wait"),
+        "Wait trains with the engine's reward"
+    );
     let e = format!(
         "{:#}",
         TrainConfig::from_toml("[option_reward.fly]\nw_speed = 1.0", "t").unwrap_err()
@@ -265,7 +269,10 @@ fn configs_parse_and_reject_unknown_keys() {
     assert!(e.contains("option_reward.wait") && e.contains("-1"), "{e}");
     assert!(TrainConfig::from_toml("[option_reward.wait]\nw_sped = 1.0", "t").is_err());
     let engine = EngineConfig::default();
-    let tuned = paper.option_reward["wait"].apply(&engine);
+    let tuned = TrainConfig::from_toml("[option_reward.wait]\nw_speed = 0.00578\nw_overspeed = 0.01", "t")
+        .unwrap()
+        .option_reward["wait"]
+        .apply(&engine);
     assert_eq!(tuned.reward.w_speed, 0.00578);
     assert_eq!(tuned.reward.w_overspeed, 0.01);
     assert_eq!(
@@ -276,7 +283,8 @@ fn configs_parse_and_reject_unknown_keys() {
     assert_eq!(paper.seeds["pass"], 0);
     assert_eq!(paper.job_seed("stop"), job_seed(2, "stop"));
     assert_eq!(paper.job_seed("finish"), job_seed(paper.seed, "finish"));
-    assert_eq!(paper.job_seed("high_level"), job_seed(3, "high_level"));
+    assert_eq!(paper.job_seed("high_level"), job_seed(2, "high_level"));
+    assert_eq!(paper.job_seed("wait"), job_seed(2, "wait"));
     assert_ne!(paper.job_seed("stop"), job_seed(paper.seed, "stop"));
     let e = format!(
         "{:#}",
