@@ -301,6 +301,13 @@ fn bench_plan_takes_a_planner_config() {
     };
     let o = bench(&[]);
     assert!(o.contains(" x 20 iterations"), "{o}");
+    // Where a tick goes: the one-world step and the option's actor, and the ceilings they set.
+    assert!(
+        o.contains("per tick: one-world step ")
+            && o.contains("'s lane), the option's actor ")
+            && o.contains("search_efficiency at most "),
+        "{o}"
+    );
     assert!(
         o.lines().last().unwrap_or("").starts_with("search_ms_median: "),
         "{o}"

@@ -46,6 +46,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     args.search.apply(&mut cfg)?;
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let (options, prior) = build_options(args.search.low_level, args.search.prior, &cfg)?;
+    let act_ns = ns_per_act(&engine, &options, generator.clone())?;
     println!(
         "bench plan: {} searches, protocol {}, {} x {} iterations to {} s, options {}, prior {:?}, leaf {:?}, threads {}",
         args.searches,
@@ -61,7 +62,7 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
     // The world's own speed before and after the searches, the better of the two (noise).
     let ns_before = crate::cli::bench::sim::ns_per_world_step(&args.world)?;
     let times = with_threads(Some(threads), || -> anyhow::Result<(Vec<f64>, u64)> {
-        let world = WorldBatch::new(&engine, generator, args.searches, 7, AutoReset::Disabled)?;
+        let world = WorldBatch::new(&engine, generator.clone(), args.searches, 7, AutoReset::Disabled)?;
         let mut planner = Planner::new(&engine, cfg.search.clone(), options, prior, &world.snapshot(0))?;
         // Warm-up search.
         planner.plan(&world.snapshot(0));
@@ -104,7 +105,46 @@ pub fn run(args: PlanBenchArgs) -> anyhow::Result<()> {
         ns,
         ticks as f64 * ns * 1e-6 / args.searches as f64
     );
+    // Where a tick of a one-tree search goes, measured now: the world step of its one live lane
+    // (a whole chunk's SIMD work) and the running option's actor. Against them, the ceilings of
+    // `search_efficiency`: with this step, and with a one-world step as cheap as a full chunk's
+    // lane (`bench sim`), the actor still run once per tick.
+    let lane_ns = crate::cli::bench::sim::ns_per_world_step_of(&args.world, 1, 20_000)?;
+    println!(
+        "  per tick: one-world step {lane_ns:.0} ns ({:.1}x a full chunk's lane), the option's actor {act_ns:.0} ns; \
+         search_efficiency at most {:.2} with this step, {:.2} with a one-world step at the lane's cost",
+        lane_ns / ns,
+        ns / (lane_ns + act_ns),
+        ns / (ns + act_ns)
+    );
     println!("search_efficiency: {efficiency:.3}");
     println!("search_ms_median: {median:.3}");
     Ok(())
+}
+
+/// Mean ns of one `act` (what the search runs per lane and tick) over the set's options, on the
+/// first world of `generator`: a learned option's actor forward and its mapping to the bounds.
+/// Each option is timed on its own, called again and again, as a lane runs one option for up
+/// to a second (its weights stay in cache); the best of three runs per option.
+fn ns_per_act(
+    engine: &tamp_engine::EngineConfig,
+    options: &tamp::options::OptionSet,
+    generator: std::sync::Arc<dyn tamp_engine::Generator>,
+) -> anyhow::Result<f64> {
+    let world = WorldBatch::new(engine, generator, 1, 7, AutoReset::Disabled)?;
+    let obs = tamp::options::EgoObs::of(&world, 0);
+    let calls = 5_000;
+    let mut total = 0.0;
+    for o in &options.options {
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            for _ in 0..calls {
+                std::hint::black_box(o.act(std::hint::black_box(&obs)));
+            }
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        total += best * 1e9 / calls as f64;
+    }
+    Ok(total / options.options.len().max(1) as f64)
 }

@@ -46,6 +46,12 @@ pub struct SimBenchArgs {
 /// 1` (its scenario, manual ego, 4,096 worlds, best of 3 runs of 200 steps; about 0.6 s).
 /// `search_efficiency` and `eval_efficiency` divide by it, measured in the same process.
 pub fn ns_per_world_step(world: &WorldArgs) -> anyhow::Result<f64> {
+    ns_per_world_step_of(world, 4096, 200)
+}
+
+/// [`ns_per_world_step`] for a batch of `worlds` stepped `steps` ticks per run: with one world,
+/// what a tick costs a one-world search (one live lane of a chunk).
+pub fn ns_per_world_step_of(world: &WorldArgs, worlds: usize, steps: usize) -> anyhow::Result<f64> {
     let cfg = world.engine()?;
     let scenario = ScenarioConfig {
         description: "bench: 5 other vehicles".into(),
@@ -53,7 +59,6 @@ pub fn ns_per_world_step(world: &WorldArgs) -> anyhow::Result<f64> {
         ..world.scenario("no-stopped-car")?
     };
     let generator = std::sync::Arc::new(TrafficScenario::new(scenario));
-    let (worlds, steps) = (4096usize, 200usize);
     with_threads(Some(1), || -> anyhow::Result<f64> {
         let mut batch = WorldBatch::new(&cfg, generator, worlds, 1, AutoReset::SameStep)?;
         batch.rollout_manual(50);
