@@ -301,3 +301,40 @@ fn wait_starts_anywhere_in_the_stop_region_short_of_the_box() {
         "ego centres in [{lo}, {hi}]"
     );
 }
+
+/// Wait may start again while the ego crosses the box after its stop, so a replan every second
+/// can keep it running to its goal; never before the stop, nor at or past its goal.
+#[test]
+fn wait_may_continue_through_the_box_after_the_stop() {
+    use tamp::options::EgoObs;
+    use tamp_engine::layout::Road;
+    use tamp_engine::{AutoReset, Kind, Predicate, VehicleSpec, WorldBatch, WorldSpec};
+    let cfg = EngineConfig::default();
+    let wait = all_specs().into_iter().find(|s| s.name() == "Wait").unwrap();
+    let mut batch = WorldBatch::new(&cfg, wait.generator(), 1, 3, AutoReset::Disabled).unwrap();
+    let mut can_start = |x: f32, stopped: bool| {
+        let mut ego = VehicleSpec::new(Kind::Ego, Road::Main, 0, x, 3.0);
+        ego.stopped_for = stopped.then_some(2.0);
+        let mut spec = WorldSpec::default();
+        spec.set_ego(ego);
+        batch.load_world(0, &spec);
+        let obs = EgoObs::of(&batch, 0);
+        let in_box = obs.ego.holds(Predicate::InIntersection);
+        (wait.can_start(&obs), in_box)
+    };
+    assert_eq!(can_start(42.5, true), (true, false), "stopped in the region");
+    assert_eq!(
+        can_start(47.0, true),
+        (true, true),
+        "crossing the box after the stop"
+    );
+    assert_eq!(can_start(47.0, false), (false, true), "in the box without a stop");
+    assert_eq!(
+        can_start(42.5, false),
+        (false, false),
+        "in the region before the stop"
+    );
+    // Centre past the box, footprint still on it: the goal holds, so Wait may not start.
+    assert_eq!(can_start(52.0, true), (false, true), "at its goal");
+    assert_eq!(can_start(60.0, true), (false, false), "past the box");
+}

@@ -25,8 +25,16 @@ impl OptionSpec for Wait {
     fn formula(&self) -> Option<&'static str> {
         Some("G (has_stopped_in_stop_region -> (in_stop_region | in_intersection))")
     }
+    /// Stopped in the region (the paper's start), or crossing the box after that stop until
+    /// the goal [ours]: the search replans every second, so without the second clause Wait was
+    /// cut off in every crossing (136 of 136 validation handovers before the box exit) and Follow
+    /// or Default, never trained in the box, drove the rest (docs/options.md, "Wait through the
+    /// box").
     fn can_start(&self, obs: &EgoObs) -> bool {
         stopped_in_region(obs)
+            || (obs.ego.holds(Predicate::HasStoppedInStopRegion)
+                && obs.ego.holds(Predicate::InIntersection)
+                && !self.goal(obs))
     }
     fn goal(&self, obs: &EgoObs) -> bool {
         obs.ego.cx >= obs.params.layout.box_x[1]
