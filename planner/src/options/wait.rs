@@ -72,8 +72,8 @@ impl OptionSpec for Wait {
 /// The paper's Wait "starts in a stop region". Until session 13 the ego started at the stop
 /// point (42.5 m) only, but the options before Wait stop anywhere in the region: in
 /// Learned / Learned's validation episodes (tree seed 0) the ego first stood at 40.0-42.83 m,
-/// median 41.0 (docs/options.md, "Wait from where Stop leaves the ego"), where the Wait
-/// trained at the stop point succeeded in 75.7% of its worlds.
+/// median 41.0 (docs/options.md, "Wait from where the options before it stop"), and the Wait
+/// trained at the stop point succeeded in 68.2% of these worlds.
 pub struct WaitWorlds;
 
 /// Where Wait's training ego stands: its centre anywhere in the stop region from which its
