@@ -55,10 +55,28 @@ pub struct Pose8 {
 /// operations in the same order, so each lane is bitwise equal to the scalar step.
 #[inline(always)]
 pub fn euler_step8(x: Pose8, cos_theta: F8, sin_theta: F8, a: F8, psi_dot: F8, dt: F8, m: &Model) -> Pose8 {
+    euler_step8_tan(x, cos_theta, sin_theta, tan8(x.psi), a, psi_dot, dt, m)
+}
+
+/// `euler_step8` with `tan(psi)` given: `tan8(x.psi)` or a value with the same bits (the
+/// world passes +0 for slots whose wheels are straight, +0 in every lane, without calling
+/// `tan8`, whose value there is +0: tested).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn euler_step8_tan(
+    x: Pose8,
+    cos_theta: F8,
+    sin_theta: F8,
+    tan_psi: F8,
+    a: F8,
+    psi_dot: F8,
+    dt: F8,
+    m: &Model,
+) -> Pose8 {
     Pose8 {
         px: x.px + x.v * cos_theta * dt,
         py: x.py + x.v * sin_theta * dt,
-        theta: x.theta + x.v * tan8(x.psi) / m.wheelbase * dt,
+        theta: x.theta + x.v * tan_psi / m.wheelbase * dt,
         v: clamp8(x.v + a * dt, 0.0, m.v_max),
         psi: clamp8(x.psi + psi_dot * dt, -m.psi_max, m.psi_max),
     }

@@ -155,6 +155,13 @@ mod tests {
     }
 
     #[test]
+    fn tan_of_positive_zero_is_positive_zero() {
+        // The world skips `tan8` for straight wheels and uses +0 instead (`Chunk::integrate`).
+        assert_eq!(tan8(F8::splat(0.0)).0.map(f32::to_bits), [0; crate::LANES]);
+        assert_eq!(tan(0.0).to_bits(), 0);
+    }
+
+    #[test]
     fn quadrant_bits_agree_with_the_rounded_integer() {
         // The two low bits of `q` and of `q + 1` (all `sin_cos` reads), from the rounding's
         // bits and from `q as i32`, over |y| < 2^21 on a dense grid and at every rounding

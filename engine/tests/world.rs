@@ -735,3 +735,42 @@ fn a_main_road_world_and_its_mirror_image_stay_mirrored() {
     }
     assert!(checked > 64 * 100, "too few vehicle-ticks compared: {checked}");
 }
+
+/// The world caches each vehicle's sine and cosine of its heading and recomputes them only
+/// when the heading changed: every footprint centre must still be the rear axle plus the
+/// centre offset along `math::sin_cos` of the current heading, bit for bit, whether the ego
+/// steers, drives straight or stands, and across resets.
+#[test]
+fn footprint_centres_follow_the_current_heading_bit_for_bit() {
+    let cfg = EngineConfig::default();
+    let offset = tamp_engine::layout::Layout::new(&cfg).centre_offset;
+    let n = 24;
+    let mut b = batch("full-task", n, 11, AutoReset::SameStep);
+    for t in 0..500 {
+        // Worlds steer left, right, not at all, or by turns; the manual ego every fifth tick.
+        let u: Vec<[f32; 2]> = (0..n)
+            .map(|w| {
+                let steer = match w % 4 {
+                    0 => 1.0,
+                    1 => -1.0,
+                    2 => 0.0,
+                    _ => [1.0, 0.0, -1.0, 0.0][(t / 7) % 4],
+                };
+                [((w + t) % 3) as f32 - 1.0, steer]
+            })
+            .collect();
+        if t % 5 == 0 {
+            b.step(None);
+        } else {
+            b.step(Some(&u));
+        }
+        for w in 0..n {
+            for v in b.vehicles(w) {
+                let (s, c) = tamp_engine::math::sin_cos(v.theta);
+                let at = format!("tick {t}, world {w}, slot {}", v.slot);
+                assert_eq!(v.cx.to_bits(), (v.px + offset * c).to_bits(), "cx at {at}");
+                assert_eq!(v.cy.to_bits(), (v.py + offset * s).to_bits(), "cy at {at}");
+            }
+        }
+    }
+}

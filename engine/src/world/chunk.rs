@@ -15,7 +15,7 @@
 //! 6. the ego's outcome: collision, off-road, goal, timeout, reward, LTL monitors,
 //! 7. features, then same-step auto-reset.
 
-use crate::dynamics::{Pose8, euler_step8};
+use crate::dynamics::{Pose8, euler_step8_tan};
 use crate::features::{self, FEATURES};
 use crate::layout::Layout;
 use crate::math::simd::{F8, I8, M8};
@@ -432,9 +432,9 @@ impl Chunk {
         // 3. Dynamics.
         let prev_acc = self.acc[0];
         let prev_steer = self.steer_rate[0];
-        self.integrate(p, &acc, &steer, act);
+        let turned = self.integrate(p, &acc, &steer, act);
         // 4. Derived kinematics and removal of actors that left their section.
-        self.refresh_and_remove(p, act);
+        self.refresh_and_remove(p, act, &turned);
         lanes(|l| self.tick[l] += active[l] as u32);
         // 5. Labels.
         self.label(p, act);
@@ -480,12 +480,17 @@ impl Chunk {
     }
 
     /// Explicit Euler on the pre-step state (SPEC section 2); inactive lanes stay frozen, and
-    /// so do dead vehicles (bitwise, so that skipping an all-dead slot is exact).
+    /// so do dead vehicles (bitwise, so that skipping an all-dead slot is exact). Returns, per
+    /// slot, whether any lane's heading changed (its bits), so that `refresh_and_remove`
+    /// recomputes the sine and cosine only there: traffic drives straight with the wheels
+    /// centred, and the two polynomials of `sin_cos8` and the one of `tan8` were about a fifth
+    /// of the step.
     #[inline(always)]
-    fn integrate(&mut self, p: &Params, acc: &[F8; SLOTS], steer: &[F8; SLOTS], active: M8) {
+    fn integrate(&mut self, p: &Params, acc: &[F8; SLOTS], steer: &[F8; SLOTS], active: M8) -> [bool; SLOTS] {
         // dt = 0 freezes a lane (p.dt * 1.0 is p.dt exactly).
         let dt = p.dt * active.select(F8::splat(1.0), F8::splat(0.0));
         let occ = self.occupied();
+        let mut turned = [false; SLOTS];
         for k in 0..SLOTS {
             if !occ[k] {
                 continue;
@@ -498,10 +503,14 @@ impl Chunk {
                 v: F8(self.v[k]),
                 psi: F8(self.psi[k]),
             };
-            let y = euler_step8(
+            // tan8(+0) is +0: a slot whose wheels are straight in every lane skips it.
+            let straight = self.psi[k].iter().all(|&psi| psi.to_bits() == 0);
+            let tan_psi = if straight { F8::splat(0.0) } else { tan8(x.psi) };
+            let y = euler_step8_tan(
                 x,
                 F8(self.cos[k]),
                 F8(self.sin[k]),
+                tan_psi,
                 acc[k],
                 steer[k],
                 dt,
@@ -510,24 +519,34 @@ impl Chunk {
             let keep_dead = |new: F8, old: F8| moves.select(new, old).0;
             self.px[k] = keep_dead(y.px, x.px);
             self.py[k] = keep_dead(y.py, x.py);
-            self.theta[k] = keep_dead(y.theta, x.theta);
+            let theta = keep_dead(y.theta, x.theta);
+            turned[k] = (0..LANES).any(|l| theta[l].to_bits() != x.theta.0[l].to_bits());
+            self.theta[k] = theta;
             self.v[k] = keep_dead(y.v, x.v);
             self.psi[k] = keep_dead(y.psi, x.psi);
             self.acc[k] = keep_dead(acc[k], F8(self.acc[k]));
             self.steer_rate[k] = keep_dead(steer[k], F8(self.steer_rate[k]));
         }
+        turned
     }
 
     /// Refreshes the derived arrays and removes actors whose centre passed their section end.
+    /// The sine and cosine are recomputed only in slots whose heading `turned` this tick: the
+    /// others' are still `sin_cos8` of their unchanged heading (set here or by
+    /// `refresh_vehicle`, whose scalar `sin_cos` has the same bits).
     #[inline(always)]
-    fn refresh_and_remove(&mut self, p: &Params, active: M8) {
+    fn refresh_and_remove(&mut self, p: &Params, active: M8, turned: &[bool; SLOTS]) {
         let lay = &p.layout;
         let occ = self.occupied();
         for k in 0..SLOTS {
             if !occ[k] {
                 continue; // frozen pose: the derived arrays are still those of that pose
             }
-            let (s, c) = sin_cos8(F8(self.theta[k]));
+            let (s, c) = if turned[k] {
+                sin_cos8(F8(self.theta[k]))
+            } else {
+                (F8(self.sin[k]), F8(self.cos[k]))
+            };
             let cx = F8(self.px[k]) + lay.centre_offset * c;
             let cy = F8(self.py[k]) + lay.centre_offset * s;
             let cross = !M8::eq_u8(&self.road[k], 0);
