@@ -159,9 +159,42 @@ impl I8 {
     }
 }
 
+/// One lane's boolean as a chunk stores it: a lane mask, 0 or all ones, so that a slot's
+/// eight load as an `M8` and store back with no conversion (`[bool; LANES]` took byte
+/// shuffles one way and a per-lane extract and `setne` the other: a fifth of the labelling).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[repr(transparent)]
+pub struct Flag(u32);
+
+impl Flag {
+    pub const FALSE: Flag = Flag(0);
+    pub const TRUE: Flag = Flag(u32::MAX);
+
+    #[inline(always)]
+    pub const fn of(b: bool) -> Flag {
+        Flag((b as u32).wrapping_neg())
+    }
+
+    #[inline(always)]
+    pub const fn get(self) -> bool {
+        self.0 != 0
+    }
+}
+
 impl M8 {
     pub const FALSE: M8 = M8([0; LANES]);
     pub const TRUE: M8 = M8([u32::MAX; LANES]);
+
+    #[inline(always)]
+    pub fn from_flags(f: &[Flag; LANES]) -> M8 {
+        M8(map::<u32>(|l| f[l].0))
+    }
+
+    /// The lanes as flags (a mask's lanes are 0 or all ones, so this is a copy).
+    #[inline(always)]
+    pub fn to_flags(self) -> [Flag; LANES] {
+        map::<Flag>(|l| Flag(self.0[l]))
+    }
 
     #[inline(always)]
     pub fn from_bools(b: &[bool; LANES]) -> M8 {

@@ -18,7 +18,7 @@
 use crate::dynamics::{Pose8, euler_step8_tan};
 use crate::features::{self, FEATURES};
 use crate::layout::Layout;
-use crate::math::simd::{F8, I8, M8};
+use crate::math::simd::{F8, Flag, I8, M8};
 use crate::math::{clamp, clamp8, sin_cos, sin_cos8, tan8, wrap_angle8};
 use crate::predicates::Predicate as P;
 use crate::rng::Rng;
@@ -82,6 +82,16 @@ impl Plain for bool {
             1 => Some(true),
             _ => None,
         }
+    }
+}
+
+/// One byte, as a bool: a snapshot's bytes do not depend on how a chunk stores its flags.
+impl Plain for Flag {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.get().put(out);
+    }
+    fn get(input: &mut &[u8]) -> Option<Self> {
+        bool::get(input).map(Flag::of)
     }
 }
 
@@ -207,7 +217,7 @@ soa! {
         /// Last applied control: acceleration, m/s^2, and steering rate, rad/s.
         acc: f32 = 0.0,
         steer_rate: f32 = 0.0,
-        alive: bool = false,
+        alive: Flag = Flag::FALSE,
         /// `Kind` as u8.
         kind: u8 = Kind::Traffic as u8,
         /// `Road` as u8.
@@ -219,11 +229,11 @@ soa! {
         /// Tick at which it first stopped in its stop region (valid once has_stopped).
         stop_tick: i32 = 0,
         /// May cross: it stopped and then had priority with the box clear; sticky.
-        released: bool = false,
+        released: Flag = Flag::FALSE,
         /// Its footprint has overlapped the intersection box.
-        entered_box: bool = false,
+        entered_box: Flag = Flag::FALSE,
         /// It has left the intersection behind it (or spawned past it).
-        cleared: bool = false,
+        cleared: Flag = Flag::FALSE,
     }
     world {
         /// Lane holds a world of the batch (false for padding lanes of the last chunk).
@@ -288,13 +298,13 @@ impl Chunk {
     /// cars in eight slots it saves about a quarter of the vehicle work.
     #[inline(always)]
     fn occupied(&self) -> [bool; SLOTS] {
-        std::array::from_fn(|k| u64::from_ne_bytes(self.alive[k].map(|a| a as u8)) != 0)
+        std::array::from_fn(|k| M8::from_flags(&self.alive[k]).any())
     }
 
     /// `alive` as lane masks, one per slot.
     #[inline(always)]
     fn alive_masks(&self) -> [M8; SLOTS] {
-        std::array::from_fn(|k| M8::from_bools(&self.alive[k]))
+        std::array::from_fn(|k| M8::from_flags(&self.alive[k]))
     }
 
     /// Recomputes the derived centre and heading arrays of every slot of lane `l`.
@@ -338,7 +348,7 @@ impl Chunk {
             self.py[k][l] = cy - layout.centre_offset * s;
             self.theta[k][l] = theta;
             self.v[k][l] = v.v;
-            self.alive[k][l] = true;
+            self.alive[k][l] = Flag::TRUE;
             self.kind[k][l] = v.kind as u8;
             self.road[k][l] = road as u8;
             self.lane[k][l] = v.lane;
@@ -347,7 +357,7 @@ impl Chunk {
                 self.stop_tick[k][l] = -((ago / dt).round() as i32);
             }
             if v.s > layout.box_s[road as usize][1] {
-                self.cleared[k][l] = true;
+                self.cleared[k][l] = Flag::TRUE;
             }
         }
         self.refresh_lane(l, layout);
@@ -495,7 +505,7 @@ impl Chunk {
             if !occ[k] {
                 continue;
             }
-            let moves = active & M8::from_bools(&self.alive[k]);
+            let moves = active & M8::from_flags(&self.alive[k]);
             let x = Pose8 {
                 px: F8(self.px[k]),
                 py: F8(self.py[k]),
@@ -562,7 +572,7 @@ impl Chunk {
             }
             let end = cross.select(F8::splat(lay.section[1][1]), F8::splat(lay.section[0][1]));
             let gone = active & along.gt(end);
-            self.alive[k] = M8::from_bools(&self.alive[k]).and_not(gone).to_bools();
+            self.alive[k] = M8::from_flags(&self.alive[k]).and_not(gone).to_flags();
         }
     }
 }
@@ -635,8 +645,8 @@ mod tests {
             let mut c = Chunk::new();
             for k in 0..SLOTS {
                 for l in 0..LANES {
-                    c.alive[k][l] = rng.chance(0.8);
-                    c.cleared[k][l] = rng.chance(0.2);
+                    c.alive[k][l] = Flag::of(rng.chance(0.8));
+                    c.cleared[k][l] = Flag::of(rng.chance(0.2));
                     c.stop_tick[k][l] = rng.below(4) as i32 - 1;
                     let stopped = rng.chance(0.6);
                     let clear = rng.chance(0.5);
@@ -648,9 +658,9 @@ mod tests {
             let alive = c.alive_masks();
             c.label_priority(&alive);
             let waiting = |k: usize, l: usize| {
-                before.alive[k][l]
+                before.alive[k][l].get()
                     && P::HasStoppedInStopRegion.holds(before.mask[k][l])
-                    && !before.cleared[k][l]
+                    && !before.cleared[k][l].get()
             };
             for k in 0..SLOTS {
                 for l in 0..LANES {
@@ -667,7 +677,10 @@ mod tests {
                         });
                     let clear = P::IntersectionIsClear.holds(before.mask[k][l]);
                     assert_eq!(P::HigherPriority.holds(c.mask[k][l]), first, "slot {k} lane {l}");
-                    assert_eq!(c.released[k][l], before.released[k][l] || (first && clear));
+                    assert_eq!(
+                        c.released[k][l].get(),
+                        before.released[k][l].get() || (first && clear)
+                    );
                 }
             }
         }

@@ -505,7 +505,7 @@ impl WorldBatch {
     pub fn vehicle(&self, w: usize, k: usize) -> Option<VehicleView> {
         let (c, l) = (w / LANES, w % LANES);
         let ch = &self.chunks[c];
-        if !ch.alive[k][l] {
+        if !ch.alive[k][l].get() {
             return None;
         }
         let stopped = Predicate::HasStoppedInStopRegion.holds(ch.mask[k][l]);
@@ -525,7 +525,7 @@ impl WorldBatch {
             steer_rate: ch.steer_rate[k][l],
             mask: ch.mask[k][l],
             stop_tick: stopped.then_some(ch.stop_tick[k][l]),
-            cleared: ch.cleared[k][l],
+            cleared: ch.cleared[k][l].get(),
         })
     }
 
@@ -625,7 +625,7 @@ impl WorldBatch {
                 ch.monitors[l][slot] = 0;
             }
         }
-        if ch.lane[0][l] == lane && ch.alive[0][l] {
+        if ch.lane[0][l] == lane && ch.alive[0][l].get() {
             self.out.features[w * FEATURES + chunk::REF_LANE_FEATURE] = ch.ref_lane_feature(&self.params, l);
         } else {
             self.dirty[c] = true;

@@ -21,12 +21,12 @@ impl Chunk {
         let mut n_acc = [F8(self.acc[0]); 6];
         let mut n_mask = [self.mask[0]; 6];
         let mut n_stop_tick = [I8(self.stop_tick[0]); 6];
-        let mut n_cleared = [M8::from_bools(&self.cleared[0]); 6];
+        let mut n_cleared = [M8::from_flags(&self.cleared[0]); 6];
         let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
         let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
         let occ = self.occupied();
         for j in (1..SLOTS).filter(|&j| occ[j]) {
-            let alive = M8::from_bools(&self.alive[j]);
+            let alive = M8::from_flags(&self.alive[j]);
             let (dx, dy) = (F8(self.cx[j]) - ex, F8(self.cy[j]) - ey);
             let main = M8::eq_u8(&self.road[j], 0);
             let same = M8::eq_u8s(&self.lane[j], &self.lane[0]);
@@ -45,7 +45,7 @@ impl Chunk {
                 cross.and_not(left),
             ];
             let (cx, cy, v, acc) = (F8(self.cx[j]), F8(self.cy[j]), F8(self.v[j]), F8(self.acc[j]));
-            let (stop_tick, cleared) = (I8(self.stop_tick[j]), M8::from_bools(&self.cleared[j]));
+            let (stop_tick, cleared) = (I8(self.stop_tick[j]), M8::from_flags(&self.cleared[j]));
             for (r, role) in roles.into_iter().enumerate() {
                 let candidate = alive & role;
                 if !candidate.any() {

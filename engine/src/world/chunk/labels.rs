@@ -61,10 +61,10 @@ impl Chunk {
                 .select_i(tick, I8(self.stop_tick[k]))
                 .0;
             let inside = in_box[k];
-            let entered = M8::from_bools(&self.entered_box[k]) | inside;
-            self.entered_box[k] = entered.to_bools();
+            let entered = M8::from_flags(&self.entered_box[k]) | inside;
+            self.entered_box[k] = entered.to_flags();
             let leaves = alive[k] & entered.and_not(inside);
-            self.cleared[k] = (M8::from_bools(&self.cleared[k]) | leaves).to_bools();
+            self.cleared[k] = (M8::from_flags(&self.cleared[k]) | leaves).to_flags();
             // Clear of others: the only box occupant, if any, is this vehicle.
             let clear = (n_box + inside.to_i8()).eq_zero();
             let bits = [
@@ -107,7 +107,7 @@ impl Chunk {
         let lay = &p.layout;
         let ex = F8(self.cx[0]);
         let curve = |d: F8| (2.0 * p.idm_b * d.max(zero)).sqrt().min(splat(p.speed_limit));
-        let holding = !(M8::from_bools(&self.released[0]) | M8::from_bools(&self.cleared[0]));
+        let holding = !(M8::from_flags(&self.released[0]) | M8::from_flags(&self.cleared[0]));
         let stopped = M8::has_bit(&self.mask[0], P::HasStoppedInStopRegion.bit());
         let to_stop = splat(lay.stop_point[0]) - ex;
         let at_stop = stopped.select(zero, curve(to_stop));
@@ -132,7 +132,7 @@ impl Chunk {
     pub(super) fn label_priority(&mut self, alive: &[M8; SLOTS]) {
         let waiting: [M8; SLOTS] = std::array::from_fn(|k| {
             (alive[k] & M8::has_bit(&self.mask[k], P::HasStoppedInStopRegion.bit()))
-                .and_not(M8::from_bools(&self.cleared[k]))
+                .and_not(M8::from_flags(&self.cleared[k]))
         });
         if !waiting.iter().fold(M8::FALSE, |a, &w| a | w).any() {
             return; // nobody waits in this chunk (the common case): no bit to set
@@ -156,7 +156,7 @@ impl Chunk {
             let mask = first.bit(P::HigherPriority.bit());
             self.mask[i] = std::array::from_fn(|l| self.mask[i][l] | mask[l]);
             let release = first & M8::has_bit(&self.mask[i], P::IntersectionIsClear.bit());
-            self.released[i] = (M8::from_bools(&self.released[i]) | release).to_bools();
+            self.released[i] = (M8::from_flags(&self.released[i]) | release).to_flags();
         }
     }
 
@@ -165,7 +165,7 @@ impl Chunk {
     pub(crate) fn label_ego_lanes(&mut self, p: &Params, l: usize) {
         let lay = &p.layout;
         let m = self.mask[0][l] & !(P::InInitialLane.bit() | P::InTargetLane.bit());
-        if !self.alive[0][l] {
+        if !self.alive[0][l].get() {
             self.mask[0][l] = m;
             return;
         }

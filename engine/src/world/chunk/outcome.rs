@@ -24,7 +24,7 @@ impl Chunk {
         for j in (1..SLOTS).filter(|&j| occ[j]) {
             let (jx, jy) = (F8(self.cx[j]), F8(self.cy[j]));
             let (dx, dy) = (jx - ex, jy - ey);
-            let near = M8::from_bools(&self.alive[j]) & (dx * dx + dy * dy).le(F8::splat(reach2));
+            let near = M8::from_flags(&self.alive[j]) & (dx * dx + dy * dy).le(F8::splat(reach2));
             if near.any() {
                 let (jc, js) = (F8(self.cos[j]), F8(self.sin[j]));
                 hit = hit

@@ -94,7 +94,7 @@ impl Chunk {
         // The stop point, until released or past the box: brake on the constant
         // deceleration profile that ends exactly there once it needs at least the
         // comfortable deceleration; hold with the brake when at (or past) the point.
-        let holding = !(M8::from_bools(&self.released[i]) | M8::from_bools(&self.cleared[i]));
+        let holding = !(M8::from_flags(&self.released[i]) | M8::from_flags(&self.cleared[i]));
         let d = per_road(lay.stop_point[0], lay.stop_point[1]) - s_i;
         let need = v * v / (2.0 * d.max(splat(1e-3)));
         let comfortable = need.ge(splat(p.idm_b));
