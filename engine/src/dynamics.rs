@@ -59,8 +59,7 @@ pub fn euler_step8(x: Pose8, cos_theta: F8, sin_theta: F8, a: F8, psi_dot: F8, d
 }
 
 /// `euler_step8` with `tan(psi)` given: `tan8(x.psi)` or a value with the same bits (the
-/// world passes +0 for slots whose wheels are straight, +0 in every lane, without calling
-/// `tan8`, whose value there is +0: tested).
+/// world passes its cached `tan_psi`, computed when `psi` last changed).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn euler_step8_tan(

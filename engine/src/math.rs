@@ -155,10 +155,17 @@ mod tests {
     }
 
     #[test]
-    fn tan_of_positive_zero_is_positive_zero() {
-        // The world skips `tan8` for straight wheels and uses +0 instead (`Chunk::integrate`).
-        assert_eq!(tan8(F8::splat(0.0)).0.map(f32::to_bits), [0; crate::LANES]);
-        assert_eq!(tan(0.0).to_bits(), 0);
+    fn tan8_lanes_equal_the_scalar_tan() {
+        // The world caches tan(psi) from either (`Chunk::refresh_vehicle`, `Chunk::integrate`).
+        let mut x = -0.6f32;
+        while x < 0.6 {
+            let v = F8(std::array::from_fn(|l| x + l as f32 * 1.3e-4));
+            let t = tan8(v);
+            for l in 0..crate::LANES {
+                assert_eq!(t.0[l].to_bits(), tan(v.0[l]).to_bits(), "tan({})", v.0[l]);
+            }
+            x += 1.1e-3;
+        }
     }
 
     #[test]

@@ -19,7 +19,7 @@ use crate::dynamics::{Pose8, euler_step8_tan};
 use crate::features::{self, FEATURES};
 use crate::layout::Layout;
 use crate::math::simd::{F8, Flag, I8, M8};
-use crate::math::{clamp, clamp8, sin_cos, sin_cos8, tan8, wrap_angle8};
+use crate::math::{clamp, clamp8, sin_cos, sin_cos8, tan, tan8, wrap_angle8};
 use crate::predicates::Predicate as P;
 use crate::rng::Rng;
 use crate::scenario::{Generator, Kind, WorldSpec};
@@ -126,6 +126,9 @@ macro_rules! soa {
             pub cy: [[f32; LANES]; SLOTS],
             pub cos: [[f32; LANES]; SLOTS],
             pub sin: [[f32; LANES]; SLOTS],
+            /// tan of the steering angle: the heading's rate, the features' yaw rate and the
+            /// reward's lateral acceleration all read it, once per change of `psi`.
+            pub tan_psi: [[f32; LANES]; SLOTS],
             /// Footprint centre in the vehicle's own road frame (see `layout`).
             pub along: [[f32; LANES]; SLOTS],
             pub lat: [[f32; LANES]; SLOTS],
@@ -151,6 +154,7 @@ macro_rules! soa {
                     cy: [[0.0; LANES]; SLOTS],
                     cos: [[1.0; LANES]; SLOTS],
                     sin: [[0.0; LANES]; SLOTS],
+                    tan_psi: [[0.0; LANES]; SLOTS],
                     along: [[0.0; LANES]; SLOTS],
                     lat: [[0.0; LANES]; SLOTS],
                 }
@@ -286,9 +290,13 @@ pub(crate) struct StepCtx<'a> {
     pub auto_reset: AutoReset,
 }
 
+/// `f(l)` for every lane. A plain loop: `Iterator::for_each` stayed an out-of-line call,
+/// compiled without the step's AVX2.
 #[inline(always)]
-fn lanes<F: FnMut(usize)>(f: F) {
-    (0..LANES).for_each(f)
+fn lanes<F: FnMut(usize)>(mut f: F) {
+    for l in 0..LANES {
+        f(l);
+    }
 }
 
 impl Chunk {
@@ -323,6 +331,7 @@ impl Chunk {
         let cross = self.road[k][l] != 0;
         self.cos[k][l] = c;
         self.sin[k][l] = s;
+        self.tan_psi[k][l] = tan(self.psi[k][l]);
         self.cx[k][l] = cx;
         self.cy[k][l] = cy;
         self.along[k][l] = if cross { cy } else { cx };
@@ -490,10 +499,11 @@ impl Chunk {
     }
 
     /// Explicit Euler on the pre-step state (SPEC section 2); inactive lanes stay frozen, and
-    /// so do dead vehicles (bitwise, so that skipping an all-dead slot is exact). Returns, per
+    /// so do dead vehicles (bitwise, so that skipping an all-dead slot is exact). `tan_psi` is
+    /// recomputed only in slots whose steering angle changed, and the return value says, per
     /// slot, whether any lane's heading changed (its bits), so that `refresh_and_remove`
     /// recomputes the sine and cosine only there: traffic drives straight with the wheels
-    /// centred, and the two polynomials of `sin_cos8` and the one of `tan8` were about a fifth
+    /// centred, and the polynomials of `sin_cos8` (two of them for `tan8`) were about a fifth
     /// of the step.
     #[inline(always)]
     fn integrate(&mut self, p: &Params, acc: &[F8; SLOTS], steer: &[F8; SLOTS], active: M8) -> [bool; SLOTS] {
@@ -513,14 +523,11 @@ impl Chunk {
                 v: F8(self.v[k]),
                 psi: F8(self.psi[k]),
             };
-            // tan8(+0) is +0: a slot whose wheels are straight in every lane skips it.
-            let straight = self.psi[k].iter().all(|&psi| psi.to_bits() == 0);
-            let tan_psi = if straight { F8::splat(0.0) } else { tan8(x.psi) };
             let y = euler_step8_tan(
                 x,
                 F8(self.cos[k]),
                 F8(self.sin[k]),
-                tan_psi,
+                F8(self.tan_psi[k]),
                 acc[k],
                 steer[k],
                 dt,
@@ -533,7 +540,11 @@ impl Chunk {
             turned[k] = (0..LANES).any(|l| theta[l].to_bits() != x.theta.0[l].to_bits());
             self.theta[k] = theta;
             self.v[k] = keep_dead(y.v, x.v);
-            self.psi[k] = keep_dead(y.psi, x.psi);
+            let psi = keep_dead(y.psi, x.psi);
+            if (0..LANES).any(|l| psi[l].to_bits() != x.psi.0[l].to_bits()) {
+                self.tan_psi[k] = tan8(F8(psi)).0;
+            }
+            self.psi[k] = psi;
             self.acc[k] = keep_dead(acc[k], F8(self.acc[k]));
             self.steer_rate[k] = keep_dead(steer[k], F8(self.steer_rate[k]));
         }

@@ -79,7 +79,7 @@ impl Chunk {
         col[1] = v_ref / p.v_max;
         col[REF_LANE_FEATURE] = (lat - reference) / (1.5 * lay.lane_width);
         col[3] = psi / p.psi_max;
-        col[4] = v * tan8(psi) / p.wheelbase / p.max_yaw_rate;
+        col[4] = v * F8(self.tan_psi[0]) / p.wheelbase / p.max_yaw_rate;
         col[5] = wrap_angle8(F8(self.theta[0])) / std::f32::consts::PI;
         col[6] = F8::from_u8(&self.lane[0]);
         col[7] = (lat - nearest) / (0.5 * lay.lane_width);

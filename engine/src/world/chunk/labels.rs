@@ -130,10 +130,13 @@ impl Chunk {
     /// still waiting or crossing has priority; with the box clear that releases it.
     #[inline(always)]
     pub(super) fn label_priority(&mut self, alive: &[M8; SLOTS]) {
-        let waiting: [M8; SLOTS] = std::array::from_fn(|k| {
-            (alive[k] & M8::has_bit(&self.mask[k], P::HasStoppedInStopRegion.bit()))
-                .and_not(M8::from_flags(&self.cleared[k]))
-        });
+        // A loop, not `std::array::from_fn`: its closure over `self` stayed a call, compiled
+        // without the step's AVX2 (eight calls with `vzeroupper` each, 5% of the step).
+        let mut waiting = [M8::FALSE; SLOTS];
+        for k in 0..SLOTS {
+            waiting[k] = (alive[k] & M8::has_bit(&self.mask[k], P::HasStoppedInStopRegion.bit()))
+                .and_not(M8::from_flags(&self.cleared[k]));
+        }
         if !waiting.iter().fold(M8::FALSE, |a, &w| a | w).any() {
             return; // nobody waits in this chunk (the common case): no bit to set
         }

@@ -48,7 +48,7 @@ impl Chunk {
             (a - F8(*prev_acc)) / p.dt,
             sr,
             (sr - F8(*prev_steer)) / p.dt,
-            v * v * tan8(F8(self.psi[0])) / p.wheelbase,
+            v * v * F8(self.tan_psi[0]) / p.wheelbase,
         ];
         let mut reward = F8::splat(0.0);
         for t in 0..N_TERMS {
