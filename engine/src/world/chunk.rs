@@ -272,6 +272,13 @@ soa! {
     }
 }
 
+/// `Chunk::slots`: `alive` as lane masks, and the slots alive in some lane.
+#[derive(Clone, Copy)]
+pub(super) struct Slots {
+    pub occ: [bool; SLOTS],
+    pub alive: [M8; SLOTS],
+}
+
 /// What the ego does this step.
 #[derive(Clone, Copy, Debug)]
 pub enum EgoControl<'a> {
@@ -300,19 +307,21 @@ fn lanes<F: FnMut(usize)>(mut f: F) {
 }
 
 impl Chunk {
-    /// Slots that hold a live vehicle in at least one lane. A slot that is dead in all eight
-    /// lanes is skipped by every phase of the step: dead vehicles are frozen (no control,
-    /// no motion, no label bits), so skipping their slot changes nothing, and with five
-    /// cars in eight slots it saves about a quarter of the vehicle work.
+    /// `alive` as lane masks, and the slots that hold a live vehicle in at least one lane. A
+    /// slot that is dead in all eight lanes is skipped by every phase of the step: dead
+    /// vehicles are frozen (no control, no motion, no label bits), so skipping their slot
+    /// changes nothing, and with five cars in eight slots it saves about a quarter of the
+    /// vehicle work. A step reads it twice, before the move and after the removals, not once
+    /// per phase (eight reductions of every slot's mask a tick were a twentieth of the step).
     #[inline(always)]
-    fn occupied(&self) -> [bool; SLOTS] {
-        std::array::from_fn(|k| M8::from_flags(&self.alive[k]).any())
-    }
-
-    /// `alive` as lane masks, one per slot.
-    #[inline(always)]
-    fn alive_masks(&self) -> [M8; SLOTS] {
-        std::array::from_fn(|k| M8::from_flags(&self.alive[k]))
+    fn slots(&self) -> Slots {
+        let mut alive = [M8::FALSE; SLOTS];
+        let mut occ = [false; SLOTS];
+        for k in 0..SLOTS {
+            alive[k] = M8::from_flags(&self.alive[k]);
+            occ[k] = alive[k].any();
+        }
+        Slots { occ, alive }
     }
 
     /// Recomputes the derived centre and heading arrays of every slot of lane `l`.
@@ -447,20 +456,22 @@ impl Chunk {
         let act = M8::from_bools(&active);
 
         // 2. Controls.
-        let (acc, steer) = self.controls(p, ego);
+        let before = self.slots();
+        let (acc, steer) = self.controls(p, ego, &before);
         // 3. Dynamics.
         let prev_acc = self.acc[0];
         let prev_steer = self.steer_rate[0];
-        let turned = self.integrate(p, &acc, &steer, act);
+        let turned = self.integrate(p, &acc, &steer, act, &before.occ);
         // 4. Derived kinematics and removal of actors that left their section.
-        self.refresh_and_remove(p, act, &turned);
+        self.refresh_and_remove(p, act, &turned, &before.occ);
         lanes(|l| self.tick[l] += active[l] as u32);
-        // 5. Labels.
-        self.label(p, act);
+        // 5. Labels (on who is still alive).
+        let after = self.slots();
+        self.label_slots(p, act, &after);
         // 6. The ego's outcome.
-        self.ego_outcome(ctx, &active, &prev_acc, &prev_steer);
+        self.ego_outcome(ctx, &active, &prev_acc, &prev_steer, &after.occ);
         // 7. Features, outputs, same-step auto-reset.
-        self.write_features::<AVX>(p, out.features);
+        self.write_features_slots::<AVX>(p, out.features, &after);
         for l in 0..LANES {
             if !self.live[l] {
                 continue;
@@ -506,10 +517,16 @@ impl Chunk {
     /// centred, and the polynomials of `sin_cos8` (two of them for `tan8`) were about a fifth
     /// of the step.
     #[inline(always)]
-    fn integrate(&mut self, p: &Params, acc: &[F8; SLOTS], steer: &[F8; SLOTS], active: M8) -> [bool; SLOTS] {
+    fn integrate(
+        &mut self,
+        p: &Params,
+        acc: &[F8; SLOTS],
+        steer: &[F8; SLOTS],
+        active: M8,
+        occ: &[bool; SLOTS],
+    ) -> [bool; SLOTS] {
         // dt = 0 freezes a lane (p.dt * 1.0 is p.dt exactly).
         let dt = p.dt * active.select(F8::splat(1.0), F8::splat(0.0));
-        let occ = self.occupied();
         let mut turned = [false; SLOTS];
         for k in 0..SLOTS {
             if !occ[k] {
@@ -556,9 +573,8 @@ impl Chunk {
     /// others' are still `sin_cos8` of their unchanged heading (set here or by
     /// `refresh_vehicle`, whose scalar `sin_cos` has the same bits).
     #[inline(always)]
-    fn refresh_and_remove(&mut self, p: &Params, active: M8, turned: &[bool; SLOTS]) {
+    fn refresh_and_remove(&mut self, p: &Params, active: M8, turned: &[bool; SLOTS], occ: &[bool; SLOTS]) {
         let lay = &p.layout;
-        let occ = self.occupied();
         for k in 0..SLOTS {
             if !occ[k] {
                 continue; // frozen pose: the derived arrays are still those of that pose
@@ -666,7 +682,7 @@ mod tests {
                 }
             }
             let before = c.clone();
-            let alive = c.alive_masks();
+            let alive = c.slots().alive;
             c.label_priority(&alive);
             let waiting = |k: usize, l: usize| {
                 before.alive[k][l].get()

@@ -7,6 +7,12 @@ impl Chunk {
     /// caller is compiled for AVX2, `Chunk::step_avx2`) transposes with AVX instructions.
     #[inline(always)]
     pub fn write_features<const AVX: bool>(&self, p: &Params, out: &mut [f32]) {
+        self.write_features_slots::<AVX>(p, out, &self.slots());
+    }
+
+    /// `write_features` with `slots` read by the caller.
+    #[inline(always)]
+    pub(super) fn write_features_slots<const AVX: bool>(&self, p: &Params, out: &mut [f32], slots: &Slots) {
         let lay = &p.layout;
         let inv_h = 1.0 / p.horizon;
         // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none,
@@ -24,9 +30,8 @@ impl Chunk {
         let mut n_cleared = [M8::from_flags(&self.cleared[0]); 6];
         let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
         let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
-        let occ = self.occupied();
-        for j in (1..SLOTS).filter(|&j| occ[j]) {
-            let alive = M8::from_flags(&self.alive[j]);
+        for j in (1..SLOTS).filter(|&j| slots.occ[j]) {
+            let alive = slots.alive[j];
             let (dx, dy) = (F8(self.cx[j]) - ex, F8(self.cy[j]) - ey);
             let main = M8::eq_u8(&self.road[j], 0);
             let same = M8::eq_u8s(&self.lane[j], &self.lane[0]);

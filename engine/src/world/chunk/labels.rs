@@ -6,12 +6,17 @@ use super::*;
 impl Chunk {
     /// The labelling function for every vehicle (SPEC section 4). Idempotent on an unchanged
     /// state, so re-running it after a reset leaves other lanes as they were.
-    #[inline(always)]
     pub(super) fn label(&mut self, p: &Params, active: M8) {
+        let slots = self.slots();
+        self.label_slots(p, active, &slots);
+    }
+
+    /// `label` with `slots` read by the caller (labelling kills and spawns nobody).
+    #[inline(always)]
+    pub(super) fn label_slots(&mut self, p: &Params, active: M8, slots: &Slots) {
         let lay = &p.layout;
         let splat = F8::splat;
-        let alive = self.alive_masks();
-        let occ = self.occupied();
+        let (alive, occ) = (slots.alive, slots.occ);
         let mut in_box = [M8::FALSE; SLOTS];
         let mut n_box = I8::splat(0);
         for k in 0..SLOTS {
@@ -88,7 +93,7 @@ impl Chunk {
         for l in 0..LANES {
             self.label_ego_lanes(p, l);
         }
-        self.label_v_ref(p, &alive);
+        self.label_v_ref(p, slots);
     }
 
     /// The ego's reference speed (SPEC 7): the speed limit, lowered by the reference curve
@@ -101,7 +106,8 @@ impl Chunk {
     /// Reads only labelled state (centres, lanes, speeds, stop bits, release), so it is
     /// idempotent like the rest of `label`.
     #[inline(always)]
-    pub(super) fn label_v_ref(&mut self, p: &Params, alive: &[M8; SLOTS]) {
+    pub(super) fn label_v_ref(&mut self, p: &Params, slots: &Slots) {
+        let (alive, occ) = (&slots.alive, &slots.occ);
         let splat = F8::splat;
         let zero = splat(0.0);
         let lay = &p.layout;
@@ -112,7 +118,6 @@ impl Chunk {
         let to_stop = splat(lay.stop_point[0]) - ex;
         let at_stop = stopped.select(zero, curve(to_stop));
         let mut v_ref = holding.select(at_stop, splat(p.speed_limit));
-        let occ = self.occupied();
         for j in (1..SLOTS).filter(|&j| occ[j]) {
             let ahead = F8(self.cx[j]) - ex;
             let parked = alive[j]

@@ -12,6 +12,7 @@ impl Chunk {
         active: &[bool; LANES],
         prev_acc: &[f32; LANES],
         prev_steer: &[f32; LANES],
+        occ: &[bool; SLOTS],
     ) {
         let p = ctx.p;
         let lay = &p.layout;
@@ -20,7 +21,6 @@ impl Chunk {
         let mut hit = M8::FALSE;
         let reach2 = (2.0 * lay.half_length).powi(2) + (2.0 * lay.half_width).powi(2);
         let (ex, ey, ec, es) = (F8(self.cx[0]), F8(self.cy[0]), F8(self.cos[0]), F8(self.sin[0]));
-        let occ = self.occupied();
         for j in (1..SLOTS).filter(|&j| occ[j]) {
             let (jx, jy) = (F8(self.cx[j]), F8(self.cy[j]));
             let (dx, dy) = (jx - ex, jy - ey);

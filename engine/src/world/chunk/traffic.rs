@@ -7,17 +7,16 @@ use super::*;
 impl Chunk {
     /// Controls for every slot: `(acc, steer_rate)`, already clamped to the bounds.
     #[inline(always)]
-    pub(super) fn controls(&self, p: &Params, ego: EgoControl) -> ([F8; SLOTS], [F8; SLOTS]) {
+    pub(super) fn controls(&self, p: &Params, ego: EgoControl, slots: &Slots) -> ([F8; SLOTS], [F8; SLOTS]) {
         let mut acc = [F8::splat(0.0); SLOTS];
         let mut steer = [F8::splat(0.0); SLOTS];
         let first = if matches!(ego, EgoControl::Given(_)) { 1 } else { 0 };
-        let occ = self.occupied();
-        let alive = self.alive_masks();
+        let (occ, alive) = (&slots.occ, &slots.alive);
         for k in first..SLOTS {
             if !occ[k] {
                 continue; // never applied: `integrate` skips the slot
             }
-            let (a, s) = self.manual_policy(p, k, &occ, &alive);
+            let (a, s) = self.manual_policy(p, k, occ, alive);
             // Parked vehicles never move. (Selected before the store: a select into memory can
             // become a masked store, which is slow (microcoded) on AMD.)
             let parked = M8::eq_u8(&self.kind[k], Kind::Parked as u8);
