@@ -713,6 +713,39 @@ mod tests {
         }
     }
 
+    /// The eight-lane ego lane labels (the step's) against the scalar ones (option starts'),
+    /// lane by lane, over random centres, headings, reference lanes, masks and deaths,
+    /// including centres on the lane boundaries.
+    #[test]
+    fn eight_lane_ego_lane_labels_equal_the_scalar_ones() {
+        let p = Params::new(&EngineConfig::default());
+        let lay = &p.layout;
+        let mut rng = Rng::new(23);
+        for _ in 0..5_000 {
+            let mut c = Chunk::new();
+            for l in 0..LANES {
+                c.alive[0][l] = Flag::of(rng.chance(0.9));
+                c.cy[0][l] = match rng.below(4) {
+                    0 => lay.surface_lat[0][0] + rng.below(5) as f32 * 0.5 * lay.lane_width,
+                    _ => rng.range_f32(-1.0, 7.0),
+                };
+                let theta = rng.range_f32(-0.8, 0.8);
+                let (s, co) = sin_cos(theta);
+                (c.sin[0][l], c.cos[0][l]) = (s, co);
+                c.ref_lane[l] = rng.below(2) as u8;
+                c.lane[0][l] = rng.below(2) as u8;
+                c.mask[0][l] = rng.below(u32::MAX);
+            }
+            let mut scalar = c.clone();
+            for l in 0..LANES {
+                scalar.label_ego_lanes(&p, l);
+            }
+            c.label_ego_lanes8(&p);
+            assert_eq!(c.mask[0], scalar.mask[0]);
+            assert_eq!(c.lane[0], scalar.lane[0]);
+        }
+    }
+
     /// `step` (dispatched: the AVX2 copy on a CPU that has it) and `step_impl` called here
     /// (compiled for the build's baseline target) must agree bit for bit, over manual and
     /// given controls and both auto-reset modes. On a CPU without AVX2 both run the portable

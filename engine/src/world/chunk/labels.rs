@@ -90,9 +90,7 @@ impl Chunk {
             self.mask[k] = alive[k].select_u(m, [0; LANES]);
         }
         self.label_priority(&alive);
-        for l in 0..LANES {
-            self.label_ego_lanes(p, l);
-        }
+        self.label_ego_lanes8(p);
         self.label_v_ref(p, slots);
     }
 
@@ -165,6 +163,36 @@ impl Chunk {
             self.mask[i] = std::array::from_fn(|l| self.mask[i][l] | mask[l]);
             let release = first & M8::has_bit(&self.mask[i], P::IntersectionIsClear.bit());
             self.released[i] = (M8::from_flags(&self.released[i]) | release).to_flags();
+        }
+    }
+
+    /// `label_ego_lanes` for the eight lanes at once: the same operations in the same order,
+    /// so each lane gets the scalar function's bits (tested).
+    #[inline(always)]
+    pub(super) fn label_ego_lanes8(&mut self, p: &Params) {
+        let lay = &p.layout;
+        let alive = M8::from_flags(&self.alive[0]);
+        let lat = F8(self.cy[0]);
+        let ref_lane = F8::from_u8(&self.ref_lane);
+        let surface = lay.surface_lat[0][0];
+        let reference = surface + (ref_lane + 0.5) * lay.lane_width;
+        let other = surface + ((1.0 - ref_lane.min(F8::splat(1.0))) + 0.5) * lay.lane_width;
+        let half_lane = F8::splat(0.5 * lay.lane_width);
+        let extent = lay.half_length * F8(self.sin[0]).abs() + lay.half_width * F8(self.cos[0]).abs();
+        let initial = (lat - reference).abs().le(half_lane).bit(P::InInitialLane.bit());
+        let target = ((lat - other).abs() + extent)
+            .le(half_lane)
+            .bit(P::InTargetLane.bit());
+        let keep = !(P::InInitialLane.bit() | P::InTargetLane.bit());
+        let nearest = lat.ge(F8::splat(surface + lay.lane_width));
+        for l in 0..LANES {
+            let m = self.mask[0][l] & keep;
+            if alive.0[l] != 0 {
+                self.mask[0][l] = m | initial[l] | target[l];
+                self.lane[0][l] = u8::from(nearest.0[l] != 0);
+            } else {
+                self.mask[0][l] = m;
+            }
         }
     }
 
