@@ -266,3 +266,58 @@ fn predicate_columns(mask: &[u32; LANES], out: &mut [F8]) {
         *o = M8::has_bit(mask, p.bit()).select(F8::splat(1.0), F8::splat(0.0));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX transposer and the portable one write the same bits, and those of the scalar
+    /// `clamp`, for the values a clamp can treat differently: NaNs, signed zeros,
+    /// infinities, the bounds and their neighbours.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx_rows_equal_portable_rows_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx") {
+            return;
+        }
+        let special = [
+            f32::NAN,
+            -f32::NAN,
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1.0,
+            -1.0,
+            1.0 + f32::EPSILON,
+            -1.0 - f32::EPSILON,
+            1.0 - f32::EPSILON / 2.0,
+            0.37,
+            -2.5,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE / 4.0,
+        ];
+        let mut col = [F8::splat(0.0); FEATURES];
+        for (f, c) in col.iter_mut().enumerate() {
+            for l in 0..LANES {
+                c.0[l] = special[(f * 7 + l * 3) % special.len()];
+            }
+        }
+        let (mut a, mut b) = (vec![0.0f32; LANES * FEATURES], vec![0.0f32; LANES * FEATURES]);
+        clamped_rows(&col, &mut a);
+        // SAFETY: the CPU has AVX (checked above).
+        unsafe { clamped_rows_avx(&col, &mut b) };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+        for l in 0..LANES {
+            for f in 0..FEATURES {
+                let want = clamp(col[f].0[l], -1.0, 1.0);
+                assert_eq!(
+                    a[l * FEATURES + f].to_bits(),
+                    want.to_bits(),
+                    "lane {l} feature {f}"
+                );
+            }
+        }
+    }
+}
