@@ -2,8 +2,10 @@
 //!
 //! Layout: every per-vehicle field is `[[T; LANES]; SLOTS]` (slot-major, so the loops over a
 //! slot's lanes vectorise: one 8-wide SIMD lane per world), every per-world field is
-//! `[T; LANES]`. A chunk is a plain value (no heap), a few KiB, so a worker keeps it in L1
-//! while it steps. Worlds never interact, so chunks are stepped independently and the
+//! `[T; LANES]`. The vehicles' booleans are `Flag`s (lane masks, 0 or all ones), so that a
+//! slot's eight load as an `M8` with no conversion; the derived arrays (centres, the heading's
+//! sine and cosine, tan of the steering angle) are recomputed only where their input changed.
+//! A chunk is a plain value (no heap), a few KiB, so a worker keeps it in L1 while it steps. Worlds never interact, so chunks are stepped independently and the
 //! result cannot depend on the thread count or on which chunk a world sits in.
 //!
 //! The step, in order (`Chunk::step`):
