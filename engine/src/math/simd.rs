@@ -161,7 +161,8 @@ impl I8 {
 
 /// One lane's boolean as a chunk stores it: a lane mask, 0 or all ones, so that a slot's
 /// eight load as an `M8` and store back with no conversion (`[bool; LANES]` took byte
-/// shuffles one way and a per-lane extract and `setne` the other: a fifth of the labelling).
+/// shuffles one way and a per-lane extract and `setne` the other; storing masks made the
+/// step 0.86x as long).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[repr(transparent)]
 pub struct Flag(u32);

@@ -5,8 +5,9 @@
 //! `[T; LANES]`. The vehicles' booleans are `Flag`s (lane masks, 0 or all ones), so that a
 //! slot's eight load as an `M8` with no conversion; the derived arrays (centres, the heading's
 //! sine and cosine, tan of the steering angle) are recomputed only where their input changed.
-//! A chunk is a plain value (no heap), a few KiB, so a worker keeps it in L1 while it steps. Worlds never interact, so chunks are stepped independently and the
-//! result cannot depend on the thread count or on which chunk a world sits in.
+//! A chunk is a plain value (no heap), a few KiB, so a worker keeps it in L1 while it steps.
+//! Worlds never interact, so chunks are stepped independently and the result cannot depend
+//! on the thread count or on which chunk a world sits in.
 //!
 //! The step, in order (`Chunk::step`):
 //! 1. pending resets (next-step auto-reset),
@@ -314,7 +315,8 @@ impl Chunk {
     /// vehicles are frozen (no control, no motion, no label bits), so skipping their slot
     /// changes nothing, and with five cars in eight slots it saves about a quarter of the
     /// vehicle work. A step reads it twice, before the move and after the removals, not once
-    /// per phase (eight reductions of every slot's mask a tick were a twentieth of the step).
+    /// per phase (the profile put 5% of the step's samples on those eight reductions a tick;
+    /// the A/B of the change was within noise).
     #[inline(always)]
     fn slots(&self) -> Slots {
         let mut alive = [M8::FALSE; SLOTS];
@@ -463,7 +465,7 @@ impl Chunk {
         // 3. Dynamics.
         let prev_acc = self.acc[0];
         let prev_steer = self.steer_rate[0];
-        let turned = self.integrate(p, &acc, &steer, act, &before.occ);
+        let turned = self.integrate(p, &acc, &steer, act, &before);
         // 4. Derived kinematics and removal of actors that left their section.
         self.refresh_and_remove(p, act, &turned, &before.occ);
         lanes(|l| self.tick[l] += active[l] as u32);
@@ -471,7 +473,7 @@ impl Chunk {
         let after = self.slots();
         self.label_slots(p, act, &after);
         // 6. The ego's outcome.
-        self.ego_outcome(ctx, &active, &prev_acc, &prev_steer, &after.occ);
+        self.ego_outcome(ctx, &active, &prev_acc, &prev_steer, &after);
         // 7. Features, outputs, same-step auto-reset.
         self.write_features_slots::<AVX>(p, out.features, &after);
         for l in 0..LANES {
@@ -525,16 +527,16 @@ impl Chunk {
         acc: &[F8; SLOTS],
         steer: &[F8; SLOTS],
         active: M8,
-        occ: &[bool; SLOTS],
+        slots: &Slots,
     ) -> [bool; SLOTS] {
         // dt = 0 freezes a lane (p.dt * 1.0 is p.dt exactly).
         let dt = p.dt * active.select(F8::splat(1.0), F8::splat(0.0));
         let mut turned = [false; SLOTS];
         for k in 0..SLOTS {
-            if !occ[k] {
+            if !slots.occ[k] {
                 continue;
             }
-            let moves = active & M8::from_flags(&self.alive[k]);
+            let moves = active & slots.alive[k];
             let x = Pose8 {
                 px: F8(self.px[k]),
                 py: F8(self.py[k]),

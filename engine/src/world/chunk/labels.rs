@@ -134,7 +134,7 @@ impl Chunk {
     #[inline(always)]
     pub(super) fn label_priority(&mut self, alive: &[M8; SLOTS]) {
         // A loop, not `std::array::from_fn`: its closure over `self` stayed a call, compiled
-        // without the step's AVX2 (eight calls with `vzeroupper` each, 5% of the step).
+        // without the step's AVX2 (eight calls a tick, each with a `vzeroupper`).
         let mut waiting = [M8::FALSE; SLOTS];
         for k in 0..SLOTS {
             waiting[k] = (alive[k] & M8::has_bit(&self.mask[k], P::HasStoppedInStopRegion.bit()))

@@ -12,7 +12,7 @@ impl Chunk {
         active: &[bool; LANES],
         prev_acc: &[f32; LANES],
         prev_steer: &[f32; LANES],
-        occ: &[bool; SLOTS],
+        slots: &Slots,
     ) {
         let p = ctx.p;
         let lay = &p.layout;
@@ -21,10 +21,10 @@ impl Chunk {
         let mut hit = M8::FALSE;
         let reach2 = (2.0 * lay.half_length).powi(2) + (2.0 * lay.half_width).powi(2);
         let (ex, ey, ec, es) = (F8(self.cx[0]), F8(self.cy[0]), F8(self.cos[0]), F8(self.sin[0]));
-        for j in (1..SLOTS).filter(|&j| occ[j]) {
+        for j in (1..SLOTS).filter(|&j| slots.occ[j]) {
             let (jx, jy) = (F8(self.cx[j]), F8(self.cy[j]));
             let (dx, dy) = (jx - ex, jy - ey);
-            let near = M8::from_flags(&self.alive[j]) & (dx * dx + dy * dy).le(F8::splat(reach2));
+            let near = slots.alive[j] & (dx * dx + dy * dy).le(F8::splat(reach2));
             if near.any() {
                 let (jc, js) = (F8(self.cos[j]), F8(self.sin[j]));
                 hit = hit
