@@ -32,9 +32,10 @@ use tamp_engine::config::{EngineConfig, default_ego_x};
 use tamp_engine::layout::{Layout, Road};
 use tamp_engine::rng::Rng;
 use tamp_engine::scenario::spawn_ego_on_curve;
-use tamp_engine::{Generator, Predicate, WorldSpec};
+use tamp_engine::{Generator, WorldSpec};
 
 use super::EgoObs;
+use super::stop::stopped_in_region;
 use super::training::{OptionSpec, add_traffic, drive_in_lane, ego};
 
 /// The Default option's spec.
@@ -87,10 +88,6 @@ impl OptionSpec for DefaultOption {
     fn base_control(&self, obs: &EgoObs) -> [f32; 2] {
         drive_in_lane(obs)
     }
-}
-
-fn stopped_in_region(obs: &EgoObs) -> bool {
-    obs.ego.holds(Predicate::InStopRegion) && obs.ego.holds(Predicate::HasStoppedInStopRegion)
 }
 
 /// Default's training worlds: the ego placed as in the test environments (SPEC 3: x in
