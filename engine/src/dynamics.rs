@@ -7,7 +7,7 @@
 //! where it inlines and vectorises.
 
 use crate::math::simd::F8;
-use crate::math::{clamp, clamp8, sin_cos, tan, tan8};
+use crate::math::{clamp, clamp8, sin_cos, tan};
 
 /// A vehicle's physical state: rear axle (m), heading (rad), speed (m/s), steering (rad).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,18 +51,13 @@ pub struct Pose8 {
     pub psi: F8,
 }
 
-/// `euler_step` on eight lanes, with a per-lane `dt` (zero freezes a lane): the same
-/// operations in the same order, so each lane is bitwise equal to the scalar step.
-#[inline(always)]
-pub fn euler_step8(x: Pose8, cos_theta: F8, sin_theta: F8, a: F8, psi_dot: F8, dt: F8, m: &Model) -> Pose8 {
-    euler_step8_tan(x, cos_theta, sin_theta, tan8(x.psi), a, psi_dot, dt, m)
-}
-
-/// `euler_step8` with `tan(psi)` given: `tan8(x.psi)` or a value with the same bits (the
-/// world passes its cached `tan_psi`, computed when `psi` last changed).
+/// `euler_step` on eight lanes, with a per-lane `dt` (zero freezes a lane) and the heading's
+/// sine and cosine and tan(psi) given (`tan8(x.psi)` or a value with its bits: the world
+/// passes the ones it caches, recomputed when theta or psi last changed): the same operations
+/// in the same order, so each lane is bitwise equal to the scalar step.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn euler_step8_tan(
+pub fn euler_step8(
     x: Pose8,
     cos_theta: F8,
     sin_theta: F8,
@@ -90,6 +85,7 @@ pub fn step(x: Pose, a: f32, psi_dot: f32, m: &Model) -> Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::tan8;
 
     /// Closed form for constant speed and steering: a circle of radius L / tan(psi).
     fn arc(x0: Pose, t: f64, l: f64) -> (f64, f64, f64) {
@@ -187,7 +183,7 @@ mod tests {
         let (a, sr) = (lanes(|l| l as f32 * 0.6 - 2.0), lanes(|l| 1.0 - l as f32 * 0.3));
         let dt = lanes(|l| if l == 3 { 0.0 } else { 0.1 });
         let (s8, c8) = crate::math::sin_cos8(x.theta);
-        let y = euler_step8(x, c8, s8, a, sr, dt, &m);
+        let y = euler_step8(x, c8, s8, tan8(x.psi), a, sr, dt, &m);
         for l in 0..crate::LANES {
             let p = Pose {
                 px: x.px.0[l],

@@ -155,20 +155,6 @@ mod tests {
     }
 
     #[test]
-    fn tan8_lanes_equal_the_scalar_tan() {
-        // The world caches tan(psi) from either (`Chunk::refresh_vehicle`, `Chunk::integrate`).
-        let mut x = -0.6f32;
-        while x < 0.6 {
-            let v = F8(std::array::from_fn(|l| x + l as f32 * 1.3e-4));
-            let t = tan8(v);
-            for l in 0..crate::LANES {
-                assert_eq!(t.0[l].to_bits(), tan(v.0[l]).to_bits(), "tan({})", v.0[l]);
-            }
-            x += 1.1e-3;
-        }
-    }
-
-    #[test]
     fn quadrant_bits_agree_with_the_rounded_integer() {
         // The two low bits of `q` and of `q + 1` (all `sin_cos` reads), from the rounding's
         // bits and from `q as i32`, over |y| < 2^21 on a dense grid and at every rounding
@@ -229,6 +215,7 @@ mod tests {
 
     #[test]
     fn eight_lane_functions_equal_the_scalar_ones_bitwise() {
+        // The world's cached tan(psi) comes from either (`Chunk::refresh_vehicle`, `integrate`).
         let mut x = -60.0f32;
         while x < 60.0 {
             let v = F8(std::array::from_fn(|l| x + l as f32 * 0.013_7));

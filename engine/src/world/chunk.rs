@@ -18,7 +18,7 @@
 //! 6. the ego's outcome: collision, off-road, goal, timeout, reward, LTL monitors,
 //! 7. features, then same-step auto-reset.
 
-use crate::dynamics::{Pose8, euler_step8_tan};
+use crate::dynamics::{Pose8, euler_step8};
 use crate::features::{self, FEATURES};
 use crate::layout::Layout;
 use crate::math::simd::{F8, Flag, I8, M8};
@@ -544,7 +544,7 @@ impl Chunk {
                 v: F8(self.v[k]),
                 psi: F8(self.psi[k]),
             };
-            let y = euler_step8_tan(
+            let y = euler_step8(
                 x,
                 F8(self.cos[k]),
                 F8(self.sin[k]),
