@@ -30,7 +30,7 @@ mod vec_env;
 pub use checkpoint::{ExportMeta, export_safetensors};
 pub use ddpg::{Ddpg, DdpgConfig, Engine};
 pub use dqn::{Dqn, DqnConfig, Exploration};
-pub use mlp::{Mlp, OutputActivation};
+pub use mlp::{FrozenMlp, Mlp, OutputActivation};
 pub use replay::{Batch, ReplayBuffer};
 pub use rng::Rng;
 pub use train::{CurveRow, Policy, Progress, TrainHook, TrainReport, evaluate, write_curve_csv};

@@ -15,9 +15,11 @@ use crate::rng::Rng;
 
 mod adam;
 mod backward;
+mod frozen;
 mod train;
 
 pub use adam::Adam;
+pub use frozen::FrozenMlp;
 
 /// How the last layer's pre-activation becomes the output.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -124,7 +126,7 @@ impl Mlp {
 
     /// One sample: `x [in] -> out [out]`. No allocation for layers up to 512 wide.
     pub fn forward(&self, x: &[f32], out: &mut [f32]) {
-        let max = self.layers.iter().map(|l| l.out_dim).max().unwrap_or(0);
+        let max = self.max_width(0);
         if max > STACK_WIDTH {
             return self.forward_batch(x, 1, out);
         }
@@ -133,33 +135,44 @@ impl Mlp {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `detect` says `Avx2` only where the CPU has AVX2.
             Isa::Avx2 => unsafe { self.forward_avx2(x, out, max) },
-            isa => self.forward_on(isa, x, out, max),
+            isa => self.forward_from(isa, 0, x, out, max),
         }
+    }
+
+    /// The widest output of layers `first..`.
+    fn max_width(&self, first: usize) -> usize {
+        self.layers[first.min(self.layers.len())..]
+            .iter()
+            .map(|l| l.out_dim)
+            .max()
+            .unwrap_or(0)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn forward_avx2(&self, x: &[f32], out: &mut [f32], max: usize) {
-        self.forward_on(Isa::Avx2, x, out, max);
+        self.forward_from(Isa::Avx2, 0, x, out, max);
     }
 
+    /// Layers `first..` on the input `x` of layer `first` (at most `max` wide, at most
+    /// [`STACK_WIDTH`]), then the output activation.
     #[inline(always)]
-    fn forward_on(&self, isa: Isa, x: &[f32], out: &mut [f32], max: usize) {
+    fn forward_from(&self, isa: Isa, first: usize, x: &[f32], out: &mut [f32], max: usize) {
         if max <= 64 {
-            self.forward_stack::<64>(isa, x, out);
+            self.forward_stack::<64>(isa, first, x, out);
         } else {
-            self.forward_stack::<STACK_WIDTH>(isa, x, out);
+            self.forward_stack::<STACK_WIDTH>(isa, first, x, out);
         }
     }
 
     #[inline(always)]
-    fn forward_stack<const W: usize>(&self, isa: Isa, x: &[f32], out: &mut [f32]) {
+    fn forward_stack<const W: usize>(&self, isa: Isa, first: usize, x: &[f32], out: &mut [f32]) {
         let mut bufa = [0.0f32; W];
         let mut bufb = [0.0f32; W];
         let (mut cur, mut nxt) = (&mut bufa[..], &mut bufb[..]);
         let n = self.layers.len();
-        for (l, layer) in self.layers.iter().enumerate() {
-            let input: &[f32] = if l == 0 {
+        for (l, layer) in self.layers.iter().enumerate().skip(first) {
+            let input: &[f32] = if l == first {
                 &x[..layer.in_dim]
             } else {
                 &cur[..layer.in_dim]

@@ -125,6 +125,7 @@ pub fn build_options(
             let path = policy_path(&pretrained_dir(), stem);
             let q =
                 load_policy(&path, options.len()).map_err(|e| BadInput(format!("--prior learned: {e:#}")))?;
+            let q = tamp_learners::FrozenMlp::new(q);
             let n = options.len();
             Arc::new(Softmax {
                 q: move |f: &[f32], out: &mut [f32]| q.forward(f, &mut out[..n]),

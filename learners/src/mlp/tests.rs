@@ -297,3 +297,59 @@ fn simd_dispatch_is_bitwise_identical_to_the_baseline_kernels() {
         assert!(got[2 * o..].iter().all(|v| *v == 7.0), "{isa:?}");
     }
 }
+
+#[test]
+fn frozen_forward_is_bitwise_the_dense_forward() {
+    // The zero-skipping first layer against `Mlp::forward` (itself held to `dot` above): the
+    // shipped shapes and odd ones (tails, partial row groups, a layer past 32 rows), inputs
+    // that are mostly zeros of both signs (as the planner's features are) mixed with awkward
+    // values, NaN and infinities, and layers with a non-finite weight (which run dense).
+    let mut rng = Rng::new(21);
+    let pool = awkward_pool(&mut rng, 1 << 14);
+    let shapes: [(&[usize], OutputActivation); 7] = [
+        (&[96, 32, 2], OutputActivation::Tanh),
+        (&[96, 32, 8], OutputActivation::Identity),
+        (&[96, 256, 2], OutputActivation::Tanh),
+        (&[13, 70, 17, 1], OutputActivation::Tanh),
+        (&[263, 40, 9], OutputActivation::Identity),
+        (&[7, 5, 3], OutputActivation::Tanh),
+        (&[96, 2], OutputActivation::Tanh),
+    ];
+    for (widths, output) in shapes {
+        for poison in [None, Some(f32::INFINITY), Some(f32::NAN)] {
+            let mut mlp = Mlp::new_random(widths, output, &mut rng);
+            if let Some(p) = poison {
+                let w = &mut mlp.layers[0].weight;
+                let k = (rng.next_u64() % w.len() as u64) as usize;
+                w[k] = p;
+            }
+            let frozen = FrozenMlp::new(mlp.clone());
+            let (i, o) = (mlp.in_dim(), mlp.out_dim());
+            for sample in 0..200 {
+                let zeros = [0.0, 0.5, 0.8, 0.95, 1.0][sample % 5];
+                let x: Vec<f32> = (0..i)
+                    .map(|_| {
+                        let u = rng.uniform();
+                        if u < zeros {
+                            if rng.uniform() < 0.5 { 0.0 } else { -0.0 }
+                        } else if u < zeros + 0.01 {
+                            [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][(rng.next_u64() % 3) as usize]
+                        } else if rng.uniform() < 0.5 {
+                            pool[(rng.next_u64() % pool.len() as u64) as usize]
+                        } else {
+                            rng.normal() as f32
+                        }
+                    })
+                    .collect();
+                let (mut want, mut got) = (vec![0.0; o], vec![f32::NAN; o]);
+                mlp.forward(&x, &mut want);
+                frozen.forward(&x, &mut got);
+                assert_eq!(
+                    bits(&got),
+                    bits(&want),
+                    "{widths:?}, poison {poison:?}, sample {sample}"
+                );
+            }
+        }
+    }
+}

@@ -10,7 +10,7 @@ pub type EndToEndPolicy = Box<dyn Fn(&[f32]) -> [f32; 2] + Send + Sync>;
 /// `crate::train::end_to_end_policy` (`configs/pretrained/end_to_end_<hidden>.safetensors`).
 /// Its error (e.g. the policy file is missing) makes the row "not available: <why>".
 pub fn end_to_end_policy(hidden: usize) -> anyhow::Result<EndToEndPolicy> {
-    let net = crate::train::end_to_end_policy(hidden)?;
+    let net = tamp_learners::FrozenMlp::new(crate::train::end_to_end_policy(hidden)?);
     Ok(Box::new(move |features: &[f32]| {
         let mut u = [0.0f32; 2];
         net.forward(features, &mut u);

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use tamp_engine::FEATURES;
-use tamp_learners::Mlp;
+use tamp_learners::{FrozenMlp, Mlp};
 
 use super::default::DefaultOption;
 use super::finish::Finish;
@@ -45,7 +45,7 @@ pub fn spec_by_name(name: &str) -> Option<Arc<dyn OptionSpec>> {
 /// actor (`Control::BaseLaw`) the actor's output is zero, so the spec's law drives alone.
 pub struct LearnedOption {
     pub spec: Arc<dyn OptionSpec>,
-    pub actor: Option<Mlp>,
+    pub actor: Option<FrozenMlp>,
 }
 
 impl DrivingOption for LearnedOption {
@@ -141,7 +141,7 @@ pub fn option_set_with(
     for spec in specs(control) {
         let actor = match control {
             Control::BaseLaw => None,
-            _ => Some(actor(&control.stem(spec.name()))?),
+            _ => Some(FrozenMlp::new(actor(&control.stem(spec.name()))?)),
         };
         options.push(Arc::new(LearnedOption { spec, actor }));
     }
