@@ -59,8 +59,9 @@ fn full_throttle_fails_the_stop_worlds() {
     assert!(c[0] < 8, "{c:?}");
 }
 
-/// A training start spread moves the ego off its lane centre and the road direction, within
-/// its bounds, and leaves every other vehicle where the option's own generator put it.
+/// A training start spread moves the ego off its lane centre and the road direction and turns
+/// its wheel, within its bounds, and leaves every other vehicle where the option's own
+/// generator put it.
 #[test]
 fn start_spread_moves_only_the_ego() {
     use tamp::options::training::{Control, Controlled, OptionSpec, StartSpread};
@@ -72,19 +73,20 @@ fn start_spread_moves_only_the_ego() {
     let spread = StartSpread {
         lateral: 0.75,
         heading: 0.15,
+        steering: 0.4,
     };
     assert!(
         StartSpread {
             lateral: f32::NAN,
-            heading: 0.0
+            ..StartSpread::default()
         }
         .validate()
         .is_err()
     );
     assert!(
         StartSpread {
-            lateral: 0.0,
-            heading: 2.0
+            heading: 2.0,
+            ..StartSpread::default()
         }
         .validate()
         .is_err()
@@ -99,17 +101,18 @@ fn start_spread_moves_only_the_ego() {
             g0.generate(&cfg, &layout, &mut Rng::for_world(3, w, 0), &mut a);
             g1.generate(&cfg, &layout, &mut Rng::for_world(3, w, 0), &mut b);
             let (e0, e1) = (*a.ego().unwrap(), *b.ego().unwrap());
-            let (dy, dth) = (
+            let (dy, dth, dpsi) = (
                 e1.lat_offset - e0.lat_offset,
                 e1.heading_offset - e0.heading_offset,
+                e1.steering - e0.steering,
             );
             assert!(
-                dy.abs() <= 0.75 && dth.abs() <= 0.15,
-                "{}: {dy} {dth}",
+                dy.abs() <= 0.75 && dth.abs() <= 0.15 && dpsi.abs() <= 0.4,
+                "{}: {dy} {dth} {dpsi}",
                 spec.name()
             );
             assert_eq!((e1.s, e1.v, e1.lane), (e0.s, e0.v, e0.lane));
-            moved += usize::from(dy != 0.0 && dth != 0.0);
+            moved += usize::from(dy != 0.0 && dth != 0.0 && dpsi != 0.0);
             let others = |s: &WorldSpec| s.iter().skip(1).map(|(_, v)| *v).collect::<Vec<_>>();
             assert_eq!(others(&a), others(&b), "{}", spec.name());
         }

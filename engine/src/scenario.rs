@@ -46,6 +46,8 @@ pub struct VehicleSpec {
     pub lat_offset: f32,
     /// Heading relative to the road direction, rad.
     pub heading_offset: f32,
+    /// Steering angle psi, rad (within the vehicle's bound; 0 = the wheel straight).
+    pub steering: f32,
     /// Speed, m/s.
     pub v: f32,
     /// If it is already stopped in its stop region: how long ago it stopped, s (for queues
@@ -62,6 +64,7 @@ impl VehicleSpec {
             s,
             lat_offset: 0.0,
             heading_offset: 0.0,
+            steering: 0.0,
             v,
             stopped_for: None,
         }

@@ -74,6 +74,45 @@ fn constant_controls_follow_the_closed_form_arc() {
 }
 
 #[test]
+fn a_world_spawned_with_the_wheel_turned_follows_the_arc_from_its_first_tick() {
+    // The spawn's steering angle must reach the dynamics (and the cached tan(psi)) at once:
+    // the same closed-form circle, held from tick 0, and a steering beyond the bound spawns
+    // at the bound.
+    let mut cfg = EngineConfig::default();
+    cfg.time.dt = 0.0005;
+    let ego = VehicleSpec {
+        steering: 0.05,
+        ..ego_at(5.0, 0, 8.0)
+    };
+    let mut b = placed(&cfg, &spec_of(ego, &[]));
+    let start = b.vehicle(0, 0).unwrap();
+    assert_eq!(start.psi, 0.05);
+    let t = 0.8f64;
+    let n = (t / cfg.time.dt as f64).round() as usize;
+    for _ in 0..n {
+        b.step(Some(&[[0.0, 0.0]]));
+    }
+    let end = b.vehicle(0, 0).unwrap();
+    let (v, th0, l) = (start.v as f64, start.theta as f64, cfg.vehicle.wheelbase as f64);
+    let k = (start.psi as f64).tan() / l;
+    let th = th0 + v * k * t;
+    let ex = start.px as f64 + (th.sin() - th0.sin()) / k;
+    let ey = start.py as f64 - (th.cos() - th0.cos()) / k;
+    let err = ((end.px as f64 - ex).powi(2) + (end.py as f64 - ey).powi(2)).sqrt();
+    assert!(err < 5e-3, "position error {err} m");
+    assert!((end.theta as f64 - th).abs() < 1e-3);
+    let wound = VehicleSpec {
+        steering: -2.0,
+        ..ego_at(5.0, 0, 0.0)
+    };
+    let b = placed(&EngineConfig::default(), &spec_of(wound, &[]));
+    assert_eq!(
+        b.vehicle(0, 0).unwrap().psi,
+        -EngineConfig::default().vehicle.psi_max
+    );
+}
+
+#[test]
 fn hand_computed_predicate_table() {
     let cfg = EngineConfig::default();
     // Ego stopped mid stop region, lane 0; a cross-road car inside the intersection box;

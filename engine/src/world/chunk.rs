@@ -370,6 +370,7 @@ impl Chunk {
             self.py[k][l] = cy - layout.centre_offset * s;
             self.theta[k][l] = theta;
             self.v[k][l] = v.v;
+            self.psi[k][l] = v.steering.clamp(-ctx.p.psi_max, ctx.p.psi_max);
             self.alive[k][l] = Flag::TRUE;
             self.kind[k][l] = v.kind as u8;
             self.road[k][l] = road as u8;

@@ -361,19 +361,21 @@ pub struct StartSpread {
     pub lateral: f32,
     /// rad
     pub heading: f32,
+    /// The steering angle psi, rad (uniform in [-steering, steering]; at most psi_max).
+    pub steering: f32,
 }
 
 impl StartSpread {
     pub fn is_none(&self) -> bool {
-        self.lateral == 0.0 && self.heading == 0.0
+        self.lateral == 0.0 && self.heading == 0.0 && self.steering == 0.0
     }
 
     pub fn validate(&self) -> Result<(), String> {
         let ok = |x: f32, max: f32| x.is_finite() && (0.0..=max).contains(&x);
-        if !ok(self.lateral, 1.5) || !ok(self.heading, 0.5) {
+        if !ok(self.lateral, 1.5) || !ok(self.heading, 0.5) || !ok(self.steering, 0.5) {
             return Err(format!(
-                "lateral must be in [0, 1.5] m and heading in [0, 0.5] rad, got {} and {}",
-                self.lateral, self.heading
+                "lateral must be in [0, 1.5] m, heading and steering in [0, 0.5] rad, got {}, {} and {}",
+                self.lateral, self.heading, self.steering
             ));
         }
         Ok(())
@@ -391,10 +393,14 @@ impl Generator for SpreadWorlds {
         let (l, h) = (self.spread.lateral, self.spread.heading);
         // Both draws always happen, so a world's other vehicles never depend on the spread.
         let (dy, dth) = (rng.range_f32(-l, l), rng.range_f32(-h, h));
+        // Drawn only when asked for, so a spread without it keeps its worlds.
+        let s = self.spread.steering;
+        let dpsi = if s > 0.0 { rng.range_f32(-s, s) } else { 0.0 };
         if let Some(&ego) = out.ego() {
             out.set_ego(VehicleSpec {
                 lat_offset: ego.lat_offset + dy,
                 heading_offset: ego.heading_offset + dth,
+                steering: ego.steering + dpsi,
                 ..ego
             });
         }
