@@ -55,7 +55,16 @@ fn constant_controls_follow_the_closed_form_arc() {
     }
     let start = b.vehicle(0, 0).unwrap();
     assert!((start.psi - 0.05).abs() < 1e-5);
-    let t = 0.8f64;
+    let end = hold_and_check_arc(&cfg, &mut b, 0.8);
+    assert!((end.v - 8.0).abs() < 1e-5);
+    assert_eq!(b.status(0).reason, Reason::Running);
+}
+
+/// Holds the wheel and the speed of world 0's ego for `t` s and checks it drove the bicycle
+/// model's circle from where it was (position within 5 mm, heading within 1 mrad); returns
+/// its end state.
+fn hold_and_check_arc(cfg: &EngineConfig, b: &mut WorldBatch, t: f64) -> VehicleView {
+    let start = b.vehicle(0, 0).unwrap();
     let n = (t / cfg.time.dt as f64).round() as usize;
     for _ in 0..n {
         b.step(Some(&[[0.0, 0.0]]));
@@ -69,8 +78,7 @@ fn constant_controls_follow_the_closed_form_arc() {
     let err = ((end.px as f64 - ex).powi(2) + (end.py as f64 - ey).powi(2)).sqrt();
     assert!(err < 5e-3, "position error {err} m");
     assert!((end.theta as f64 - th).abs() < 1e-3);
-    assert!((end.v - 8.0).abs() < 1e-5);
-    assert_eq!(b.status(0).reason, Reason::Running);
+    end
 }
 
 #[test]
@@ -85,22 +93,8 @@ fn a_world_spawned_with_the_wheel_turned_follows_the_arc_from_its_first_tick() {
         ..ego_at(5.0, 0, 8.0)
     };
     let mut b = placed(&cfg, &spec_of(ego, &[]));
-    let start = b.vehicle(0, 0).unwrap();
-    assert_eq!(start.psi, 0.05);
-    let t = 0.8f64;
-    let n = (t / cfg.time.dt as f64).round() as usize;
-    for _ in 0..n {
-        b.step(Some(&[[0.0, 0.0]]));
-    }
-    let end = b.vehicle(0, 0).unwrap();
-    let (v, th0, l) = (start.v as f64, start.theta as f64, cfg.vehicle.wheelbase as f64);
-    let k = (start.psi as f64).tan() / l;
-    let th = th0 + v * k * t;
-    let ex = start.px as f64 + (th.sin() - th0.sin()) / k;
-    let ey = start.py as f64 - (th.cos() - th0.cos()) / k;
-    let err = ((end.px as f64 - ex).powi(2) + (end.py as f64 - ey).powi(2)).sqrt();
-    assert!(err < 5e-3, "position error {err} m");
-    assert!((end.theta as f64 - th).abs() < 1e-3);
+    assert_eq!(b.vehicle(0, 0).unwrap().psi, 0.05);
+    hold_and_check_arc(&cfg, &mut b, 0.8);
     let wound = VehicleSpec {
         steering: -2.0,
         ..ego_at(5.0, 0, 0.0)
