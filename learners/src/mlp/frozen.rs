@@ -54,8 +54,9 @@ pub struct FrozenMlp {
 
 impl FrozenMlp {
     /// Prepares `mlp`. The skipping kernel is used where it applies: a hidden first layer
-    /// (ReLU, so at least two layers), at most `8 * MAX_CHUNKS + 7` inputs, every layer at most
-    /// 512 wide, every first-layer weight finite.
+    /// (ReLU, so at least two layers) whose output is the second layer's input, 1 to
+    /// `8 * MAX_CHUNKS + 7` inputs, every layer at most 512 wide, every first-layer weight
+    /// finite; elsewhere [`FrozenMlp::forward`] runs [`Mlp::forward`].
     pub fn new(mlp: Mlp) -> Self {
         let mut frozen = Self {
             weight_t: Vec::new(),
@@ -69,7 +70,10 @@ impl FrozenMlp {
         };
         let (i, o) = (first.in_dim, first.out_dim);
         let applies = frozen.mlp.layers.len() >= 2
+            && frozen.mlp.layers[1].in_dim == o
+            && i > 0
             && i / 8 <= MAX_CHUNKS
+            && o > 0
             && o <= STACK_WIDTH
             && frozen.rest_max <= STACK_WIDTH
             && first.weight.len() == i * o
