@@ -176,50 +176,13 @@ unsafe fn first_layer_avx2(wt: &[f32], bias: &[f32], i: usize, rows: usize, x: &
     unsafe { _mm256_storeu_si256(chunks.as_mut_ptr().cast(), nonzero) };
     let (pw, px) = (wt.as_ptr(), x.as_ptr());
     for g in (0..rows).step_by(GROUP) {
-        // Accumulators a_k of rows g .. g + 32 (one row per lane, four registers), folded
-        // into P and Q as soon as both terms of a sum exist: no 1 KB array to clear and spill.
-        // Plain calls, no closure: one compiled out of line would lose AVX2.
+        // P and Q of rows g .. g + 32, one row per lane. Plain calls, no closure: one
+        // compiled out of line would lose AVX2.
         // SAFETY (each call): `chunks[k]` names chunks below body / 8; rows of `wt` hold
         // `rows >= g + GROUP` values.
         let pg = unsafe { pw.add(g) };
-        let (t0, t4) = unsafe {
-            (
-                lane_terms(chunks[0], 0, px, pg, rows),
-                lane_terms(chunks[4], 4, px, pg, rows),
-            )
-        };
-        let mut p = [zero; 4];
-        for b in 0..4 {
-            p[b] = _mm256_add_ps(t0[b], t4[b]);
-        }
-        let (t1, t5) = unsafe {
-            (
-                lane_terms(chunks[1], 1, px, pg, rows),
-                lane_terms(chunks[5], 5, px, pg, rows),
-            )
-        };
-        for b in 0..4 {
-            p[b] = _mm256_add_ps(p[b], _mm256_add_ps(t1[b], t5[b]));
-        }
-        let (t2, t6) = unsafe {
-            (
-                lane_terms(chunks[2], 2, px, pg, rows),
-                lane_terms(chunks[6], 6, px, pg, rows),
-            )
-        };
-        let mut q = [zero; 4];
-        for b in 0..4 {
-            q[b] = _mm256_add_ps(t2[b], t6[b]);
-        }
-        let (t3, t7) = unsafe {
-            (
-                lane_terms(chunks[3], 3, px, pg, rows),
-                lane_terms(chunks[7], 7, px, pg, rows),
-            )
-        };
-        for b in 0..4 {
-            q[b] = _mm256_add_ps(q[b], _mm256_add_ps(t3[b], t7[b]));
-        }
+        let p = unsafe { pair_sums(&chunks, 0, px, pg, rows) };
+        let q = unsafe { pair_sums(&chunks, 2, px, pg, rows) };
         // The tail s, from +0 over inputs body..i in order, as the dense kernels sum it.
         let mut tail = [zero; 4];
         for c in body..i {
@@ -241,6 +204,47 @@ unsafe fn first_layer_avx2(wt: &[f32], bias: &[f32], i: usize, rows: usize, x: &
             }
         }
     }
+}
+
+/// `(a_j + a_{j+4}) + (a_{j+1} + a_{j+5})` for four 8-row blocks: P for `j = 0`, Q for
+/// `j = 2`. Each accumulator is folded in as soon as both terms of its sum exist, so no array
+/// of all eight is cleared and spilled.
+///
+/// # Safety
+/// As [`lane_terms`], for lanes `j`, `j + 1`, `j + 4` and `j + 5`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn pair_sums(
+    chunks: &[u32; 8],
+    j: usize,
+    x: *const f32,
+    w: *const f32,
+    rows: usize,
+) -> [std::arch::x86_64::__m256; 4] {
+    use std::arch::x86_64::*;
+    // SAFETY: the caller's.
+    let (a, b) = unsafe {
+        (
+            lane_terms(chunks[j], j, x, w, rows),
+            lane_terms(chunks[j + 4], j + 4, x, w, rows),
+        )
+    };
+    let mut s = [_mm256_setzero_ps(); 4];
+    for r in 0..4 {
+        s[r] = _mm256_add_ps(a[r], b[r]);
+    }
+    // SAFETY: the caller's.
+    let (a, b) = unsafe {
+        (
+            lane_terms(chunks[j + 1], j + 1, x, w, rows),
+            lane_terms(chunks[j + 5], j + 5, x, w, rows),
+        )
+    };
+    for r in 0..4 {
+        s[r] = _mm256_add_ps(s[r], _mm256_add_ps(a[r], b[r]));
+    }
+    s
 }
 
 /// Accumulator `a_k` for four 8-row blocks: the sum of `w[c, ..32] * x[c]` over the inputs
