@@ -3,7 +3,8 @@
 //! in a binary that builds in about a minute, without the learners.
 //!
 //! `cargo build --release -p tamp-engine --example step_profile`, then
-//! `perf record target/release/examples/step_profile [steps]` (default 2,000 ticks).
+//! `perf record target/release/examples/step_profile [steps] [worlds]` (default 2,000 ticks
+//! of 4,096 worlds; one world shows what a search's one-world step pays for eight lanes).
 //! To see the step's phases apart, build with `RUSTFLAGS="-C target-cpu=native"` in a
 //! separate `CARGO_TARGET_DIR` after marking them `#[inline(never)]` (with the target CPU's
 //! features everywhere, the un-inlined phases keep the dispatched step's instructions).
@@ -14,14 +15,15 @@ use std::time::Instant;
 use tamp_engine::{AutoReset, EngineConfig, ScenarioSet, TrafficScenario, WorldBatch};
 
 fn main() {
-    let steps: usize = match std::env::args().nth(1).map(|s| s.parse()) {
-        None => 2_000,
+    let arg = |i: usize, default: usize| match std::env::args().nth(i).map(|s| s.parse()) {
+        None => default,
         Some(Ok(n)) if n > 0 => n,
         Some(_) => {
-            eprintln!("usage: step_profile [steps > 0]");
+            eprintln!("usage: step_profile [steps > 0] [worlds > 0]");
             std::process::exit(2);
         }
     };
+    let (steps, worlds) = (arg(1, 2_000), arg(2, 4096));
     rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build_global()
@@ -31,7 +33,6 @@ fn main() {
         .expect("a shipped scenario")
         .clone();
     scenario.cars = [5, 5];
-    let worlds = 4096;
     let mut batch = WorldBatch::new(
         &EngineConfig::default(),
         Arc::new(TrafficScenario::new(scenario)),

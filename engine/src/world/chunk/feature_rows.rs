@@ -14,20 +14,21 @@ impl Chunk {
     #[inline(always)]
     pub(super) fn write_features_slots<const AVX: bool>(&self, p: &Params, out: &mut [f32], slots: &Slots) {
         let lay = &p.layout;
-        let inv_h = 1.0 / p.horizon;
         // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none,
         // and that slot's fields, selected as the scan goes (slot 0's where there is none;
         // masked below). Selecting costs one blend per field and role; gathering by index
         // afterwards cost one scalar insert per field, role and lane.
-        let mut best = [I8::splat(-1); 6];
         let mut best_d = [F8::splat(f32::INFINITY); 6];
-        let mut n_cx = [F8(self.cx[0]); 6];
-        let mut n_cy = [F8(self.cy[0]); 6];
-        let mut n_v = [F8(self.v[0]); 6];
-        let mut n_acc = [F8(self.acc[0]); 6];
-        let mut n_mask = [self.mask[0]; 6];
-        let mut n_stop_tick = [I8(self.stop_tick[0]); 6];
-        let mut n_cleared = [M8::from_flags(&self.cleared[0]); 6];
+        let mut n = Selection {
+            best: [I8::splat(-1); 6],
+            cx: [F8(self.cx[0]); 6],
+            cy: [F8(self.cy[0]); 6],
+            v: [F8(self.v[0]); 6],
+            acc: [F8(self.acc[0]); 6],
+            mask: [self.mask[0]; 6],
+            stop_tick: [I8(self.stop_tick[0]); 6],
+            cleared: [M8::from_flags(&self.cleared[0]); 6],
+        };
         let (ex, ey) = (F8(self.cx[0]), F8(self.cy[0]));
         let mid_y = F8::splat(0.5 * (lay.box_y[0] + lay.box_y[1]));
         for j in (1..SLOTS).filter(|&j| slots.occ[j]) {
@@ -58,21 +59,20 @@ impl Chunk {
                 }
                 let better = candidate & d.lt(best_d[r]);
                 best_d[r] = better.select(d, best_d[r]);
-                best[r] = better.select_i(I8::splat(j as i32), best[r]);
-                n_cx[r] = better.select(cx, n_cx[r]);
-                n_cy[r] = better.select(cy, n_cy[r]);
-                n_v[r] = better.select(v, n_v[r]);
-                n_acc[r] = better.select(acc, n_acc[r]);
-                n_mask[r] = better.select_u(self.mask[j], n_mask[r]);
-                n_stop_tick[r] = better.select_i(stop_tick, n_stop_tick[r]);
-                n_cleared[r] = M8(better.select_u(cleared.0, n_cleared[r].0));
+                n.best[r] = better.select_i(I8::splat(j as i32), n.best[r]);
+                n.cx[r] = better.select(cx, n.cx[r]);
+                n.cy[r] = better.select(cy, n.cy[r]);
+                n.v[r] = better.select(v, n.v[r]);
+                n.acc[r] = better.select(acc, n.acc[r]);
+                n.mask[r] = better.select_u(self.mask[j], n.mask[r]);
+                n.stop_tick[r] = better.select_i(stop_tick, n.stop_tick[r]);
+                n.cleared[r] = M8(better.select_u(cleared.0, n.cleared[r].0));
             }
         }
         // Every feature is computed for the eight lanes at once (one column per feature),
-        // then the columns are transposed into the rows of `out`.
-        let splat = F8::splat;
-        let zero = splat(0.0);
-        let mut col = [zero; FEATURES];
+        // then the columns are transposed into the rows of `out`. The columns are built as
+        // array literals, never zero-filled first: a zeroed 3 KB buffer was a `memset` call
+        // in the middle of the step, and every live register spilled around it.
         let (v, psi, mask) = (F8(self.v[0]), F8(self.psi[0]), self.mask[0]);
         let lat = ey;
         let main_lane_lat = |lane: F8| lay.surface_lat[0][0] + (lane + 0.5) * lay.lane_width;
@@ -80,54 +80,47 @@ impl Chunk {
         let nearest = main_lane_lat(F8::from_u8(&self.lane[0]));
         let v_ref = F8(self.v_ref);
         let a_scale = p.accel_max.max(-p.accel_min);
-        col[0] = v / p.v_max;
-        col[1] = v_ref / p.v_max;
-        col[REF_LANE_FEATURE] = (lat - reference) / (1.5 * lay.lane_width);
-        col[3] = psi / p.psi_max;
-        col[4] = v * F8(self.tan_psi[0]) / p.wheelbase / p.max_yaw_rate;
-        col[5] = wrap_angle8(F8(self.theta[0])) / std::f32::consts::PI;
-        col[6] = F8::from_u8(&self.lane[0]);
-        col[7] = (lat - nearest) / (0.5 * lay.lane_width);
-        col[8] = F8(self.acc[0]) / a_scale;
-        col[9] = F8(self.steer_rate[0]) / p.psi_dot_max;
-        predicate_columns(
-            &mask,
-            &mut col[features::EGO..features::EGO + features::PREDICATES],
-        );
+        const { assert!(REF_LANE_FEATURE == 2 && features::EGO == 10) };
+        let ego = [
+            v / p.v_max,
+            v_ref / p.v_max,
+            (lat - reference) / (1.5 * lay.lane_width),
+            psi / p.psi_max,
+            v * F8(self.tan_psi[0]) / p.wheelbase / p.max_yaw_rate,
+            wrap_angle8(F8(self.theta[0])) / std::f32::consts::PI,
+            F8::from_u8(&self.lane[0]),
+            (lat - nearest) / (0.5 * lay.lane_width),
+            F8(self.acc[0]) / a_scale,
+            F8(self.steer_rate[0]) / p.psi_dot_max,
+        ];
         let tick = I8(std::array::from_fn(|l| self.tick[l] as i32));
-        for role in 0..6 {
-            let present = !best[role].lt(I8::splat(0));
-            let m = n_mask[role];
-            let waiting = M8::has_bit(&m, P::HasStoppedInStopRegion.bit()).and_not(n_cleared[role]);
-            let waited = (tick - n_stop_tick[role]).to_f32() * p.dt / p.waited_scale;
-            let mut block = [zero; features::NEIGHBOUR];
-            block[0] = horizon_response8(ex - n_cx[role], inv_h);
-            block[1] = horizon_response8(ey - n_cy[role], inv_h);
-            block[2] = n_v[role] / p.v_max;
-            block[3] = n_acc[role] / a_scale;
-            block[4] = waiting.select(waited.min(splat(1.0)), zero);
-            predicate_columns(&m, &mut block[5..]);
-            // Selected in registers, then stored: a select into memory can become a masked
-            // store, which is slow (microcoded) on AMD.
-            let o = features::neighbour_offset(role);
-            for (c, x) in col[o..o + features::NEIGHBOUR].iter_mut().zip(block) {
-                *c = present.select(x, zero);
-            }
-        }
+        let columns = Columns {
+            ego,
+            predicates: predicate_columns(&mask),
+            neighbours: [
+                neighbour_block(p, &n, 0, ex, ey, tick, a_scale),
+                neighbour_block(p, &n, 1, ex, ey, tick, a_scale),
+                neighbour_block(p, &n, 2, ex, ey, tick, a_scale),
+                neighbour_block(p, &n, 3, ex, ey, tick, a_scale),
+                neighbour_block(p, &n, 4, ex, ey, tick, a_scale),
+                neighbour_block(p, &n, 5, ex, ey, tick, a_scale),
+            ],
+        };
+        let col = columns.as_array();
         if self.live.iter().all(|&l| l) {
             #[cfg(target_arch = "x86_64")]
             // The detection is a cached load: kept so that no call can be unsound.
             if AVX && std::arch::is_x86_feature_detected!("avx") {
                 // SAFETY: the CPU has AVX.
-                unsafe { clamped_rows_avx(&col, out) };
+                unsafe { clamped_rows_avx(col, out) };
                 return;
             }
-            clamped_rows(&col, out);
+            clamped_rows(col, out);
         } else {
             // The last chunk of a batch: only its live lanes have rows.
             for l in (0..LANES).filter(|&l| self.live[l]) {
                 let row = &mut out[l * FEATURES..(l + 1) * FEATURES];
-                for (o, x) in row.iter_mut().zip(&col) {
+                for (o, x) in row.iter_mut().zip(col) {
                     *o = clamp(x.0[l], -1.0, 1.0);
                 }
             }
@@ -261,9 +254,103 @@ fn horizon_response8(d: F8, inv_h: f32) -> F8 {
 
 /// The `Predicate::FEATURE_BLOCK` bits of `mask` as 0/1 columns.
 #[inline(always)]
-fn predicate_columns(mask: &[u32; LANES], out: &mut [F8]) {
-    for (o, p) in out.iter_mut().zip(P::FEATURE_BLOCK) {
-        *o = M8::has_bit(mask, p.bit()).select(F8::splat(1.0), F8::splat(0.0));
+fn predicate_columns(mask: &[u32; LANES]) -> [F8; features::PREDICATES] {
+    const { assert!(features::PREDICATES == 8) };
+    let b = P::FEATURE_BLOCK;
+    [
+        predicate_column(mask, b[0]),
+        predicate_column(mask, b[1]),
+        predicate_column(mask, b[2]),
+        predicate_column(mask, b[3]),
+        predicate_column(mask, b[4]),
+        predicate_column(mask, b[5]),
+        predicate_column(mask, b[6]),
+        predicate_column(mask, b[7]),
+    ]
+}
+
+#[inline(always)]
+fn predicate_column(mask: &[u32; LANES], p: P) -> F8 {
+    M8::has_bit(mask, p.bit()).select(F8::splat(1.0), F8::splat(0.0))
+}
+
+/// Per neighbour role, the slot selected (-1 for none) and its fields (slot 0's where there
+/// is none).
+struct Selection {
+    best: [I8; 6],
+    cx: [F8; 6],
+    cy: [F8; 6],
+    v: [F8; 6],
+    acc: [F8; 6],
+    mask: [[u32; LANES]; 6],
+    stop_tick: [I8; 6],
+    cleared: [M8; 6],
+}
+
+/// One role's feature block (all zeros where no neighbour is present). A function, not a
+/// closure: a closure in the step is compiled without the step's AVX2 when it is not inlined.
+#[inline(always)]
+fn neighbour_block(
+    p: &Params,
+    n: &Selection,
+    role: usize,
+    ex: F8,
+    ey: F8,
+    tick: I8,
+    a_scale: f32,
+) -> [F8; features::NEIGHBOUR] {
+    let splat = F8::splat;
+    let zero = splat(0.0);
+    let inv_h = 1.0 / p.horizon;
+    let present = !n.best[role].lt(I8::splat(0));
+    let m = &n.mask[role];
+    let waiting = M8::has_bit(m, P::HasStoppedInStopRegion.bit()).and_not(n.cleared[role]);
+    let waited = (tick - n.stop_tick[role]).to_f32() * p.dt / p.waited_scale;
+    let b = predicate_columns(m);
+    let block = [
+        horizon_response8(ex - n.cx[role], inv_h),
+        horizon_response8(ey - n.cy[role], inv_h),
+        n.v[role] / p.v_max,
+        n.acc[role] / a_scale,
+        waiting.select(waited.min(splat(1.0)), zero),
+        b[0],
+        b[1],
+        b[2],
+        b[3],
+        b[4],
+        b[5],
+        b[6],
+        b[7],
+    ];
+    // Selected in registers, then stored: a select into memory can become a masked store,
+    // which is slow (microcoded) on AMD.
+    let mut out = block;
+    for (o, x) in out.iter_mut().zip(block) {
+        *o = present.select(x, zero);
+    }
+    out
+}
+
+/// The feature columns in `features`' layout, each block built whole (so nothing is zeroed
+/// first), read by the transposers as one `[F8; FEATURES]`.
+#[repr(C)]
+struct Columns {
+    ego: [F8; features::EGO],
+    predicates: [F8; features::PREDICATES],
+    neighbours: [[F8; features::NEIGHBOUR]; features::NEIGHBOURS.len()],
+}
+
+impl Columns {
+    #[inline(always)]
+    fn as_array(&self) -> &[F8; FEATURES] {
+        const {
+            assert!(std::mem::size_of::<Columns>() == std::mem::size_of::<[F8; FEATURES]>());
+            assert!(std::mem::align_of::<Columns>() == std::mem::align_of::<[F8; FEATURES]>());
+        };
+        // SAFETY: `Columns` is `repr(C)` and made of `F8` arrays only, so it has no padding
+        // and is laid out as `FEATURES` consecutive `F8`s (size and alignment checked above),
+        // every one of them initialised.
+        unsafe { &*(self as *const Columns).cast::<[F8; FEATURES]>() }
     }
 }
 
