@@ -6,7 +6,7 @@ use std::time::Instant;
 use tamp_engine::{Reason, WorldBatch};
 
 use crate::mcts::{Planner, SearchResult};
-use crate::options::EgoObs;
+use crate::options::{EgoObs, reached_goal};
 
 /// One planning step of an episode.
 #[derive(Clone, Debug)]
@@ -101,7 +101,7 @@ pub fn run_observed_episode(
             world.step_serial(Some(&controls));
             reward += world.rewards()[w];
             observer.on_tick(world, w, &step);
-            if world.status(w).done || option.goal(&EgoObs::of(world, w)) || observer.stop() {
+            if world.status(w).done || reached_goal(option.as_ref(), world, w) || observer.stop() {
                 break;
             }
         }

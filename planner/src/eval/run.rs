@@ -13,7 +13,7 @@ use crate::mcts::SearchConfig;
 use crate::mcts::prior::PriorSource;
 use crate::mcts::road::RoadEnv;
 use crate::mcts::search::{Group, StopRule};
-use crate::options::{EgoObs, OptionSet};
+use crate::options::{EgoObs, OptionSet, reached_goal};
 
 use super::policy::EndToEndPolicy;
 use super::{WorldOutcome, WorldStart};
@@ -318,7 +318,7 @@ impl LaneWorker {
                     e.world.step_serial(Some(&controls));
                     self.ticks += 1;
                     e.reward += e.world.rewards()[0];
-                    if e.world.status(0).done || option.goal(&EgoObs::of(&e.world, 0)) {
+                    if e.world.status(0).done || reached_goal(option.as_ref(), &e.world, 0) {
                         break;
                     }
                 }

@@ -9,7 +9,7 @@ use tamp_engine::{AutoReset, EngineConfig, LANES, ScenarioSet, TrafficScenario, 
 
 use super::prior::PriorSource;
 use super::search::{BatchEnv, Expansion, Finished, RolloutPick};
-use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
+use crate::options::{EgoObs, MAX_OPTIONS, OptionSet, reached_goal};
 
 /// Options of a set that may start in world `w` of `batch`, as a bit mask.
 pub fn allowed_options(options: &OptionSet, batch: &WorldBatch, w: usize) -> u8 {
@@ -179,7 +179,7 @@ impl RoadEnv {
 
     /// Whether lane `l`'s option `o` has reached its goal.
     fn at_goal(&self, l: usize, o: usize) -> bool {
-        self.options.options[o].goal(&EgoObs::of(&self.batch, l))
+        reached_goal(self.options.options[o].as_ref(), &self.batch, l)
     }
 }
 

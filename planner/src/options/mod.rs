@@ -74,6 +74,18 @@ pub trait DrivingOption: Send + Sync {
     fn goal(&self, _obs: &EgoObs) -> bool {
         false
     }
+    /// Whether `goal` can ever hold. An option that keeps the default `goal` (it always runs
+    /// its whole duration) may say `false`, so that drivers skip building the observation a
+    /// `goal` call reads at every tick; `true` is always correct.
+    fn has_goal(&self) -> bool {
+        true
+    }
+}
+
+/// `option.goal(obs)`, the observation built only where the option has a goal.
+#[inline]
+pub fn reached_goal(option: &dyn DrivingOption, batch: &WorldBatch, w: usize) -> bool {
+    option.has_goal() && option.goal(&EgoObs::of(batch, w))
 }
 
 /// An ordered set of options, with the one the "Manual" prior prefers.

@@ -67,6 +67,9 @@ impl DrivingOption for Turn {
     fn can_start(&self, obs: &EgoObs) -> bool {
         obs.ego.lane != self.to_lane
     }
+    fn has_goal(&self) -> bool {
+        false // no goal: it runs its whole duration
+    }
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
         [
             0.0,
@@ -95,6 +98,9 @@ impl DrivingOption for Brake {
     fn letter(&self) -> char {
         self.letter
     }
+    fn has_goal(&self) -> bool {
+        false // no goal: it runs its whole duration
+    }
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
         [-self.decel, keep_lane(obs)]
     }
@@ -112,6 +118,9 @@ impl DrivingOption for StopAtGoal {
     }
     fn letter(&self) -> char {
         'G'
+    }
+    fn has_goal(&self) -> bool {
+        false // no goal: it runs its whole duration
     }
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
         let p = obs.params;
@@ -143,6 +152,9 @@ impl DrivingOption for Accelerate {
     }
     fn letter(&self) -> char {
         'A'
+    }
+    fn has_goal(&self) -> bool {
+        false // no goal: it runs its whole duration
     }
     fn act(&self, obs: &EgoObs) -> [f32; 2] {
         let p = obs.params;
@@ -235,6 +247,37 @@ mod tests {
             assert_eq!(b.status(0).reason, tamp_engine::Reason::Running);
             assert!(max_dev < 0.6, "{from}->{to}: overshoot {max_dev}");
             assert!((ego.v - 11.0).abs() < 1e-4, "constant velocity");
+        }
+    }
+
+    /// `has_goal() == false` lets drivers skip `goal`: it must then never hold. Each Simple
+    /// option driven from starts before, at and past the stop region, in both lanes.
+    #[test]
+    fn options_that_declare_no_goal_never_reach_one() {
+        let set = simple_set();
+        let skipping: Vec<_> = set.options.iter().filter(|o| !o.has_goal()).collect();
+        assert_eq!(
+            skipping.len(),
+            set.options.len(),
+            "every Simple option runs its whole duration"
+        );
+        for o in skipping {
+            for (x, lane, v) in [(0.0, 0u8, 9.0), (30.0, 1, 6.0), (41.0, 0, 0.0), (48.0, 1, 4.0)] {
+                let mut b = world(x, lane, v);
+                b.begin_option(0, None);
+                for t in 0..60 {
+                    assert!(
+                        !o.goal(&EgoObs::of(&b, 0)),
+                        "{} at tick {t} from x = {x}",
+                        o.name()
+                    );
+                    let u = o.act(&EgoObs::of(&b, 0));
+                    b.step(Some(&[u]));
+                    if b.status(0).done {
+                        break;
+                    }
+                }
+            }
         }
     }
 
