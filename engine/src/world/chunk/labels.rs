@@ -123,6 +123,9 @@ impl Chunk {
                 & M8::eq_u8s(&self.lane[j], &self.lane[0])
                 & F8(self.v[j]).le(splat(p.stop_speed))
                 & ahead.gt(zero);
+            if !parked.any() {
+                continue; // what the select below gives: no lane has a stopped car ahead here
+            }
             let behind_it = curve(ahead - p.length - p.min_gap);
             v_ref = parked.select(v_ref.min(behind_it), v_ref);
         }
