@@ -14,8 +14,8 @@
 #
 # Caveats: `rep` string instructions count once per iteration (a `memset` of 3 KB counts about
 # 3,000), and the count is a proxy for time only where the code is compute-bound, as the step
-# is: 1,307 instructions per world-step ran in about 88 ns on a 2.6 GHz AMD EPYC (Zen 5), over
-# five a cycle. Confirm a kept change's time with `step_profile` itself, alternating builds.
+# is: 1,307 instructions per world-step ran in about 88 ns on a 2.6 GHz AMD EPYC (Zen 5), 229
+# cycles at that clock. Confirm a kept change's time with `step_profile`, alternating builds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! command -v valgrind > /dev/null; then
