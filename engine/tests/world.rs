@@ -106,6 +106,100 @@ fn a_world_spawned_with_the_wheel_turned_follows_the_arc_from_its_first_tick() {
     );
 }
 
+/// SPEC 8's features of a hand-placed world one tick after its start, from its vehicles'
+/// states and the formulas: the ego block, each neighbour's block where `features` puts its
+/// role, all zeros for the roles nobody fills, and every predicate column the bit of that
+/// vehicle's mask. The ego starts with its wheel turned and gets a nonzero control, so that
+/// no two ego features share a value.
+#[test]
+fn features_of_a_hand_placed_world_follow_the_spec() {
+    use tamp_engine::features::{EGO, NEIGHBOUR, PREDICATES, neighbour_offset};
+    let cfg = EngineConfig::default();
+    let mut ego = ego_at(5.0, 1, 8.0);
+    ego.steering = 0.1;
+    let ahead = VehicleSpec::new(Kind::Traffic, Road::Main, 1, 19.0, 5.0);
+    let other_behind = VehicleSpec::new(Kind::Traffic, Road::Main, 0, 0.0, 7.0);
+    let mut b = placed(&cfg, &spec_of(ego, &[ahead, other_behind]));
+    b.step(Some(&[[1.5, 0.4]]));
+    assert_eq!(b.status(0).reason, Reason::Running);
+    let f = &b.features()[..FEATURES];
+    let p = b.params();
+    let lay = &p.layout;
+    let h = |d: f32| {
+        let m = (1.0 - d.abs() / p.horizon).max(0.0);
+        if d < 0.0 {
+            -m
+        } else if d > 0.0 {
+            m
+        } else {
+            1.0
+        }
+    };
+    let close = |got: f32, want: f32, what: &str| {
+        assert!((got - want).abs() <= 1e-5, "{what}: {got} against {want}");
+    };
+    let bits = |mask: u32, at: usize, who: &str| {
+        for (k, pred) in P::FEATURE_BLOCK.iter().enumerate() {
+            let want = if pred.holds(mask) { 1.0 } else { 0.0 };
+            close(f[at + k], want, &format!("{who}'s {}", pred.name()));
+        }
+    };
+    let a_scale = p.accel_max.max(-p.accel_min);
+    let e = b.vehicle(0, 0).unwrap();
+    let centre = lay.lane_centre_lat(Road::Main, 1);
+    let want = [
+        e.v / p.v_max,
+        // SPEC 7: the limit, or the braking curve to the stop point where that is lower.
+        (2.0 * p.idm_b * (lay.stop_point[0] - e.cx))
+            .sqrt()
+            .min(p.speed_limit)
+            / p.v_max,
+        (e.cy - centre) / (1.5 * lay.lane_width),
+        e.psi / p.psi_max,
+        e.v * e.psi.tan() / p.wheelbase / p.max_yaw_rate,
+        e.theta / std::f32::consts::PI,
+        1.0,
+        (e.cy - centre) / (0.5 * lay.lane_width),
+        e.acc / a_scale,
+        e.steer_rate / p.psi_dot_max,
+    ];
+    for (k, w) in want.into_iter().enumerate() {
+        close(f[k], w, &format!("ego feature {k}"));
+    }
+    // A swap of any two of these columns would go unseen if two values were equal.
+    let moving = [0, 1, 3, 4, 5, 6, 8, 9].map(|k| f[k]);
+    for (i, x) in moving.iter().enumerate() {
+        assert!(
+            moving[..i].iter().all(|y| y != x),
+            "ego features {moving:?} distinct"
+        );
+    }
+    bits(e.mask, EGO, "the ego");
+    let views: Vec<VehicleView> = b.vehicles(0).filter(|v| v.slot != 0).collect();
+    // Roles: 0 ahead, 1 behind, 2 other lane ahead, 3 other lane behind, 4 and 5 cross road.
+    for (role, who) in [(0, &views[0]), (3, &views[1])] {
+        let o = neighbour_offset(role);
+        close(f[o], h(e.cx - who.cx), "dx");
+        close(f[o + 1], h(e.cy - who.cy), "dy");
+        close(f[o + 2], who.v / p.v_max, "v");
+        close(f[o + 3], who.acc / a_scale, "a");
+        close(f[o + 4], 0.0, "waited");
+        bits(who.mask, o + 5, &format!("role {role}"));
+    }
+    assert!(
+        f[neighbour_offset(0)] < 0.0 && f[neighbour_offset(3)] > 0.0,
+        "ahead and behind signs"
+    );
+    for role in [1, 2, 4, 5] {
+        let o = neighbour_offset(role);
+        assert!(
+            f[o..o + NEIGHBOUR].iter().all(|&x| x == 0.0),
+            "role {role} is absent"
+        );
+    }
+    assert_eq!(EGO + PREDICATES, neighbour_offset(0));
+}
+
 #[test]
 fn hand_computed_predicate_table() {
     let cfg = EngineConfig::default();

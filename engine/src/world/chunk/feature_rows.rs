@@ -344,6 +344,8 @@ impl Columns {
     #[inline(always)]
     fn as_array(&self) -> &[F8; FEATURES] {
         const {
+            // `features`' layout: the blocks where `neighbour_offset` puts them.
+            assert!(features::neighbour_offset(0) == features::EGO + features::PREDICATES);
             assert!(std::mem::size_of::<Columns>() == std::mem::size_of::<[F8; FEATURES]>());
             assert!(std::mem::align_of::<Columns>() == std::mem::align_of::<[F8; FEATURES]>());
         };
