@@ -4,8 +4,9 @@
 //! hold while it runs (`formula`), an initiation condition (`can_start`) and a termination
 //! condition (`goal`, besides the fixed duration, a violation or the end of the episode,
 //! which the runner handles; `has_goal` says whether it can hold at all, so that drivers call
-//! it through `reached_goal` and skip the observation for options that have none). Options see the ego through `EgoObs`: the feature vector the
-//! learned policies were trained on, and the ego's physical state for hand-coded ones.
+//! it through `reached_goal` and skip the observation for options that have none). Options
+//! see the ego through `EgoObs`: the feature vector the learned policies were trained on, and
+//! the ego's physical state for hand-coded ones.
 
 mod default;
 mod finish;

@@ -11,7 +11,7 @@ use tamp_learners::{ActionSpace, Actions, StepOut, VecEnv};
 
 use crate::mcts::road::allowed_options;
 use crate::options::training::{OptionSpec, Outcome, compose};
-use crate::options::{EgoObs, OptionSet};
+use crate::options::{EgoObs, OptionSet, reached_goal};
 
 /// The whole task as one "option": the full-task worlds (0-6 cars, 50% stopped car ahead),
 /// success = leaving the section at its end, the world's own 60 s limit (end-to-end DDPG).
@@ -618,7 +618,7 @@ impl VecEnv for HighLevelEnv {
                     done[w] = true;
                     // Read now: a finished world's later outputs read "not active".
                     ended[w] = (self.batch.terminated()[w], self.batch.reasons()[w]);
-                } else if self.set.options[chosen[w]].goal(&EgoObs::of(&self.batch, w)) {
+                } else if reached_goal(self.set.options[chosen[w]].as_ref(), &self.batch, w) {
                     running[w] = false;
                     held.push((w, self.batch.snapshot(w)));
                 }

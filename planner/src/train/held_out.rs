@@ -14,7 +14,7 @@ use super::{EVAL_SEED, HIGH_LEVEL_SETS, full_task_generator, high_level_set, hig
 use crate::mcts::road::allowed_options;
 use crate::options::learned::{load_policy, policy_path, specs};
 use crate::options::training::{Control, OptionSpec, Outcome};
-use crate::options::{EgoObs, MAX_OPTIONS, OptionSet};
+use crate::options::{EgoObs, MAX_OPTIONS, OptionSet, reached_goal};
 use tamp_engine::WorldBatch;
 use tamp_engine::rng::Rng;
 
@@ -222,7 +222,7 @@ pub fn eval_high_level(
                 continue;
             }
             left[w] -= 1;
-            if set.options[current[w]].goal(&EgoObs::of(&batch, w)) {
+            if reached_goal(set.options[current[w]].as_ref(), &batch, w) {
                 left[w] = 0;
             }
         }
