@@ -158,6 +158,25 @@ impl Mlp {
     /// [`STACK_WIDTH`]), then the output activation.
     #[inline(always)]
     fn forward_from(&self, isa: Isa, first: usize, x: &[f32], out: &mut [f32], max: usize) {
+        if let [last] = &self.layers[first.min(self.layers.len())..] {
+            // Only the output layer is left (`FrozenMlp` after its first layer, for a net with
+            // one hidden layer): `forward_stack`'s last-layer call and `finish`, without its
+            // buffers and loop.
+            let (i, o) = (last.in_dim, last.out_dim);
+            affine_with(
+                isa,
+                &last.weight,
+                &last.bias,
+                i,
+                o,
+                &x[..i],
+                1,
+                &mut out[..o],
+                false,
+            );
+            self.finish(&mut out[..o]);
+            return;
+        }
         if max <= 64 {
             self.forward_stack::<64>(isa, first, x, out);
         } else {

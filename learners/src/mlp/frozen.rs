@@ -133,24 +133,6 @@ impl FrozenMlp {
             // SAFETY: `new` built `weight_t` as `[i, rows]` and `bias` as `[rows]`, `rows` a
             // multiple of GROUP and at most the buffer; `x` holds `i` values; AVX2 is here.
             unsafe { first_layer_avx2(&self.weight_t, &self.bias, i, self.rows, x, &mut hidden) };
-            if let [_, last] = &self.mlp.layers[..] {
-                // One hidden layer (the paper's nets): `forward_stack`'s last-layer call and
-                // its `finish`, without the buffers and the loop it keeps for deeper nets.
-                let o_last = last.out_dim;
-                super::affine_with(
-                    Isa::Avx2,
-                    &last.weight,
-                    &last.bias,
-                    last.in_dim,
-                    o_last,
-                    &hidden[..o],
-                    1,
-                    &mut out[..o_last],
-                    false,
-                );
-                self.mlp.finish(&mut out[..o_last]);
-                return;
-            }
             self.mlp
                 .forward_from(Isa::Avx2, 1, &hidden[..o], out, self.rest_max);
         } else {
