@@ -635,6 +635,88 @@ fn restores_and_option_starts_keep_the_features_of_a_full_rewrite() {
     assert_eq!(checked, 300);
 }
 
+/// Lazy features: steps skip them, and whatever a batch goes through (steps, option starts,
+/// restores of fresh snapshots from another batch and of its own out-of-date ones), a refresh
+/// gives the bits an eager batch in the same state holds; until then they read as absent.
+#[test]
+fn lazy_features_refresh_to_the_bits_of_eager_ones() {
+    let n = 20; // two full chunks and a partial one
+    let mut eager = batch("full-task", n, 5, AutoReset::NextStep);
+    let mut lazy = batch("full-task", n, 5, AutoReset::NextStep);
+    lazy.set_lazy_features(true);
+    let f_eager = eager.add_option_formula("G in_initial_lane").unwrap();
+    let f_lazy = lazy.add_option_formula("G in_initial_lane").unwrap();
+    let mut other = batch("stopped-car", n, 9, AutoReset::NextStep);
+    let mut rng = tamp_engine::rng::Rng::new(23);
+    let mut controls = vec![[0.0f32; 2]; n];
+    let (mut saved_eager, mut saved_lazy) = (eager.snapshot(0), lazy.snapshot(0));
+    let row = |b: &WorldBatch, w: usize| {
+        b.world_features(w)
+            .map(|f| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+    };
+    let (mut compared, mut stale_restores) = (0, 0);
+    for tick in 0..200 {
+        for c in controls.iter_mut() {
+            *c = [rng.unit_f32() * 2.0 - 1.0, rng.unit_f32() * 2.0 - 1.0];
+        }
+        eager.step(Some(&controls));
+        lazy.step(Some(&controls));
+        assert!(
+            (0..n).all(|w| lazy.world_features(w).is_none()),
+            "tick {tick}: a lazy step wrote features"
+        );
+        let starts = |f: u8| {
+            (0..n)
+                .filter(move |w| (w + tick) % 3 == 0)
+                .map(move |w| (w, (w % 2 == 0).then_some(f)))
+        };
+        eager.begin_options(starts(f_eager));
+        lazy.begin_options(starts(f_lazy));
+        if tick % 7 == 0 {
+            other.step(None);
+            let snaps: Vec<_> = (0..n).step_by(6).map(|w| other.snapshot(w)).collect();
+            eager.restore_many(snaps.iter().enumerate().map(|(k, s)| (k * 6, s)));
+            lazy.restore_many(snaps.iter().enumerate().map(|(k, s)| (k * 6, s)));
+        }
+        if tick % 5 == 0 {
+            // The lazy batch's own snapshot, taken while out of date, restored into a chunk
+            // refreshed in between: the chunk must read as out of date again.
+            let (next_eager, next_lazy) = (eager.snapshot(13), lazy.snapshot(13));
+            assert_eq!(
+                next_eager, next_lazy,
+                "tick {tick}: the snapshots hold the same world"
+            );
+            lazy.refresh_features(9);
+            assert!(
+                lazy.world_features(13).is_some(),
+                "a refresh brings the whole chunk up to date"
+            );
+            eager.restore(9, &saved_eager);
+            lazy.restore(9, &saved_lazy);
+            stale_restores += 1;
+            // (Tick 0 restores the batch's first snapshot, taken before any lazy step.)
+            assert!(
+                lazy.world_features(9).is_none() || tick == 0,
+                "tick {tick}: a stale restore kept the chunk fresh"
+            );
+            (saved_eager, saved_lazy) = (next_eager, next_lazy);
+        }
+        for w in (0..n).filter(|w| (w + tick) % 4 == 0) {
+            lazy.refresh_features(w);
+            assert_eq!(row(&lazy, w), row(&eager, w), "tick {tick}, world {w}");
+            compared += 1;
+        }
+        for w in 0..n {
+            assert_eq!(lazy.snapshot(w), eager.snapshot(w), "tick {tick}, world {w}");
+        }
+    }
+    lazy.set_lazy_features(false);
+    let bits = |f: &[f32]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(lazy.features()), bits(eager.features()));
+    assert_eq!(lazy.rewards(), eager.rewards());
+    assert!(compared > 500 && stale_restores == 40);
+}
+
 #[test]
 fn auto_reset_modes() {
     // A world that ends at once: the ego is placed over the stopped car.

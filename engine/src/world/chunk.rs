@@ -139,13 +139,17 @@ macro_rules! soa {
 
         /// The complete state of one world, copied out of (and back into) a chunk lane:
         /// what the planner forks. Plain data, about 0.7 KiB.
-        #[derive(Clone, Debug, PartialEq)]
+        #[derive(Clone, Debug)]
         pub struct WorldSnapshot {
             $(pub(crate) $vf: [$vt; SLOTS],)*
             $(pub(crate) $wf: $wt,)*
             /// The world's features at the snapshot (a function of the fields above, kept
             /// so a restore copies them instead of computing a whole chunk's again).
             pub(crate) features: [f32; FEATURES],
+            /// Whether `features` are the state's: false for a snapshot of a batch with lazy
+            /// features taken while its chunk's were out of date (a restore then marks the
+            /// chunk out of date too). Not in `to_bytes`: only fresh snapshots are saved.
+            pub(crate) features_fresh: bool,
         }
 
         impl Chunk {
@@ -170,6 +174,7 @@ macro_rules! soa {
                     $($vf: std::array::from_fn(|k| self.$vf[k][l]),)*
                     $($wf: self.$wf[l],)*
                     features: [0.0; FEATURES],
+                    features_fresh: true,
                 }
             }
 
@@ -186,10 +191,22 @@ macro_rules! soa {
             }
         }
 
+        /// The same world: the same state, and the same features where both snapshots have
+        /// them up to date (they are a function of the state; a snapshot of a batch with lazy
+        /// features may lack them).
+        impl PartialEq for WorldSnapshot {
+            fn eq(&self, other: &WorldSnapshot) -> bool {
+                $(self.$vf == other.$vf &&)*
+                $(self.$wf == other.$wf &&)*
+                (!(self.features_fresh && other.features_fresh) || self.features == other.features)
+            }
+        }
+
         impl WorldSnapshot {
             /// The snapshot as bytes: every field in declaration order, little-endian, bools
             /// as one byte (what a training checkpoint stores of its worlds).
             pub fn to_bytes(&self, out: &mut Vec<u8>) {
+                debug_assert!(self.features_fresh, "a snapshot with out-of-date features is never saved");
                 $(self.$vf.put(out);)*
                 $(self.$wf.put(out);)*
                 self.features.put(out);
@@ -203,6 +220,7 @@ macro_rules! soa {
                     $($vf: Plain::get(input)?,)*
                     $($wf: Plain::get(input)?,)*
                     features: Plain::get(input)?,
+                    features_fresh: true,
                 };
                 input.is_empty().then_some(s)
             }
@@ -298,6 +316,9 @@ pub(crate) struct StepCtx<'a> {
     pub generator: &'a dyn Generator,
     pub seed: u64,
     pub auto_reset: AutoReset,
+    /// Whether the step writes the features (false: the batch's lazy features; a same-step
+    /// auto-reset writes them anyway, since the terminal features are copied out).
+    pub features: bool,
 }
 
 /// `f(l)` for every lane. A plain loop: `Iterator::for_each` stayed an out-of-line call,
@@ -476,7 +497,9 @@ impl Chunk {
         // 6. The ego's outcome.
         self.ego_outcome(ctx, &active, &prev_acc, &prev_steer, &after);
         // 7. Features, outputs, same-step auto-reset.
-        self.write_features_slots::<AVX>(p, out.features, &after);
+        if ctx.features || ctx.auto_reset == AutoReset::SameStep {
+            self.write_features_slots::<AVX>(p, out.features, &after);
+        }
         for l in 0..LANES {
             if !self.live[l] {
                 continue;
@@ -768,6 +791,7 @@ mod tests {
                 generator: &generator,
                 seed: 3,
                 auto_reset,
+                features: true,
             };
             let mut spec = WorldSpec::default();
             let mut a = Chunk::new();

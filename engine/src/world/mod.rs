@@ -7,6 +7,10 @@
 //!   features at once (learners, planners);
 //! - `rollout`: many ticks per task, the policy called per chunk inside the worker, which
 //!   removes the per-tick fork-join (measured 30-50% of a tick at W = 4096).
+//!
+//! With `set_lazy_features(true)` the steps skip the features and chunks hold them out of
+//! date until `refresh_features` (for callers that read them now and then: the search over
+//! the Simple options).
 
 mod chunk;
 mod ending;
@@ -187,6 +191,7 @@ macro_rules! ctx {
             generator: $b.generator.as_ref(),
             seed: $b.seed,
             auto_reset: $b.auto_reset,
+            features: !$b.lazy_features,
         }
     };
 }
@@ -203,6 +208,11 @@ pub struct WorldBatch {
     out: Outputs,
     /// Per chunk: its features need rewriting (scratch of the batched restore / option start).
     dirty: Vec<bool>,
+    /// Steps leave the features alone ([`WorldBatch::set_lazy_features`]).
+    lazy_features: bool,
+    /// Per chunk: its features are out of date (after a lazy step, or a restore of a snapshot
+    /// taken while they were, until the next refresh or writing step).
+    stale: Vec<bool>,
 }
 
 impl WorldBatch {
@@ -230,6 +240,8 @@ impl WorldBatch {
             chunks: vec![Chunk::new(); n_chunks],
             out: Outputs::new(n_chunks * LANES),
             dirty: vec![false; n_chunks],
+            lazy_features: false,
+            stale: vec![false; n_chunks],
         };
         batch.reset_all();
         Ok(batch)
@@ -298,6 +310,7 @@ impl WorldBatch {
                 chunk.write_features::<false>(ctx.p, out.features);
                 clear_outputs(&mut out);
             });
+        self.stale.fill(false);
     }
 
     /// Resets world `w` to the world (seed, index, episode) of this batch's generator.
@@ -313,6 +326,7 @@ impl WorldBatch {
         chunk.start_episodes(fresh, &ctx);
         let out = self.out.chunk(c);
         chunk.write_features::<false>(&self.params, out.features);
+        self.stale[c] = false;
         out.reward[l] = 0.0;
         out.terminated[l] = false;
         out.truncated[l] = false;
@@ -333,6 +347,7 @@ impl WorldBatch {
         fresh[l] = true;
         chunk.start_episodes(fresh, &ctx);
         chunk.write_features::<false>(&self.params, self.out.chunk(c).features);
+        self.stale[c] = false;
     }
 
     /// One tick of every world. `ego` gives one `[a, psi_dot]` per world, or `None` for the
@@ -369,6 +384,7 @@ impl WorldBatch {
                 };
                 chunk.step(ego, &ctx, &mut out, spec);
             });
+        self.mark_stepped(self.steps_write_features());
     }
 
     /// One tick of every world on the calling thread, chunk after chunk: for callers that
@@ -395,6 +411,53 @@ impl WorldBatch {
             let mut out = self.out.chunk(c);
             chunk.step(ego, &ctx, &mut out, &mut spec);
         }
+        self.mark_stepped(self.steps_write_features());
+    }
+
+    /// Whether the steps write the features: always unless lazy, and with a same-step reset
+    /// (whose terminal features are copied out).
+    fn steps_write_features(&self) -> bool {
+        !self.lazy_features || self.auto_reset == AutoReset::SameStep
+    }
+
+    /// After a step: every chunk's features are up to date if it wrote them (even where a
+    /// restore had left them out of date), out of date otherwise.
+    fn mark_stepped(&mut self, wrote: bool) {
+        self.stale.fill(!wrote);
+    }
+
+    /// Lazy features: steps skip the features (a third of a step), for callers that read
+    /// them only now and then (the search over the Simple options, whose controls read the
+    /// vehicles, not the features). While a world's are out of date
+    /// [`WorldBatch::world_features`] returns `None` and [`WorldBatch::refresh_features`]
+    /// brings them up to date, to the same bits an eager step writes. `rollout` (whose policy
+    /// reads the features every tick) and batches with same-step auto-reset (whose terminal
+    /// features are copied out) always write them. Turning lazy features off refreshes.
+    pub fn set_lazy_features(&mut self, lazy: bool) {
+        self.lazy_features = lazy;
+        if !lazy {
+            self.refresh_all_features();
+        }
+    }
+
+    /// Brings world `w`'s features (its chunk's) up to date; free where they are.
+    pub fn refresh_features(&mut self, w: usize) {
+        let c = w / LANES;
+        if std::mem::take(&mut self.stale[c]) {
+            self.chunks[c].write_features::<false>(&self.params, self.out.chunk(c).features);
+        }
+    }
+
+    fn refresh_all_features(&mut self) {
+        for w in (0..self.n_worlds).step_by(LANES) {
+            self.refresh_features(w);
+        }
+    }
+
+    /// World `w`'s features (`FEATURES` long), or `None` while they are out of date (lazy
+    /// features: [`WorldBatch::refresh_features`]).
+    pub fn world_features(&self, w: usize) -> Option<&[f32]> {
+        (!self.stale[w / LANES]).then(|| &self.out.features[w * FEATURES..(w + 1) * FEATURES])
     }
 
     /// `steps` ticks of every world with the ego under the manual policy, many ticks per
@@ -417,7 +480,13 @@ impl WorldBatch {
     where
         F: Fn(usize, &[f32], &mut [[f32; 2]]) + Sync,
     {
-        let ctx = ctx!(self);
+        // A policy reads the features before every tick, so they are written even when lazy.
+        let eager = policy.is_some();
+        if eager {
+            self.refresh_all_features();
+        }
+        let mut ctx = ctx!(self);
+        ctx.features |= eager;
         let (chunks, out) = (&mut self.chunks, &mut self.out);
         chunks
             .par_iter_mut()
@@ -436,10 +505,16 @@ impl WorldBatch {
                     chunk.step(ego, &ctx, &mut out, spec);
                 }
             });
+        self.mark_stepped(eager || self.steps_write_features());
     }
 
-    /// `[W, FEATURES]` features after the last step.
+    /// `[W, FEATURES]` features after the last step (with lazy features, call
+    /// [`WorldBatch::set_lazy_features`]`(false)` first: rows of out-of-date chunks are stale).
     pub fn features(&self) -> &[f32] {
+        debug_assert!(
+            !self.stale.contains(&true),
+            "features read while out of date (lazy features)"
+        );
         &self.out.features[..self.n_worlds * FEATURES]
     }
 
@@ -539,6 +614,7 @@ impl WorldBatch {
         let mut s = self.chunks[w / LANES].snapshot(w % LANES);
         s.features
             .copy_from_slice(&self.out.features[w * FEATURES..(w + 1) * FEATURES]);
+        s.features_fresh = !self.stale[w / LANES];
         s
     }
 
@@ -551,8 +627,8 @@ impl WorldBatch {
     /// Recomputes every world's features from its state. The batch keeps them current after
     /// every change, so this changes nothing (the tests check that it does not).
     pub fn rewrite_features(&mut self) {
-        self.dirty.fill(true);
-        self.write_dirty_features();
+        self.stale.fill(true);
+        self.refresh_all_features();
     }
 
     /// Overwrites several worlds with snapshots, like [`WorldBatch::restore`] for each, but
@@ -574,6 +650,9 @@ impl WorldBatch {
             let (c, l) = (w / LANES, w % LANES);
             self.chunks[c].restore(l, s, &self.params.layout);
             self.out.features[w * FEATURES..(w + 1) * FEATURES].copy_from_slice(&s.features);
+            // A restore into a chunk whose features are out of date leaves them so (its other
+            // lanes' are), as does one of a snapshot taken while its own were.
+            self.stale[c] |= !s.features_fresh;
         }
         for (w, formula) in begins {
             self.begin_unwritten(w, formula);
@@ -582,10 +661,16 @@ impl WorldBatch {
     }
 
     /// Rewrites the features of the chunks marked dirty.
+    /// With lazy features they are only marked out of date, to be written when read.
     fn write_dirty_features(&mut self) {
         for c in 0..self.chunks.len() {
             if std::mem::take(&mut self.dirty[c]) {
-                self.chunks[c].write_features::<false>(&self.params, self.out.chunk(c).features);
+                if self.lazy_features {
+                    self.stale[c] = true;
+                } else {
+                    self.chunks[c].write_features::<false>(&self.params, self.out.chunk(c).features);
+                    self.stale[c] = false;
+                }
             }
         }
     }
