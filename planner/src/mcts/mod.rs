@@ -12,6 +12,8 @@ pub mod export;
 pub(crate) mod prior;
 pub(crate) mod road;
 pub(crate) mod search;
+#[cfg(test)]
+mod tests;
 pub(crate) mod tree;
 
 use std::sync::Arc;

@@ -15,6 +15,10 @@ pub trait PriorSource: Send + Sync {
     fn has_value(&self) -> bool {
         false
     }
+    /// Whether `prior` and `value` read `EgoObs::features` (`true` is always correct).
+    fn reads_features(&self) -> bool {
+        true
+    }
 }
 
 fn normalise(out: &mut [f32; MAX_OPTIONS], allowed: u8) {
@@ -37,6 +41,9 @@ impl PriorSource for Uniform {
     fn name(&self) -> &str {
         "uniform"
     }
+    fn reads_features(&self) -> bool {
+        false
+    }
     fn prior(&self, _obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]) {
         for (o, p) in out.iter_mut().enumerate() {
             *p = if allowed & (1 << o) != 0 { 1.0 } else { 0.0 };
@@ -55,6 +62,9 @@ pub struct Manual {
 impl PriorSource for Manual {
     fn name(&self) -> &str {
         "manual"
+    }
+    fn reads_features(&self) -> bool {
+        false
     }
     fn prior(&self, _obs: &EgoObs, allowed: u8, out: &mut [f32; MAX_OPTIONS]) {
         let others = (allowed & !(1 << self.default)).count_ones() as f32;

@@ -120,6 +120,9 @@ impl RoadEnv {
             AutoReset::Disabled,
         )?;
         let formulas = options.register(&mut batch)?;
+        // Where no option reads the features the steps skip them; the prior's reads
+        // refresh them (`prior_at`, `leaf_value`). Same searches either way (tested).
+        batch.set_lazy_features(!options.options.iter().any(|o| o.reads_features()));
         let blank = batch.snapshot(0);
         Ok(RoadEnv {
             batch,
@@ -137,11 +140,19 @@ impl RoadEnv {
         })
     }
 
-    fn prior_at(&self, w: usize) -> ([f32; MAX_OPTIONS], u8) {
+    fn prior_at(&mut self, w: usize) -> ([f32; MAX_OPTIONS], u8) {
+        self.prior_features(w);
         let allowed = allowed_options(&self.options, &self.batch, w);
         let mut p = [0.0; MAX_OPTIONS];
         self.prior.prior(&EgoObs::of(&self.batch, w), allowed, &mut p);
         (p, allowed)
+    }
+
+    /// World `w`'s features brought up to date where the prior reads them (lazy features).
+    fn prior_features(&mut self, w: usize) {
+        if self.prior.reads_features() {
+            self.batch.refresh_features(w);
+        }
     }
 
     /// Lane `l` picks its next rollout option at its current state (started before the next tick).
@@ -220,6 +231,7 @@ impl BatchEnv for RoadEnv {
     }
 
     fn leaf_value(&mut self, l: usize) -> Option<f32> {
+        self.prior_features(l);
         let allowed = allowed_options(&self.options, &self.batch, l);
         self.prior.value(&EgoObs::of(&self.batch, l), allowed)
     }
@@ -282,7 +294,7 @@ impl BatchEnv for RoadEnv {
 
 impl RoadEnv {
     /// Lane `l`'s expansion result at its current state.
-    fn finish(&self, l: usize) -> Expansion<WorldSnapshot> {
+    fn finish(&mut self, l: usize) -> Expansion<WorldSnapshot> {
         let status = self.batch.status(l);
         let terminal = if status.done { status.reason as u8 } else { 0 };
         let (prior, allowed) = if status.done {

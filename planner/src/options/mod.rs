@@ -30,7 +30,8 @@ pub const MAX_OPTIONS: usize = 8;
 /// What an option sees of world `w` at a tick.
 #[derive(Clone, Copy, Debug)]
 pub struct EgoObs<'a> {
-    /// The ego's feature vector, `FEATURES` long (see `tamp_engine::features`).
+    /// The ego's feature vector, `FEATURES` long (see `tamp_engine::features`); empty while
+    /// a batch with lazy features has them out of date (`DrivingOption::reads_features`).
     pub features: &'a [f32],
     pub ego: VehicleView,
     pub params: &'a Params,
@@ -43,9 +44,8 @@ pub struct EgoObs<'a> {
 impl<'a> EgoObs<'a> {
     /// The observation of world `w` of `batch`.
     pub fn of(batch: &'a WorldBatch, w: usize) -> EgoObs<'a> {
-        let f = tamp_engine::FEATURES;
         EgoObs {
-            features: &batch.features()[w * f..(w + 1) * f],
+            features: batch.world_features(w).unwrap_or(&[]),
             ego: batch
                 .vehicle(w, 0)
                 .expect("the ego is always alive in a live world"),
@@ -80,6 +80,13 @@ pub trait DrivingOption: Send + Sync {
     /// its whole duration) may say `false`, so that drivers skip building the observation a
     /// `goal` call reads at every tick; `true` is always correct.
     fn has_goal(&self) -> bool {
+        true
+    }
+    /// Whether `can_start`, `act` or `goal` read `EgoObs::features`. A set none of whose
+    /// options does (the Simple set: they read the vehicles) lets the search skip the
+    /// features in its world steps (`WorldBatch::set_lazy_features`), where `features` is
+    /// then empty; `true` is always correct.
+    fn reads_features(&self) -> bool {
         true
     }
 }

@@ -54,6 +54,9 @@ pub struct Turn {
 }
 
 impl DrivingOption for Turn {
+    fn reads_features(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         if self.to_lane == 1 {
             "TurnLeft"
@@ -92,6 +95,9 @@ pub struct Brake {
 }
 
 impl DrivingOption for Brake {
+    fn reads_features(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         self.name
     }
@@ -113,6 +119,9 @@ impl DrivingOption for Brake {
 pub struct StopAtGoal;
 
 impl DrivingOption for StopAtGoal {
+    fn reads_features(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "StopAtGoal"
     }
@@ -147,6 +156,9 @@ impl DrivingOption for StopAtGoal {
 pub struct Accelerate;
 
 impl DrivingOption for Accelerate {
+    fn reads_features(&self) -> bool {
+        false
+    }
     fn name(&self) -> &str {
         "Accelerate"
     }
