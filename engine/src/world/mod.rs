@@ -456,6 +456,7 @@ impl WorldBatch {
 
     /// World `w`'s features (`FEATURES` long), or `None` while they are out of date (lazy
     /// features: [`WorldBatch::refresh_features`]).
+    #[inline]
     pub fn world_features(&self, w: usize) -> Option<&[f32]> {
         (!self.stale[w / LANES]).then(|| &self.out.features[w * FEATURES..(w + 1) * FEATURES])
     }

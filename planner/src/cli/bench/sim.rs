@@ -100,7 +100,9 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
             "in-worker rollout"
         }
     );
+    let before = CpuTicks::now();
     let best = best_run(&args, &cfg, &generator, threads)?;
+    let steal = steal_pct(before, CpuTicks::now());
     let world_steps = (args.worlds * args.steps) as f64;
     let rate = world_steps / best;
     println!(
@@ -109,7 +111,7 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
         best * 1e9 * threads as f64 / world_steps
     );
     if args.scaling {
-        scaling(&args, &cfg, &generator, threads, rate)?;
+        scaling(&args, &cfg, &generator, threads, (rate, steal))?;
     }
     println!("world_steps_per_s: {rate:.0}");
     Ok(())
@@ -176,17 +178,66 @@ fn best_overlapped(runs: &[(u128, u128)], other: &[(u128, u128)]) -> Option<f64>
         .min_by(f64::total_cmp)
 }
 
+/// The machine's CPU time, in clock ticks, from `/proc/stat`'s first line: `busy` (user,
+/// nice, system, irq, softirq) and `steal`, time this virtual machine's CPUs wanted to run
+/// while the host ran something else.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct CpuTicks {
+    busy: u64,
+    steal: u64,
+}
+
+impl CpuTicks {
+    /// `None` where there is no `/proc/stat` (not Linux) or it does not parse.
+    fn now() -> Option<CpuTicks> {
+        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        CpuTicks::parse(text.lines().next()?)
+    }
+
+    /// `cpu  user nice system idle iowait irq softirq steal ...`.
+    fn parse(line: &str) -> Option<CpuTicks> {
+        let mut f = line.split_whitespace();
+        if f.next()? != "cpu" {
+            return None;
+        }
+        let v: Vec<u64> = f.take(8).map(str::parse).collect::<Result<_, _>>().ok()?;
+        let [user, nice, system, _idle, _iowait, irq, softirq, steal] = v[..] else {
+            return None;
+        };
+        Some(CpuTicks {
+            busy: user + nice + system + irq + softirq,
+            steal,
+        })
+    }
+}
+
+/// Stolen share of the CPU time wanted between two readings, % (`None` without readings or
+/// ticks between them).
+fn steal_pct(from: Option<CpuTicks>, to: Option<CpuTicks>) -> Option<f64> {
+    let (a, b) = (from?, to?);
+    let (busy, steal) = (b.busy.checked_sub(a.busy)?, b.steal.checked_sub(a.steal)?);
+    (busy + steal > 0).then(|| 100.0 * steal as f64 / (busy + steal) as f64)
+}
+
+fn pct(p: Option<f64>) -> String {
+    p.map_or("n/a".into(), |p| format!("{p:.1}%"))
+}
+
 /// `--scaling`: one thread here, then two `tamp bench sim --threads 1` children at once (the
-/// same worlds and runs), against the `threads`-thread `rate` measured above.
+/// same worlds and runs), against the `threads`-thread rate measured above (with the steal
+/// share of its runs).
 fn scaling(
     args: &SimBenchArgs,
     cfg: &tamp_engine::EngineConfig,
     generator: &std::sync::Arc<TrafficScenario>,
     threads: usize,
-    rate: f64,
+    (rate, steal_threads): (f64, Option<f64>),
 ) -> anyhow::Result<()> {
     let world_steps = (args.worlds * args.steps) as f64;
+    let before = CpuTicks::now();
     let one = world_steps / best_run(args, cfg, generator, 1)?;
+    let steal_one = steal_pct(before, CpuTicks::now());
+    let before = CpuTicks::now();
     let exe = std::env::current_exe()?;
     let mut child_args: Vec<String> = ["bench", "sim", "--threads", "1", "--run-spans"]
         .map(String::from)
@@ -248,6 +299,7 @@ fn scaling(
             None => together += best_whenever[i],
         }
     }
+    let steal_children = steal_pct(before, CpuTicks::now());
     let whenever: f64 = best_whenever.iter().sum();
     let ns = |rate: f64, cores: usize| 1e9 * cores as f64 / rate;
     println!(
@@ -279,6 +331,12 @@ fn scaling(
         },
         whenever / 1e6
     );
+    println!(
+        "    steal (the host's share of the CPU time this machine wanted, over each phase): 1 thread {}, {threads} threads {}, 2 processes {}",
+        pct(steal_one),
+        pct(steal_threads),
+        pct(steal_children)
+    );
     println!("    {threads} threads / 2 processes:   {:.3}", rate / together);
     Ok(())
 }
@@ -301,6 +359,19 @@ mod tests {
         let other = [(100, 200), (200, 300)];
         assert_eq!(best_overlapped(&runs, &other), None);
         assert_eq!(best_overlapped(&runs, &[]), None);
+    }
+
+    #[test]
+    fn steal_is_the_stolen_share_of_the_wanted_cpu_time() {
+        let a = CpuTicks::parse("cpu  100 5 20 900 3 1 4 10 0 0").unwrap();
+        assert_eq!(a, CpuTicks { busy: 130, steal: 10 });
+        let b = CpuTicks::parse("cpu  160 5 30 910 3 1 4 40 0 0").unwrap();
+        // 70 busy ticks and 30 stolen between the readings.
+        assert_eq!(steal_pct(Some(a), Some(b)), Some(30.0));
+        assert_eq!(steal_pct(Some(a), Some(a)), None);
+        assert_eq!(steal_pct(None, Some(b)), None);
+        assert_eq!(CpuTicks::parse("cpu0 1 2 3 4 5 6 7 8"), None);
+        assert_eq!(CpuTicks::parse("cpu  1 2 3"), None);
     }
 
     #[test]
