@@ -13,10 +13,14 @@ use crate::options::{EgoObs, MAX_OPTIONS, OptionSet, reached_goal};
 
 /// Options of a set that may start in world `w` of `batch`, as a bit mask.
 pub fn allowed_options(options: &OptionSet, batch: &WorldBatch, w: usize) -> u8 {
-    let obs = EgoObs::of(batch, w);
+    allowed_at(options, &EgoObs::of(batch, w))
+}
+
+/// Options of a set that may start where the ego sees `obs`, as a bit mask.
+fn allowed_at(options: &OptionSet, obs: &EgoObs) -> u8 {
     let mut mask = 0u8;
     for (o, opt) in options.options.iter().enumerate().take(MAX_OPTIONS) {
-        if opt.can_start(&obs) {
+        if opt.can_start(obs) {
             mask |= 1 << o;
         }
     }
@@ -142,9 +146,10 @@ impl RoadEnv {
 
     fn prior_at(&mut self, w: usize) -> ([f32; MAX_OPTIONS], u8) {
         self.prior_features(w);
-        let allowed = allowed_options(&self.options, &self.batch, w);
+        let obs = EgoObs::of(&self.batch, w);
+        let allowed = allowed_at(&self.options, &obs);
         let mut p = [0.0; MAX_OPTIONS];
-        self.prior.prior(&EgoObs::of(&self.batch, w), allowed, &mut p);
+        self.prior.prior(&obs, allowed, &mut p);
         (p, allowed)
     }
 
@@ -232,8 +237,8 @@ impl BatchEnv for RoadEnv {
 
     fn leaf_value(&mut self, l: usize) -> Option<f32> {
         self.prior_features(l);
-        let allowed = allowed_options(&self.options, &self.batch, l);
-        self.prior.value(&EgoObs::of(&self.batch, l), allowed)
+        let obs = EgoObs::of(&self.batch, l);
+        self.prior.value(&obs, allowed_at(&self.options, &obs))
     }
 
     fn stop(&mut self) {
