@@ -20,6 +20,7 @@ use crate::burn_nets::{AdamSettings, BurnDdpg};
 use crate::checkpoint::{self, CheckpointWriter, ExportMeta, Manifest, TensorMap};
 use crate::mlp::{Adam, Cache, Grads, Mlp, OutputActivation};
 use crate::noise::OuNoise;
+use crate::obs_norm::{self, RunningStats};
 use crate::replay::{Batch, ReplayBuffer};
 use crate::rng::Rng;
 use crate::run::LoopState;
@@ -87,6 +88,17 @@ pub struct DdpgConfig {
     /// saturation, where their gradient vanishes, and stay there (the shipped pure Wait is a
     /// bang-bang controller: docs/options.md, "Wound steering and saturated actors").
     pub preactivation_l2: f32,
+    /// Normalise the nets' observation inputs by the running mean and std of every observation
+    /// collected so far **[ours; off = the paper's DDPG]** (OpenAI baselines' DDPG option,
+    /// without its clip, so that the normalisation folds into the exported actor's first layer:
+    /// [`crate::obs_norm`]).
+    #[serde(skip_serializing_if = "is_false")]
+    pub obs_norm: bool,
+    /// The floor on each feature's std under `obs_norm`: a feature that (nearly) never varied
+    /// while training is scaled by at most `1 / obs_norm_min_std`. (Left out of the serialised
+    /// config at its default, so the exports of the paper's settings keep their bytes.)
+    #[serde(skip_serializing_if = "is_default_min_std")]
+    pub obs_norm_min_std: f32,
     /// Total environment steps of a full training run (paper: 1,000,000 iterations).
     pub total_steps: u64,
     /// Environments collected from at once (1 = paper mode; more = fast mode).
@@ -121,6 +133,8 @@ impl Default for DdpgConfig {
             ou_sigma_end: 0.1,
             ou_sigma_anneal_steps: 500_000,
             preactivation_l2: 0.0,
+            obs_norm: false,
+            obs_norm_min_std: DEFAULT_OBS_NORM_MIN_STD,
             total_steps: 1_000_000,
             num_envs: 1,
             engine: Engine::Fast,
@@ -128,6 +142,16 @@ impl Default for DdpgConfig {
             checkpoint_every: 0,
         }
     }
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+const DEFAULT_OBS_NORM_MIN_STD: f32 = 0.1;
+
+fn is_default_min_std(v: &f32) -> bool {
+    *v == DEFAULT_OBS_NORM_MIN_STD
 }
 
 impl DdpgConfig {
@@ -172,6 +196,9 @@ impl DdpgConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, "must be a finite number >= 0");
             }
+        }
+        if !(self.obs_norm_min_std.is_finite() && self.obs_norm_min_std > 0.0) {
+            return bad("obs_norm_min_std", "must be a finite number > 0");
         }
         if !(self.preactivation_l2.is_finite() && self.preactivation_l2 >= 0.0) {
             return bad("preactivation_l2", "must be a finite number >= 0");
@@ -294,6 +321,9 @@ struct State {
     /// Burn engine: state-tensor count of each optimiser file.
     #[serde(default)]
     optimizer_tensors: BTreeMap<String, usize>,
+    /// The running observation statistics (`obs_norm` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    obs_stats: Option<RunningStats>,
 }
 
 /// A DDPG learner: networks, replay, exploration and counters.
@@ -311,6 +341,8 @@ pub struct Ddpg {
     last_loss: (f32, f32),
     batch: Batch,
     checkpoint_dir: Option<PathBuf>,
+    /// Every collected observation's running moments, where `obs_norm` is on.
+    obs_stats: Option<RunningStats>,
 }
 
 impl Ddpg {
@@ -347,7 +379,9 @@ impl Ddpg {
         let critic = Mlp::new_random(&cw, OutputActivation::Identity, &mut init);
         let nets = Self::make_nets(&cfg, actor, critic);
         let n = cfg.num_envs;
+        let obs_stats = cfg.obs_norm.then(|| RunningStats::new(obs_dim));
         Ok(Self {
+            obs_stats,
             replay: ReplayBuffer::new(cfg.replay_capacity, obs_dim, act_dim),
             run: LoopState::new(n, obs_dim, Rng::derive(seed, 1)),
             noise: OuNoise::new(
@@ -406,15 +440,23 @@ impl Ddpg {
 
     crate::run::loop_accessors!(DdpgConfig);
 
-    /// The current actor as a plain MLP (for the simulator and planner).
+    /// The current actor as a plain MLP of the raw observations (for the simulator and
+    /// planner; under `obs_norm` the normalisation is folded into its first layer).
     pub fn actor_mlp(&self) -> Mlp {
-        match &self.nets {
+        let net = match &self.nets {
             Nets::Fast(f) => f.actor.clone(),
             Nets::Burn(b) => b.actor_mlp(),
+        };
+        match &self.obs_stats {
+            Some(st) => {
+                let (mean, std) = st.moments(self.cfg.obs_norm_min_std);
+                obs_norm::fold_into_first_layer(&net, &mean, &std)
+            }
+            None => net,
         }
     }
 
-    /// The current critic as a plain MLP.
+    /// The current critic as a plain MLP (of normalised observations under `obs_norm`).
     pub fn critic_mlp(&self) -> Mlp {
         match &self.nets {
             Nets::Fast(f) => f.critic.clone(),
@@ -438,6 +480,9 @@ impl Ddpg {
             self.cfg.gamma.powf(duration)
         };
         self.replay.push(obs, act, reward, next_obs, disc);
+        if let Some(st) = &mut self.obs_stats {
+            st.update(obs);
+        }
     }
 
     /// One gradient update from a replay sample; `(critic_loss, actor_loss)`, `None` while the
@@ -449,13 +494,19 @@ impl Ddpg {
         {
             return None;
         }
-        let b = std::mem::take(&mut self.batch);
+        let mut b = std::mem::take(&mut self.batch);
+        if let Some(st) = &self.obs_stats {
+            let (mean, std) = st.moments(self.cfg.obs_norm_min_std);
+            obs_norm::normalise(&mut b.obs, &mean, &std);
+            obs_norm::normalise(&mut b.next_obs, &mean, &std);
+        }
         let losses = self.update_on(&b);
         self.batch = b;
         Some(losses)
     }
 
-    /// One gradient update on a given batch.
+    /// One gradient update on a given batch, its observations as the nets read them (under
+    /// `obs_norm`, already normalised).
     pub fn update_on(&mut self, b: &Batch) -> (f32, f32) {
         self.run.updates += 1;
         match &mut self.nets {
@@ -466,9 +517,9 @@ impl Ddpg {
 
     /// Deterministic actions `[n, act_dim]` for observations `[n, obs_dim]`.
     pub fn act(&self, obs: &[f32], n: usize, out: &mut [f32]) {
-        match &self.nets {
-            Nets::Fast(f) => f.actor.forward_batch(obs, n, out),
-            Nets::Burn(b) => b.actor_mlp().forward_batch(obs, n, out),
+        match (&self.nets, &self.obs_stats) {
+            (Nets::Fast(f), None) => f.actor.forward_batch(obs, n, out),
+            _ => self.actor_mlp().forward_batch(obs, n, out),
         }
     }
 
@@ -496,10 +547,7 @@ impl Ddpg {
         let mut out = StepOut::new(n, od);
         let mut act = vec![0.0f32; n * ad];
         let mut report = TrainReport::default();
-        let mut policy = match &self.nets {
-            Nets::Fast(f) => f.actor.clone(),
-            Nets::Burn(b) => b.actor_mlp(),
-        };
+        let mut policy = self.actor_mlp();
         while self.run.step < target {
             // Act.
             if self.run.step < self.cfg.warmup_steps {
@@ -512,6 +560,11 @@ impl Ddpg {
                         as f32;
                 }
             } else {
+                // Under `obs_norm` the moments move with every observation, so the folded
+                // actor is refolded before every action.
+                if self.obs_stats.is_some() {
+                    policy = self.actor_mlp();
+                }
                 policy.forward_batch(&self.run.obs, n, &mut act);
                 let noise = self.noise.sample(self.run.step, &mut self.run.rng);
                 for (k, a) in act.iter_mut().enumerate() {
@@ -522,6 +575,9 @@ impl Ddpg {
             }
             env.step(Actions::Continuous(&act), &mut out);
             self.run.push(&mut self.replay, &act, ad, &out, self.cfg.gamma);
+            if let Some(st) = &mut self.obs_stats {
+                st.update(&self.run.obs);
+            }
             for i in 0..n {
                 if out.terminated[i] || out.truncated[i] {
                     self.noise.reset_env(i, ad);
@@ -686,6 +742,7 @@ impl Ddpg {
             env_state: env.and_then(|e| e.save_state()),
             files: out.manifest,
             optimizer_tensors,
+            obs_stats: self.obs_stats.clone(),
         };
         checkpoint::write_state(dir, &st)
     }
@@ -722,6 +779,20 @@ impl Ddpg {
         )?;
         me.noise = st.noise;
         me.last_loss = st.last_loss;
+        if me.obs_stats.is_some() {
+            me.obs_stats = match st.obs_stats {
+                Some(s) if s.dim() == st.obs_dim => Some(s),
+                _ => {
+                    return Err(Error::checkpoint(
+                        &state_p,
+                        format!(
+                            "obs_norm is on but `obs_stats` of {} features is missing",
+                            st.obs_dim
+                        ),
+                    ));
+                }
+            };
+        }
         Ok(me)
     }
 

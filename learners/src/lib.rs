@@ -19,6 +19,7 @@ pub mod dqn;
 pub mod envs;
 mod mlp;
 mod noise;
+mod obs_norm;
 mod replay;
 mod replay_io;
 mod rng;

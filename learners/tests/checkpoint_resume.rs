@@ -592,3 +592,154 @@ fn non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
     assert!(Ddpg::load_checkpoint(&dir, None).is_ok());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// An environment seen through a per-feature affine map of its observations, `scale x + shift`.
+struct Affine<E> {
+    env: E,
+    scale: Vec<f32>,
+    shift: Vec<f32>,
+}
+
+impl<E> Affine<E> {
+    fn map(&self, obs: &mut [f32]) {
+        for row in obs.chunks_exact_mut(self.scale.len()) {
+            for ((v, s), t) in row.iter_mut().zip(&self.scale).zip(&self.shift) {
+                *v = s * *v + t;
+            }
+        }
+    }
+}
+
+impl<E: VecEnv> VecEnv for Affine<E> {
+    fn num_envs(&self) -> usize {
+        self.env.num_envs()
+    }
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    fn action_space(&self) -> tamp_learners::ActionSpace {
+        self.env.action_space()
+    }
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        self.env.reset(seed, obs);
+        self.map(obs);
+    }
+    fn step(&mut self, actions: tamp_learners::Actions<'_>, out: &mut tamp_learners::StepOut) {
+        self.env.step(actions, out);
+        self.map(&mut out.obs);
+        self.map(&mut out.final_obs);
+    }
+}
+
+/// Under `obs_norm` the nets learn on standardised inputs, so training on the same
+/// environment with its features scaled learns the same policy, and the exported actor, the
+/// normalisation folded in, reads the scaled features. With powers of two every mean, std and
+/// standardised input is the same number, so the two runs agree bit for bit; without
+/// `obs_norm` they differ (so the comparison can fail).
+#[test]
+fn observation_normalisation_makes_training_blind_to_the_features_scale() {
+    let (lo, hi) = ([-2.0f32], [2.0f32]);
+    let scale = vec![8.0f32, 0.5, 4.0];
+    let policy = |obs_norm: bool, scaled: bool| {
+        let cfg = DdpgConfig {
+            obs_norm,
+            obs_norm_min_std: 1e-6,
+            ..ddpg_cfg()
+        };
+        let mut learner = Ddpg::new(cfg, 3, 1, &lo, &hi, 42).unwrap();
+        let mut env = Affine {
+            env: Pendulum::new(2),
+            scale: if scaled { scale.clone() } else { vec![1.0; 3] },
+            shift: vec![0.0; 3],
+        };
+        learner.train(&mut env, 400, &mut ()).unwrap();
+        learner
+    };
+    let mut rng = Rng::new(5);
+    let probes: Vec<[f32; 3]> = (0..50)
+        .map(|_| {
+            let th = rng.uniform_range(-3.1, 3.1) as f32;
+            [th.cos(), th.sin(), rng.uniform_range(-8.0, 8.0) as f32]
+        })
+        .collect();
+    let actions = |learner: &Ddpg, scaled: bool| -> Vec<f32> {
+        let net = learner.actor_mlp();
+        probes
+            .iter()
+            .map(|x| {
+                let x: Vec<f32> = (0..3)
+                    .map(|d| if scaled { scale[d] * x[d] } else { x[d] })
+                    .collect();
+                let mut u = [0.0f32];
+                net.forward(&x, &mut u);
+                u[0]
+            })
+            .collect()
+    };
+    let plain = actions(&policy(true, false), false);
+    assert_eq!(
+        plain,
+        actions(&policy(true, true), true),
+        "obs_norm: scaling changed the policy"
+    );
+    let raw = actions(&policy(false, false), false);
+    assert_ne!(raw, plain, "obs_norm should change the run");
+    assert_ne!(
+        raw,
+        actions(&policy(false, true), true),
+        "without obs_norm the scale should matter"
+    );
+}
+
+/// The running statistics are part of a checkpoint: both engines resume to the same bits, and
+/// a checkpoint without them is a clear error.
+#[test]
+fn observation_normalisation_resumes_bitwise_and_needs_its_statistics() {
+    let (lo, hi) = ([-2.0f32], [2.0f32]);
+    for engine in [Engine::Fast, Engine::Burn] {
+        let cfg = DdpgConfig {
+            obs_norm: true,
+            engine,
+            ..ddpg_cfg()
+        };
+        let mut env = Pendulum::new(2);
+        let mut a = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+        a.train(&mut env, 400, &mut ()).unwrap();
+        let dir = tmp(&format!("ddpg-obs-norm-{engine:?}"));
+        let mut env1 = Pendulum::new(2);
+        let mut b = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+        b.train(&mut env1, 200, &mut ()).unwrap();
+        b.save_checkpoint(&dir, Some(&env1)).unwrap();
+        drop((b, env1));
+        let mut env2 = Pendulum::new(2);
+        let mut c = Ddpg::load_checkpoint(&dir, Some(&mut env2)).unwrap();
+        c.train(&mut env2, 200, &mut ()).unwrap();
+        assert_eq!(
+            c.actor_mlp(),
+            a.actor_mlp(),
+            "{engine:?}: actor differs after resume"
+        );
+        assert_eq!(
+            c.critic_mlp(),
+            a.critic_mlp(),
+            "{engine:?}: critic differs after resume"
+        );
+        let (mut ua, mut uc) = ([0.0f32; 4], [0.0f32; 4]);
+        let obs = [0.6f32, 0.8, 1.0, -1.0, 0.0, -3.0, 0.0, 1.0, 2.0, 0.3, -0.95, 0.1];
+        a.act(&obs, 4, &mut ua);
+        c.act(&obs, 4, &mut uc);
+        assert_eq!(ua, uc);
+        edit_state(&dir, |v| {
+            v.as_object_mut().unwrap().remove("obs_stats");
+        });
+        let e = fail(Ddpg::load_checkpoint(&dir, None)).to_string();
+        assert!(e.contains("obs_stats") && e.contains("state.json"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let bad = DdpgConfig {
+        obs_norm_min_std: 0.0,
+        ..ddpg_cfg()
+    };
+    let e = fail(Ddpg::new(bad, 3, 1, &lo, &hi, 42)).to_string();
+    assert!(e.contains("obs_norm_min_std"), "{e}");
+}
