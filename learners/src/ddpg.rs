@@ -88,6 +88,12 @@ pub struct DdpgConfig {
     /// saturation, where their gradient vanishes, and stay there (the shipped pure Wait is a
     /// bang-bang controller: docs/options.md, "Wound steering and saturated actors").
     pub preactivation_l2: f32,
+    /// Every reward is multiplied by this before the critic learns from it **[ours; 1 = the
+    /// paper's DDPG]**: the critic's targets, and so the size of its action gradient, scale
+    /// with it (Henderson et al. 2018, "Deep Reinforcement Learning that Matters", find DDPG
+    /// sensitive to it). Returns and curves stay in the environment's units.
+    #[serde(skip_serializing_if = "is_one")]
+    pub reward_scale: f32,
     /// Normalise the nets' observation inputs by the running mean and std of every observation
     /// collected so far **[ours; off = the paper's DDPG]** (OpenAI baselines' DDPG option,
     /// without its clip, so that the normalisation folds into the exported actor's first layer:
@@ -133,6 +139,7 @@ impl Default for DdpgConfig {
             ou_sigma_end: 0.1,
             ou_sigma_anneal_steps: 500_000,
             preactivation_l2: 0.0,
+            reward_scale: 1.0,
             obs_norm: false,
             obs_norm_min_std: DEFAULT_OBS_NORM_MIN_STD,
             total_steps: 1_000_000,
@@ -142,6 +149,10 @@ impl Default for DdpgConfig {
             checkpoint_every: 0,
         }
     }
+}
+
+fn is_one(v: &f32) -> bool {
+    *v == 1.0
 }
 
 fn is_false(b: &bool) -> bool {
@@ -196,6 +207,9 @@ impl DdpgConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, "must be a finite number >= 0");
             }
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return bad("reward_scale", "must be a finite number > 0");
         }
         if !(self.obs_norm_min_std.is_finite() && self.obs_norm_min_std > 0.0) {
             return bad("obs_norm_min_std", "must be a finite number > 0");
@@ -495,6 +509,9 @@ impl Ddpg {
             return None;
         }
         let mut b = std::mem::take(&mut self.batch);
+        if self.cfg.reward_scale != 1.0 {
+            b.reward.iter_mut().for_each(|r| *r *= self.cfg.reward_scale);
+        }
         if let Some(st) = &self.obs_stats {
             let (mean, std) = st.moments(self.cfg.obs_norm_min_std);
             obs_norm::normalise(&mut b.obs, &mean, &std);
@@ -505,8 +522,8 @@ impl Ddpg {
         Some(losses)
     }
 
-    /// One gradient update on a given batch, its observations as the nets read them (under
-    /// `obs_norm`, already normalised).
+    /// One gradient update on a given batch, as the nets read it (under `obs_norm` its
+    /// observations already normalised, its rewards already times `reward_scale`).
     pub fn update_on(&mut self, b: &Batch) -> (f32, f32) {
         self.run.updates += 1;
         match &mut self.nets {
