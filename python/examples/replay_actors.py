@@ -23,15 +23,7 @@ from mcap.reader import make_reader
 
 import tamp
 
-PREDICATES = [
-    "in_stop_region", "has_entered_stop_region", "has_stopped_in_stop_region", "in_intersection",
-    "over_speed_limit", "on_route", "intersection_is_clear", "higher_priority",
-]  # engine/src/predicates.rs, Predicate::FEATURE_BLOCK
-ROLES = ["ahead", "behind", "other_lane_ahead", "other_lane_behind", "cross_left", "cross_right"]
-# engine/src/features.rs, features::names()
-NAMES = ["v", "v_ref", "e_y", "psi", "yaw_rate", "theta", "lane", "e_y_lane", "a", "psi_dot"] + PREDICATES
-for role in ROLES:
-    NAMES += [f"{role}.{f}" for f in ["dx", "dy", "v", "a", "waited"]] + [f"{role}.{p}" for p in PREDICATES]
+NAMES = tamp.FEATURE_NAMES  # the observation's columns, named by the engine (SPEC 8)
 
 
 def read(path: str):

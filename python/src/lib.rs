@@ -51,6 +51,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(policies::policy_forward, m)?)?;
     m.add_function(wrap_pyfunction!(scenario_names, m)?)?;
     m.add("FEATURES", FEATURES)?;
+    m.add("FEATURE_NAMES", tamp_engine::features::names())?;
     m.add(
         "PREDICATES",
         Predicate::ALL.iter().map(|p| p.name()).collect::<Vec<_>>(),

@@ -17,7 +17,8 @@ Environments (``tamp.env_names()``):
   ``options=``/``policies=``), one option run per step (SMDP reward; ticks in
   ``info["duration"]``).
 
-Observations are the 96 features of SPEC section 8 (float32).
+Observations are the 96 features of SPEC section 8 (float32), named in order by
+``FEATURE_NAMES``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import gymnasium as _gym
 
 from . import _native
-from ._native import FEATURES, OPTIONS, PREDICATES
+from ._native import FEATURE_NAMES, FEATURES, OPTIONS, PREDICATES
 from .env import TampEnv
 from .vector import TampVectorEnv
 from . import ltl, policies
@@ -33,6 +34,7 @@ from . import ltl, policies
 __version__ = _native.VERSION
 
 __all__ = [
+    "FEATURE_NAMES",
     "FEATURES",
     "OPTIONS",
     "PREDICATES",

@@ -290,3 +290,16 @@ def test_the_gil_is_released_while_worlds_step():
     t.join()
     # Holding the GIL, the native call would stop this loop for all of its duration.
     assert gap < 0.5 * took[0], (gap, took[0])
+
+
+def test_feature_names_label_every_column_once():
+    names = tamp.FEATURE_NAMES
+    assert len(names) == tamp.FEATURES and len(set(names)) == len(names)
+    # The ego's block comes first, its predicates after its kinematics (SPEC 8), and every
+    # neighbour block carries the same predicates under its role's prefix.
+    ego_predicates = names[10:18]
+    assert names[0] == "v" and set(ego_predicates) <= set(tamp.PREDICATES)
+    roles = sorted({n.split(".")[0] for n in names if "." in n})
+    assert len(roles) == 6
+    for role in roles:
+        assert [n.split(".", 1)[1] for n in names if n.startswith(role + ".")][5:] == ego_predicates
