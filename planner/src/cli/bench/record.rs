@@ -14,6 +14,7 @@
 //! The last line is `record_overhead_ratio: R`, the largest recorded/unrecorded ratio of the
 //! median wall times of part 1 over the episodes measured.
 
+use super::median;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -43,16 +44,6 @@ pub struct RecordBenchArgs {
 
 /// The measured episodes: (scenario, seed); world 0 of each.
 const EPISODES: [(&str, u64); 2] = [("stopped-car", 3), ("no-stopped-car", 2)];
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
 
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3

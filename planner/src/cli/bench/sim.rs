@@ -34,6 +34,11 @@ pub struct SimBenchArgs {
     /// processes side by side (this machine's two-core ceiling), against `--threads`.
     #[arg(long)]
     pub scaling: bool,
+    /// With `--scaling`: rounds of the in-process runs followed at once by the two children's,
+    /// each round's ratio of means taken between neighbours in time, so that the machine's
+    /// drift over the measurement cancels (the first round is the phases above).
+    #[arg(long, default_value_t = 5)]
+    pub rounds: usize,
     /// Print each timed run's wall-clock span (`run_ns: START END`, ns since the Unix epoch):
     /// how `--scaling` keeps only the child runs that overlapped the other child's.
     #[arg(long, hide = true)]
@@ -73,8 +78,8 @@ pub fn ns_per_world_step_of(world: &WorldArgs, worlds: usize, steps: usize) -> a
 }
 
 pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
-    if args.worlds == 0 || args.steps == 0 || args.repeats == 0 {
-        return Err(BadInput("--worlds, --steps and --repeats must be at least 1".into()).into());
+    if args.worlds == 0 || args.steps == 0 || args.repeats == 0 || args.rounds == 0 {
+        return Err(BadInput("--worlds, --steps, --repeats and --rounds must be at least 1".into()).into());
     }
     let mut cfg = args.world.engine()?;
     if args.no_rules {
@@ -280,31 +285,10 @@ fn scaling(
             child_args.extend([flag.to_string(), p.display().to_string()]);
         }
     }
-    let spawn = || {
-        std::process::Command::new(&exe)
-            .args(&child_args)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-    };
-    let children = [spawn()?, spawn()?];
+    let (spans, best_whenever) = two_children(&exe, &child_args)?;
     // Each child's best run counts only if the other child was running beside it: a best-of
     // over runs that need not overlap lets a child's best be one it ran alone (while the other
     // was still setting up or had finished), which inflates the two-process ceiling.
-    let mut spans = Vec::new();
-    let mut best_whenever = Vec::new();
-    for c in children {
-        let out = c.wait_with_output()?;
-        let text = String::from_utf8_lossy(&out.stdout);
-        let r: f64 = text
-            .lines()
-            .last()
-            .and_then(|l| l.strip_prefix("world_steps_per_s: "))
-            .and_then(|v| v.parse().ok())
-            .ok_or_else(|| anyhow::anyhow!("a `bench sim --threads 1` child printed no rate:\n{text}"))?;
-        spans.push(parse_spans(&text));
-        best_whenever.push(r);
-    }
     let mut together = 0.0;
     let mut overlapped = 0;
     for i in 0..2 {
@@ -360,16 +344,70 @@ fn scaling(
     // noise a sum of maxima exceeds the maximum of the sums. Means over every run (in-process)
     // and over the window where both children ran (two processes) compare the same thing.
     let mean_threads = world_steps * runs.n as f64 / runs.total;
+    let mut ratios = Vec::new();
     match window_rate(&spans[0], &spans[1], world_steps) {
-        Some(mean_children) => println!(
-            "    means (every run here; the two children over the span both ran): {:.3} M against {:.3} M world-steps/s, {threads} threads / 2 processes {:.3}",
-            mean_threads / 1e6,
-            mean_children / 1e6,
-            mean_threads / mean_children
-        ),
+        Some(mean_children) => {
+            println!(
+                "    means (every run here; the two children over the span both ran): {:.3} M against {:.3} M world-steps/s, {threads} threads / 2 processes {:.3}",
+                mean_threads / 1e6,
+                mean_children / 1e6,
+                mean_threads / mean_children
+            );
+            ratios.push(mean_threads / mean_children);
+        }
         None => println!("    means: the two children's runs never overlapped"),
     }
+    // The phases above lie seconds apart, and this machine's speed drifts over seconds by more
+    // than the gap looked for; each further round puts the two measurements side by side.
+    for _ in 1..args.rounds {
+        let here = timed_runs(args, cfg, generator, threads)?;
+        let (spans, _) = two_children(&exe, &child_args)?;
+        if let Some(children) = window_rate(&spans[0], &spans[1], world_steps) {
+            ratios.push(world_steps * here.n as f64 / here.total / children);
+        }
+    }
+    if args.rounds > 1 {
+        let listed: Vec<String> = ratios.iter().map(|r| format!("{r:.3}")).collect();
+        match super::median(&mut ratios) {
+            m if m.is_finite() => println!(
+                "    alternated rounds ({threads} threads, then 2 processes, {} times), ratio of means: {}; median {m:.3}",
+                args.rounds,
+                listed.join(", ")
+            ),
+            _ => println!("    alternated rounds: the two children's runs never overlapped"),
+        }
+    }
     Ok(())
+}
+
+/// Two `child_args` children of `exe` at once: each one's run spans and its printed rate.
+fn two_children(
+    exe: &std::path::Path,
+    child_args: &[String],
+) -> anyhow::Result<(Vec<Vec<(u128, u128)>>, Vec<f64>)> {
+    let spawn = || {
+        std::process::Command::new(exe)
+            .args(child_args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+    };
+    let children = [spawn()?, spawn()?];
+    let mut spans = Vec::new();
+    let mut rates = Vec::new();
+    for c in children {
+        let out = c.wait_with_output()?;
+        let text = String::from_utf8_lossy(&out.stdout);
+        let r: f64 = text
+            .lines()
+            .last()
+            .and_then(|l| l.strip_prefix("world_steps_per_s: "))
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| anyhow::anyhow!("a `bench sim --threads 1` child printed no rate:\n{text}"))?;
+        spans.push(parse_spans(&text));
+        rates.push(r);
+    }
+    Ok((spans, rates))
 }
 
 /// Both children's combined world-steps per second over the span in which both were running
