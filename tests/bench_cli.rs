@@ -44,7 +44,7 @@ fn bench_sim_ends_with_its_headline() {
 
 #[test]
 fn scaling_compares_threads_with_independent_processes() {
-    let out = bench_sim(&["--threads", "2", "--scaling"]);
+    let out = bench_sim(&["--threads", "2", "--scaling", "--rounds", "3"]);
     let lines: Vec<&str> = out.lines().collect();
     let last = lines.last().unwrap();
     assert!(rate(last, "world_steps_per_s: ") > 0.0, "{out}");
@@ -64,4 +64,20 @@ fn scaling_compares_threads_with_independent_processes() {
         .parse()
         .unwrap();
     assert!(ratio > 0.0 && ratio.is_finite(), "{out}");
+    // The paired rounds: three ratios, each a finite positive number, and their median.
+    let paired = lines
+        .iter()
+        .find_map(|l| l.trim().strip_prefix("paired rounds ("))
+        .unwrap_or_else(|| panic!("no paired rounds in\n{out}"));
+    let (list, median) = paired
+        .split_once("2 threads / 2 processes ")
+        .and_then(|(_, rest)| rest.split_once("; median "))
+        .unwrap_or_else(|| panic!("`{paired}`"));
+    let ratios: Vec<f64> = list.split(", ").map(|r| r.parse().unwrap()).collect();
+    assert_eq!(ratios.len(), 3, "{paired}");
+    let median: f64 = median.parse().unwrap();
+    assert!(ratios.iter().all(|r| *r > 0.0 && r.is_finite()), "{paired}");
+    let mut sorted = ratios.clone();
+    sorted.sort_by(f64::total_cmp);
+    assert!((median - sorted[1]).abs() < 1e-3, "{paired}");
 }

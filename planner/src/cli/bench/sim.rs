@@ -34,11 +34,15 @@ pub struct SimBenchArgs {
     /// processes side by side (this machine's two-core ceiling), against `--threads`.
     #[arg(long)]
     pub scaling: bool,
-    /// With `--scaling`: rounds of the in-process runs followed at once by the two children's,
-    /// each round's ratio of means taken between neighbours in time, so that the machine's
-    /// drift over the measurement cancels (the first round is the phases above).
-    #[arg(long, default_value_t = 5)]
+    /// With `--scaling`: paired rounds, each one run in this process followed at once by one
+    /// run of both children together (kept waiting between rounds), so that each round's
+    /// ratio compares measurements a fraction of a second apart and the machine's drift over
+    /// the measurement cancels; their median is printed.
+    #[arg(long, default_value_t = 10)]
     pub rounds: usize,
+    /// Serve timed runs on request, one per `run` line on stdin (a `--scaling` child).
+    #[arg(long, hide = true)]
+    pub serve: bool,
     /// Print each timed run's wall-clock span (`run_ns: START END`, ns since the Unix epoch):
     /// how `--scaling` keeps only the child runs that overlapped the other child's.
     #[arg(long, hide = true)]
@@ -84,6 +88,9 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
     let mut cfg = args.world.engine()?;
     if args.no_rules {
         cfg.rules.global.clear();
+    }
+    if args.serve {
+        return serve(&args, &cfg);
     }
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let scenario = ScenarioConfig {
@@ -344,47 +351,184 @@ fn scaling(
     // noise a sum of maxima exceeds the maximum of the sums. Means over every run (in-process)
     // and over the window where both children ran (two processes) compare the same thing.
     let mean_threads = world_steps * runs.n as f64 / runs.total;
-    let mut ratios = Vec::new();
     match window_rate(&spans[0], &spans[1], world_steps) {
-        Some(mean_children) => {
-            println!(
-                "    means (every run here; the two children over the span both ran): {:.3} M against {:.3} M world-steps/s, {threads} threads / 2 processes {:.3}",
-                mean_threads / 1e6,
-                mean_children / 1e6,
-                mean_threads / mean_children
-            );
-            ratios.push(mean_threads / mean_children);
-        }
+        Some(mean_children) => println!(
+            "    means (every run here; the two children over the span both ran): {:.3} M against {:.3} M world-steps/s, {threads} threads / 2 processes {:.3}",
+            mean_threads / 1e6,
+            mean_children / 1e6,
+            mean_threads / mean_children
+        ),
         None => println!("    means: the two children's runs never overlapped"),
     }
-    // The phases above lie seconds apart, and this machine's speed drifts over seconds by more
-    // than the gap looked for; each further round puts the two measurements side by side.
-    for _ in 1..args.rounds {
-        let here = timed_runs(args, cfg, generator, threads)?;
-        let (spans, _) = two_children(&exe, &child_args)?;
-        if let Some(children) = window_rate(&spans[0], &spans[1], world_steps) {
-            ratios.push(world_steps * here.n as f64 / here.total / children);
-        }
-    }
-    if args.rounds > 1 {
-        let listed: Vec<String> = ratios.iter().map(|r| format!("{r:.3}")).collect();
-        match super::median(&mut ratios) {
-            m if m.is_finite() => println!(
-                "    alternated rounds ({threads} threads, then 2 processes, {} times), ratio of means: {}; median {m:.3}",
-                args.rounds,
-                listed.join(", ")
-            ),
-            _ => println!("    alternated rounds: the two children's runs never overlapped"),
-        }
-    }
+    paired_rounds(args, cfg, generator, threads, &exe, &child_args)?;
     Ok(())
 }
+
+/// A batch of `args.worlds` worlds, warmed up, stepped `args.steps` ticks per [`Bench::run`].
+struct Bench {
+    batch: WorldBatch,
+    steps: usize,
+    per_tick: bool,
+}
+
+impl Bench {
+    fn new(
+        args: &SimBenchArgs,
+        cfg: &tamp_engine::EngineConfig,
+        generator: &std::sync::Arc<TrafficScenario>,
+    ) -> anyhow::Result<Bench> {
+        let mut batch = WorldBatch::new(cfg, generator.clone(), args.worlds, 1, AutoReset::SameStep)?;
+        batch.rollout_manual(50);
+        Ok(Bench {
+            batch,
+            steps: args.steps,
+            per_tick: args.per_tick,
+        })
+    }
+
+    /// One timed run: its span, ns since the Unix epoch.
+    fn run(&mut self) -> (u128, u128) {
+        let start = unix_ns();
+        if self.per_tick {
+            for _ in 0..self.steps {
+                self.batch.step(None);
+            }
+        } else {
+            self.batch.rollout_manual(self.steps);
+        }
+        (start, unix_ns())
+    }
+}
+
+/// `--serve`: one thread, the bench's batch, `ready` once warm, then one timed run per `run`
+/// line on stdin, each answered with its `run_ns: START END`; ends at the end of stdin.
+fn serve(args: &SimBenchArgs, cfg: &tamp_engine::EngineConfig) -> anyhow::Result<()> {
+    use std::io::{BufRead, Write};
+    let scenario = ScenarioConfig {
+        description: "bench: 5 other vehicles".into(),
+        cars: [5, 5],
+        ..args.world.scenario("no-stopped-car")?
+    };
+    let generator = std::sync::Arc::new(TrafficScenario::new(scenario));
+    with_threads(Some(1), || -> anyhow::Result<()> {
+        let mut bench = Bench::new(args, cfg, &generator)?;
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "ready")?;
+        out.flush()?;
+        for line in std::io::stdin().lock().lines() {
+            if line?.trim() == "run" {
+                let (a, b) = bench.run();
+                writeln!(out, "run_ns: {a} {b}")?;
+                out.flush()?;
+            }
+        }
+        Ok(())
+    })?
+}
+
+/// `--rounds` paired rounds: a run on `threads` threads here, then one run of two `--serve`
+/// children at once; each round's in-process rate over the two children's together (each
+/// child's own rate, summed: their runs start within microseconds of each other), and the
+/// median of those ratios.
+fn paired_rounds(
+    args: &SimBenchArgs,
+    cfg: &tamp_engine::EngineConfig,
+    generator: &std::sync::Arc<TrafficScenario>,
+    threads: usize,
+    exe: &std::path::Path,
+    child_args: &[String],
+) -> anyhow::Result<()> {
+    use std::io::{BufRead, BufReader, Write};
+    let world_steps = (args.worlds * args.steps) as f64;
+    let mut serve_args: Vec<String> = child_args
+        .iter()
+        .filter(|a| *a != "--run-spans")
+        .cloned()
+        .collect();
+    serve_args.push("--serve".into());
+    let spawn = || {
+        std::process::Command::new(exe)
+            .args(&serve_args)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+    };
+    let mut children = [spawn()?, spawn()?];
+    let mut pipes: Vec<Pipe> = Vec::new();
+    for c in &mut children {
+        let stdin = c
+            .stdin
+            .take()
+            .ok_or_else(|| anyhow::anyhow!("a `--serve` child has no stdin"))?;
+        let stdout = BufReader::new(
+            c.stdout
+                .take()
+                .ok_or_else(|| anyhow::anyhow!("a `--serve` child has no stdout"))?,
+        );
+        pipes.push((stdin, stdout.lines()));
+    }
+    type Pipe = (
+        std::process::ChildStdin,
+        std::io::Lines<BufReader<std::process::ChildStdout>>,
+    );
+    fn next_line(pipe: &mut Pipe) -> anyhow::Result<String> {
+        pipe.1
+            .next()
+            .ok_or_else(|| anyhow::anyhow!("a `--serve` child ended early"))?
+            .map_err(Into::into)
+    }
+    for pipe in &mut pipes {
+        let line = next_line(pipe)?;
+        anyhow::ensure!(
+            line == "ready",
+            "a `--serve` child printed {line:?} instead of `ready`"
+        );
+    }
+    let mut ratios = Vec::with_capacity(args.rounds);
+    with_threads(Some(threads), || -> anyhow::Result<()> {
+        let mut here = Bench::new(args, cfg, generator)?;
+        for _ in 0..args.rounds {
+            let (a, b) = here.run();
+            let rate_here = world_steps / ((b - a) as f64 * 1e-9);
+            for (stdin, _) in &mut pipes {
+                writeln!(stdin, "run")?;
+                stdin.flush()?;
+            }
+            let mut together = 0.0;
+            for pipe in &mut pipes {
+                let spans = parse_spans(&next_line(pipe)?);
+                let &[(a, b)] = &spans[..] else {
+                    anyhow::bail!("a `--serve` child answered without its run's span");
+                };
+                together += world_steps / ((b - a) as f64 * 1e-9);
+            }
+            ratios.push(rate_here / together);
+        }
+        Ok(())
+    })??;
+    drop(pipes);
+    for mut c in children {
+        c.wait()?;
+    }
+    let listed: Vec<String> = ratios.iter().map(|r| format!("{r:.3}")).collect();
+    println!(
+        "    paired rounds ({threads} threads here, then the two children together, {} times): {threads} threads / 2 processes {}; median {:.3}",
+        args.rounds,
+        listed.join(", "),
+        super::median(&mut ratios)
+    );
+    Ok(())
+}
+
+/// One child's timed runs, `(start_ns, end_ns)` each.
+type Spans = Vec<(u128, u128)>;
 
 /// Two `child_args` children of `exe` at once: each one's run spans and its printed rate.
 fn two_children(
     exe: &std::path::Path,
     child_args: &[String],
-) -> anyhow::Result<(Vec<Vec<(u128, u128)>>, Vec<f64>)> {
+) -> anyhow::Result<(Vec<Spans>, Vec<f64>)> {
     let spawn = || {
         std::process::Command::new(exe)
             .args(child_args)
