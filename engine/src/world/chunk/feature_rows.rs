@@ -222,12 +222,14 @@ unsafe fn clamped_rows_avx(col: &[F8; FEATURES], out: &mut [f32]) {
         // SAFETY (whole block): the caller runs on AVX; every pointer is in bounds (eight
         // floats of a column; `f + 8 <= FEATURES` floats of a row of `out`).
         unsafe {
-            // `clamp8`: x < lo ? lo : x, then x > hi ? hi : x (the same compare-and-select).
+            // `clamp8`: x < lo ? lo : x, then x > hi ? hi : x. `maxps(a, b)` is `a > b ? a : b`
+            // and `minps(a, b)` is `a < b ? a : b`, each returning `b` where the compare is false
+            // (NaN included), so `max(lo, x)` and `min(hi, x)` are exactly those selects in half
+            // the instructions of compare-and-blend.
             let mut c = [_mm256_setzero_ps(); 8];
             for i in 0..8 {
                 let x = _mm256_loadu_ps(col[f + i].0.as_ptr());
-                let x = _mm256_blendv_ps(x, lo, _mm256_cmp_ps::<_CMP_LT_OQ>(x, lo));
-                c[i] = _mm256_blendv_ps(x, hi, _mm256_cmp_ps::<_CMP_GT_OQ>(x, hi));
+                c[i] = _mm256_min_ps(hi, _mm256_max_ps(lo, x));
             }
             let t0 = _mm256_unpacklo_ps(c[0], c[1]);
             let t1 = _mm256_unpackhi_ps(c[0], c[1]);
