@@ -283,7 +283,7 @@ fn configs_parse_and_reject_unknown_keys() {
     assert_eq!(paper.seeds["pass"], 0);
     assert_eq!(paper.job_seed("stop"), job_seed(2, "stop"));
     assert_eq!(paper.job_seed("finish"), job_seed(paper.seed, "finish"));
-    assert_eq!(paper.job_seed("high_level"), job_seed(1, "high_level"));
+    assert_eq!(paper.job_seed("high_level"), job_seed(15, "high_level"));
     assert_eq!(paper.job_seed("wait"), job_seed(2, "wait"));
     assert_ne!(paper.job_seed("stop"), job_seed(paper.seed, "stop"));
     let e = format!(
