@@ -525,10 +525,7 @@ fn paired_rounds(
 type Spans = Vec<(u128, u128)>;
 
 /// Two `child_args` children of `exe` at once: each one's run spans and its printed rate.
-fn two_children(
-    exe: &std::path::Path,
-    child_args: &[String],
-) -> anyhow::Result<(Vec<Spans>, Vec<f64>)> {
+fn two_children(exe: &std::path::Path, child_args: &[String]) -> anyhow::Result<(Vec<Spans>, Vec<f64>)> {
     let spawn = || {
         std::process::Command::new(exe)
             .args(child_args)
