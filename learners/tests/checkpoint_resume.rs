@@ -19,16 +19,8 @@ fn fail<T>(r: Result<T, Error>) -> Error {
     }
 }
 
-fn ddpg_cfg() -> DdpgConfig {
-    DdpgConfig {
-        hidden: vec![16],
-        warmup_steps: 100,
-        replay_capacity: 500,
-        num_envs: 2,
-        log_every: 50,
-        ..Default::default()
-    }
-}
+mod common;
+use common::ddpg_cfg;
 
 #[test]
 fn ddpg_resume_is_bitwise_identical() {
@@ -119,6 +111,36 @@ fn edit_state(dir: &std::path::Path, f: impl FnOnce(&mut serde_json::Value)) {
     std::fs::write(&p, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
 }
 
+/// DDPG on Pendulum for 400 steps whole, and for 200 steps, checkpointed into `dir`, loaded
+/// and trained 200 more: both learners, after checking that the resumed one's actor and critic
+/// are the whole run's, bit for bit.
+fn whole_and_resumed(cfg: &DdpgConfig, dir: &std::path::Path) -> (Ddpg, Ddpg) {
+    let (lo, hi) = ([-2.0f32], [2.0f32]);
+    let mut env = Pendulum::new(2);
+    let mut a = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+    a.train(&mut env, 400, &mut ()).unwrap();
+    let mut env1 = Pendulum::new(2);
+    let mut b = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+    b.train(&mut env1, 200, &mut ()).unwrap();
+    b.save_checkpoint(dir, Some(&env1)).unwrap();
+    drop((b, env1));
+    let mut env2 = Pendulum::new(2);
+    let mut c = Ddpg::load_checkpoint(dir, Some(&mut env2)).unwrap();
+    c.train(&mut env2, 200, &mut ()).unwrap();
+    let engine = cfg.engine;
+    assert_eq!(
+        c.actor_mlp(),
+        a.actor_mlp(),
+        "{engine:?}: actor differs after resume"
+    );
+    assert_eq!(
+        c.critic_mlp(),
+        a.critic_mlp(),
+        "{engine:?}: critic differs after resume"
+    );
+    (a, c)
+}
+
 /// `critic_hidden` sizes the critic alone (the actor keeps `hidden`), both engines build it,
 /// a checkpoint of it resumes to the same bits, and a zero width is a clear error.
 #[test]
@@ -130,30 +152,10 @@ fn a_critic_of_its_own_size_trains_and_resumes() {
             engine,
             ..ddpg_cfg()
         };
-        let mut env = Pendulum::new(2);
-        let mut a = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
+        let dir = tmp(&format!("ddpg-critic-hidden-{engine:?}"));
+        let (a, _) = whole_and_resumed(&cfg, &dir);
         assert_eq!(a.actor_mlp().widths(), vec![3, 16, 1]);
         assert_eq!(a.critic_mlp().widths(), vec![4, 24, 8, 1]);
-        a.train(&mut env, 400, &mut ()).unwrap();
-        let dir = tmp(&format!("ddpg-critic-hidden-{engine:?}"));
-        let mut env1 = Pendulum::new(2);
-        let mut b = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
-        b.train(&mut env1, 200, &mut ()).unwrap();
-        b.save_checkpoint(&dir, Some(&env1)).unwrap();
-        drop((b, env1));
-        let mut env2 = Pendulum::new(2);
-        let mut c = Ddpg::load_checkpoint(&dir, Some(&mut env2)).unwrap();
-        c.train(&mut env2, 200, &mut ()).unwrap();
-        assert_eq!(
-            c.actor_mlp(),
-            a.actor_mlp(),
-            "{engine:?}: actor differs after resume"
-        );
-        assert_eq!(
-            c.critic_mlp(),
-            a.critic_mlp(),
-            "{engine:?}: critic differs after resume"
-        );
         let _ = std::fs::remove_dir_all(&dir);
     }
     let bad = DdpgConfig {
@@ -604,28 +606,8 @@ fn observation_normalisation_resumes_bitwise_and_needs_its_statistics() {
             engine,
             ..ddpg_cfg()
         };
-        let mut env = Pendulum::new(2);
-        let mut a = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
-        a.train(&mut env, 400, &mut ()).unwrap();
         let dir = tmp(&format!("ddpg-obs-norm-{engine:?}"));
-        let mut env1 = Pendulum::new(2);
-        let mut b = Ddpg::new(cfg.clone(), 3, 1, &lo, &hi, 42).unwrap();
-        b.train(&mut env1, 200, &mut ()).unwrap();
-        b.save_checkpoint(&dir, Some(&env1)).unwrap();
-        drop((b, env1));
-        let mut env2 = Pendulum::new(2);
-        let mut c = Ddpg::load_checkpoint(&dir, Some(&mut env2)).unwrap();
-        c.train(&mut env2, 200, &mut ()).unwrap();
-        assert_eq!(
-            c.actor_mlp(),
-            a.actor_mlp(),
-            "{engine:?}: actor differs after resume"
-        );
-        assert_eq!(
-            c.critic_mlp(),
-            a.critic_mlp(),
-            "{engine:?}: critic differs after resume"
-        );
+        let (a, c) = whole_and_resumed(&cfg, &dir);
         let (mut ua, mut uc) = ([0.0f32; 4], [0.0f32; 4]);
         let obs = [0.6f32, 0.8, 1.0, -1.0, 0.0, -3.0, 0.0, 1.0, 2.0, 0.3, -0.95, 0.1];
         a.act(&obs, 4, &mut ua);

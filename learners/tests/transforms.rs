@@ -4,16 +4,8 @@
 use tamp_learners::envs::Pendulum;
 use tamp_learners::{ActionSpace, Actions, Ddpg, DdpgConfig, Rng, StepOut, VecEnv};
 
-fn cfg() -> DdpgConfig {
-    DdpgConfig {
-        hidden: vec![16],
-        warmup_steps: 100,
-        replay_capacity: 500,
-        num_envs: 2,
-        log_every: 50,
-        ..Default::default()
-    }
-}
+mod common;
+use common::ddpg_cfg as cfg;
 
 /// An environment seen through a per-feature affine map of its observations, `scale x + shift`,
 /// and its rewards times `reward_scale`.
