@@ -62,12 +62,7 @@ pub fn ns_per_world_step(world: &WorldArgs) -> anyhow::Result<f64> {
 /// what a tick costs a one-world search (one live lane of a chunk).
 pub fn ns_per_world_step_of(world: &WorldArgs, worlds: usize, steps: usize) -> anyhow::Result<f64> {
     let cfg = world.engine()?;
-    let scenario = ScenarioConfig {
-        description: "bench: 5 other vehicles".into(),
-        cars: [5, 5],
-        ..world.scenario("no-stopped-car")?
-    };
-    let generator = std::sync::Arc::new(TrafficScenario::new(scenario));
+    let generator = bench_generator(world)?;
     with_threads(Some(1), || -> anyhow::Result<f64> {
         let mut batch = WorldBatch::new(&cfg, generator, worlds, 1, AutoReset::SameStep)?;
         batch.rollout_manual(50);
@@ -79,6 +74,16 @@ pub fn ns_per_world_step_of(world: &WorldArgs, worlds: usize, steps: usize) -> a
         }
         Ok(best * 1e9 / (worlds * steps) as f64)
     })?
+}
+
+/// The bench's worlds: the no-stopped-car scenario with exactly 5 other vehicles.
+fn bench_generator(world: &WorldArgs) -> anyhow::Result<std::sync::Arc<TrafficScenario>> {
+    let scenario = ScenarioConfig {
+        description: "bench: 5 other vehicles".into(),
+        cars: [5, 5],
+        ..world.scenario("no-stopped-car")?
+    };
+    Ok(std::sync::Arc::new(TrafficScenario::new(scenario)))
 }
 
 pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
@@ -93,12 +98,7 @@ pub fn run(args: SimBenchArgs) -> anyhow::Result<()> {
         return serve(&args, &cfg);
     }
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
-    let scenario = ScenarioConfig {
-        description: "bench: 5 other vehicles".into(),
-        cars: [5, 5],
-        ..args.world.scenario("no-stopped-car")?
-    };
-    let generator = std::sync::Arc::new(TrafficScenario::new(scenario));
+    let generator = bench_generator(&args.world)?;
     println!(
         "bench sim: worlds {} steps {} threads {} repeats {}",
         args.worlds, args.steps, threads, args.repeats
@@ -146,29 +146,19 @@ fn timed_runs(
     threads: usize,
 ) -> anyhow::Result<Runs> {
     with_threads(Some(threads), || -> anyhow::Result<Runs> {
-        let mut batch = WorldBatch::new(cfg, generator.clone(), args.worlds, 1, AutoReset::SameStep)?;
-        batch.rollout_manual(50); // warm-up
+        let mut bench = Bench::new(args, cfg, generator)?;
         let mut runs = Runs {
             best: f64::INFINITY,
             total: 0.0,
             n: 0,
         };
         for _ in 0..args.repeats {
-            let start_ns = unix_ns();
-            let t = Instant::now();
-            if args.per_tick {
-                for _ in 0..args.steps {
-                    batch.step(None);
-                }
-            } else {
-                batch.rollout_manual(args.steps);
-            }
-            let elapsed = t.elapsed().as_secs_f64();
-            runs.best = runs.best.min(elapsed);
-            runs.total += elapsed;
+            let run = bench.run();
+            runs.best = runs.best.min(run.secs);
+            runs.total += run.secs;
             runs.n += 1;
             if args.run_spans {
-                println!("run_ns: {start_ns} {}", unix_ns());
+                println!("run_ns: {} {}", run.start_ns, run.end_ns);
             }
         }
         Ok(runs)
@@ -364,6 +354,14 @@ fn scaling(
     Ok(())
 }
 
+/// One timed run: its wall-clock span (ns since the Unix epoch, comparable across processes)
+/// and its duration (s, from the monotonic clock).
+struct TimedRun {
+    start_ns: u128,
+    end_ns: u128,
+    secs: f64,
+}
+
 /// A batch of `args.worlds` worlds, warmed up, stepped `args.steps` ticks per [`Bench::run`].
 struct Bench {
     batch: WorldBatch,
@@ -386,9 +384,9 @@ impl Bench {
         })
     }
 
-    /// One timed run: its span, ns since the Unix epoch.
-    fn run(&mut self) -> (u128, u128) {
-        let start = unix_ns();
+    fn run(&mut self) -> TimedRun {
+        let start_ns = unix_ns();
+        let t = Instant::now();
         if self.per_tick {
             for _ in 0..self.steps {
                 self.batch.step(None);
@@ -396,7 +394,12 @@ impl Bench {
         } else {
             self.batch.rollout_manual(self.steps);
         }
-        (start, unix_ns())
+        let secs = t.elapsed().as_secs_f64();
+        TimedRun {
+            start_ns,
+            end_ns: unix_ns(),
+            secs,
+        }
     }
 }
 
@@ -404,12 +407,7 @@ impl Bench {
 /// line on stdin, each answered with its `run_ns: START END`; ends at the end of stdin.
 fn serve(args: &SimBenchArgs, cfg: &tamp_engine::EngineConfig) -> anyhow::Result<()> {
     use std::io::{BufRead, Write};
-    let scenario = ScenarioConfig {
-        description: "bench: 5 other vehicles".into(),
-        cars: [5, 5],
-        ..args.world.scenario("no-stopped-car")?
-    };
-    let generator = std::sync::Arc::new(TrafficScenario::new(scenario));
+    let generator = bench_generator(&args.world)?;
     with_threads(Some(1), || -> anyhow::Result<()> {
         let mut bench = Bench::new(args, cfg, &generator)?;
         let mut out = std::io::stdout().lock();
@@ -417,8 +415,8 @@ fn serve(args: &SimBenchArgs, cfg: &tamp_engine::EngineConfig) -> anyhow::Result
         out.flush()?;
         for line in std::io::stdin().lock().lines() {
             if line?.trim() == "run" {
-                let (a, b) = bench.run();
-                writeln!(out, "run_ns: {a} {b}")?;
+                let run = bench.run();
+                writeln!(out, "run_ns: {} {}", run.start_ns, run.end_ns)?;
                 out.flush()?;
             }
         }
@@ -489,8 +487,7 @@ fn paired_rounds(
     with_threads(Some(threads), || -> anyhow::Result<()> {
         let mut here = Bench::new(args, cfg, generator)?;
         for _ in 0..args.rounds {
-            let (a, b) = here.run();
-            let rate_here = world_steps / ((b - a) as f64 * 1e-9);
+            let rate_here = world_steps / here.run().secs;
             for (stdin, _) in &mut pipes {
                 writeln!(stdin, "run")?;
                 stdin.flush()?;
