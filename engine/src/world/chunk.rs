@@ -338,6 +338,37 @@ impl Chunk {
     /// vehicle work. A step reads it twice, before the move and after the removals, not once
     /// per phase (the profile put 5% of the step's samples on those eight reductions a tick;
     /// the A/B of the change was within noise).
+    /// The step's per-world outputs of the live lanes, and a next-step auto-reset scheduled.
+    /// `ALL`: every lane is live, and the loop runs without a branch (branching on `live`, it
+    /// was 4% of a full chunk's step; a chunk of one live world keeps the branch, which skips
+    /// the other seven).
+    #[inline(always)]
+    fn write_outputs<const ALL: bool>(&mut self, ctx: &StepCtx, active: &[bool; LANES], out: &mut StepOut) {
+        let next_step = ctx.auto_reset == AutoReset::NextStep;
+        let reward = &mut out.reward[..LANES];
+        let (terminated, truncated) = (&mut out.terminated[..LANES], &mut out.truncated[..LANES]);
+        let (reason, episode_return) = (&mut out.reason[..LANES], &mut out.episode_return[..LANES]);
+        let ticks = &mut out.ticks[..LANES];
+        for l in 0..LANES {
+            if !ALL && !self.live[l] {
+                continue;
+            }
+            let timeout = self.reason[l] == Reason::Timeout as u8;
+            let ended = active[l] & self.done[l];
+            reward[l] = if active[l] { self.reward[l] } else { 0.0 };
+            terminated[l] = ended & !timeout;
+            truncated[l] = active[l] & timeout;
+            reason[l] = Reason::from_u8(if active[l] {
+                self.reason[l]
+            } else {
+                Reason::Running as u8
+            });
+            self.pending_reset[l] |= next_step & ended;
+            episode_return[l] = self.episode_return[l];
+            ticks[l] = self.tick[l];
+        }
+    }
+
     #[inline(always)]
     fn slots(&self) -> Slots {
         let mut alive = [M8::FALSE; SLOTS];
@@ -500,24 +531,10 @@ impl Chunk {
         if ctx.features || ctx.auto_reset == AutoReset::SameStep {
             self.write_features_slots::<AVX>(p, out.features, &after);
         }
-        for l in 0..LANES {
-            if !self.live[l] {
-                continue;
-            }
-            let reason = Reason::from_u8(self.reason[l]);
-            out.reward[l] = if active[l] { self.reward[l] } else { 0.0 };
-            out.terminated[l] = active[l] && self.done[l] && reason != Reason::Timeout;
-            out.truncated[l] = active[l] && reason == Reason::Timeout;
-            out.reason[l] = if active[l] { reason } else { Reason::Running };
-            out.episode_return[l] = self.episode_return[l];
-            out.ticks[l] = self.tick[l];
-            if active[l] && self.done[l] {
-                match ctx.auto_reset {
-                    AutoReset::Disabled => {}
-                    AutoReset::NextStep => self.pending_reset[l] = true,
-                    AutoReset::SameStep => {}
-                }
-            }
+        if self.live == [true; LANES] {
+            self.write_outputs::<true>(ctx, &active, out);
+        } else {
+            self.write_outputs::<false>(ctx, &active, out);
         }
         if ctx.auto_reset == AutoReset::SameStep {
             let mut reset = [false; LANES];

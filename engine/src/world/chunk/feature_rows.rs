@@ -36,7 +36,7 @@ impl Chunk {
         let lay = &p.layout;
         // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none,
         // and that slot's fields, selected as the scan goes (slot 0's where there is none;
-        // masked below). Selecting costs one blend per field and role; gathering by index
+        // masked below), but for the predicate bits, no bits where there is none. Selecting costs one blend per field and role; gathering by index
         // afterwards cost one scalar insert per field, role and lane.
         let mut best_d = [F8::splat(f32::INFINITY); 6];
         let mut n = Selection {
@@ -45,7 +45,7 @@ impl Chunk {
             cy: [F8(self.cy[0]); 6],
             v: [F8(self.v[0]); 6],
             acc: [F8(self.acc[0]); 6],
-            mask: [self.mask[0]; 6],
+            mask: [[0; LANES]; 6],
             stop_tick: [I8(self.stop_tick[0]); 6],
             cleared: [M8::from_flags(&self.cleared[0]); 6],
         };
@@ -297,7 +297,7 @@ fn predicate_column(mask: &[u32; LANES], p: P) -> F8 {
 }
 
 /// Per neighbour role, the slot selected (-1 for none) and its fields (slot 0's where there
-/// is none).
+/// is none, but no predicate bits).
 struct Selection {
     best: [I8; 6],
     cx: [F8; 6],
@@ -328,13 +328,28 @@ fn neighbour_block(
     let m = &n.mask[role];
     let waiting = M8::has_bit(m, P::HasStoppedInStopRegion.bit()).and_not(n.cleared[role]);
     let waited = (tick - n.stop_tick[role]).to_f32() * p.dt / p.waited_scale;
-    let b = predicate_columns(m);
-    let block = [
+    let kinematics = [
         horizon_response8(ex - n.cx[role], inv_h),
         horizon_response8(ey - n.cy[role], inv_h),
         n.v[role] / p.v_max,
         n.acc[role] / a_scale,
         waiting.select(waited.min(splat(1.0)), zero),
+    ];
+    // Selected in registers, then stored: a select into memory can become a masked store,
+    // which is slow (microcoded) on AMD. The predicate columns need no select: an absent
+    // neighbour's mask has no bits.
+    let mut selected = kinematics;
+    for (o, x) in selected.iter_mut().zip(kinematics) {
+        *o = present.select(x, zero);
+    }
+    let kinematics = selected;
+    let b = predicate_columns(m);
+    [
+        kinematics[0],
+        kinematics[1],
+        kinematics[2],
+        kinematics[3],
+        kinematics[4],
         b[0],
         b[1],
         b[2],
@@ -343,14 +358,7 @@ fn neighbour_block(
         b[5],
         b[6],
         b[7],
-    ];
-    // Selected in registers, then stored: a select into memory can become a masked store,
-    // which is slow (microcoded) on AMD.
-    let mut out = block;
-    for (o, x) in out.iter_mut().zip(block) {
-        *o = present.select(x, zero);
-    }
-    out
+    ]
 }
 
 /// The feature columns in `features`' layout, each block built whole (so nothing is zeroed

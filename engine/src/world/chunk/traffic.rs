@@ -11,12 +11,13 @@ impl Chunk {
         let mut acc = [F8::splat(0.0); SLOTS];
         let mut steer = [F8::splat(0.0); SLOTS];
         let first = if matches!(ego, EgoControl::Given(_)) { 1 } else { 0 };
-        let (occ, alive) = (&slots.occ, &slots.alive);
+        let occ = &slots.occ;
+        let (gap, v_lead) = self.leaders(p, slots);
         for k in first..SLOTS {
             if !occ[k] {
                 continue; // never applied: `integrate` skips the slot
             }
-            let (a, s) = self.manual_policy(p, k, occ, alive);
+            let (a, s) = self.manual_policy(p, k, gap[k], v_lead[k]);
             // Parked vehicles never move. (Selected before the store: a select into memory can
             // become a masked store, which is slow (microcoded) on AMD.)
             let parked = M8::eq_u8(&self.kind[k], Kind::Parked as u8);
@@ -35,42 +36,62 @@ impl Chunk {
         (acc, steer)
     }
 
-    /// The aggressive rule-following policy for slot `i` (SPEC section 3): IDM towards the
-    /// nearest leader in its lane and a virtual stopped leader at the stop point until it may
-    /// go; lane keeping towards its lane's centre. Every branch of the law is computed and
-    /// the lane's case selected, so the eight worlds run in SIMD lanes.
+    /// Every slot's nearest leader: same road (so the same road frame), ahead, laterally
+    /// overlapping; the bumper-to-bumper gap (infinite for none) and the leader's speed. Each
+    /// pair of slots is looked at once, for both of them: `j` is `i`'s candidate where
+    /// `ds = along[j] - along[i] > 0` and `i` is `j`'s where `-ds > 0` (exactly
+    /// `along[i] - along[j]` but for the sign of a zero, which neither test nor gap sees). Each
+    /// slot still meets its candidates in ascending slot order, so the first of equal gaps
+    /// wins as when every slot scanned all others (half the pair work of that scan).
     #[inline(always)]
-    pub(crate) fn manual_policy(
-        &self,
-        p: &Params,
-        i: usize,
-        occ: &[bool; SLOTS],
-        alive: &[M8; SLOTS],
-    ) -> (F8, F8) {
+    fn leaders(&self, p: &Params, slots: &Slots) -> ([F8; SLOTS], [F8; SLOTS]) {
+        let zero = F8::splat(0.0);
+        let band = F8::splat(p.follow_band);
+        let mut gap = [F8::splat(f32::INFINITY); SLOTS];
+        let mut v_lead = [zero; SLOTS];
+        let (occ, alive) = (&slots.occ, &slots.alive);
+        for i in 0..SLOTS {
+            if !occ[i] {
+                continue;
+            }
+            let (s_i, lat_i) = (F8(self.along[i]), F8(self.lat[i]));
+            for j in i + 1..SLOTS {
+                if !occ[j] {
+                    continue;
+                }
+                let same = M8::eq_u8s(&self.road[j], &self.road[i]);
+                let beside = same & (F8(self.lat[j]) - lat_i).abs().lt(band);
+                if !(beside & (alive[i] | alive[j])).any() {
+                    continue; // a candidate of neither in any lane
+                }
+                let ds = F8(self.along[j]) - s_i;
+                let g = ds - p.length;
+                let j_leads = alive[j] & beside & ds.gt(zero) & g.lt(gap[i]);
+                gap[i] = j_leads.select(g, gap[i]);
+                v_lead[i] = j_leads.select(F8(self.v[j]), v_lead[i]);
+                let back = -ds;
+                let g = back - p.length;
+                let i_leads = alive[i] & beside & back.gt(zero) & g.lt(gap[j]);
+                gap[j] = i_leads.select(g, gap[j]);
+                v_lead[j] = i_leads.select(F8(self.v[i]), v_lead[j]);
+            }
+        }
+        (gap, v_lead)
+    }
+
+    /// The aggressive rule-following policy for slot `i` (SPEC section 3), behind its leader
+    /// (`leaders`: `gap` infinite for none, `v_lead` its speed): IDM towards the leader and a
+    /// virtual stopped leader at the stop point until it may go; lane keeping towards its
+    /// lane's centre. Every branch of the law is computed and the lane's case selected, so the
+    /// eight worlds run in SIMD lanes.
+    #[inline(always)]
+    pub(crate) fn manual_policy(&self, p: &Params, i: usize, gap: F8, v_lead: F8) -> (F8, F8) {
         let lay = &p.layout;
         let splat = F8::splat;
         let inf = splat(f32::INFINITY);
         let zero = splat(0.0);
         let s_i = F8(self.along[i]);
         let lat_i = F8(self.lat[i]);
-        // Nearest leader: same road (so the same road frame), ahead, laterally overlapping.
-        let mut gap = inf;
-        let mut v_lead = zero;
-        for j in 0..SLOTS {
-            if j == i || !occ[j] {
-                continue;
-            }
-            let same = alive[j] & M8::eq_u8s(&self.road[j], &self.road[i]);
-            if !same.any() {
-                continue; // on another road (or dead) in every lane: no candidate here
-            }
-            let ds = F8(self.along[j]) - s_i;
-            let g = ds - p.length;
-            let beside = (F8(self.lat[j]) - lat_i).abs().lt(splat(p.follow_band));
-            let cand = same & ds.gt(zero) & beside & g.lt(gap);
-            gap = cand.select(g, gap);
-            v_lead = cand.select(F8(self.v[j]), v_lead);
-        }
         let sqrt_ab2 = 2.0 * (p.idm_a * p.idm_b).sqrt();
         let v = F8(self.v[i]);
         let cross = !M8::eq_u8(&self.road[i], 0);
