@@ -24,6 +24,7 @@ mod replay;
 mod replay_io;
 mod rng;
 mod run;
+mod tanh;
 pub mod textbook;
 mod train;
 mod vec_env;
