@@ -119,7 +119,7 @@ impl Mlp {
     fn finish(&self, z: &mut [f32]) {
         if self.output == OutputActivation::Tanh {
             for (j, v) in z.iter_mut().enumerate() {
-                *v = self.out_offset[j] + self.out_scale[j] * crate::tanh::tanh(*v);
+                *v = self.out_offset[j] + self.out_scale[j] * crate::math::tanh(*v);
             }
         }
     }

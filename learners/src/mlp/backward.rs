@@ -36,7 +36,7 @@ impl Mlp {
             cache.pre.extend_from_slice(last);
             let o = self.out_dim();
             for v in last.iter_mut() {
-                *v = crate::tanh::tanh(*v);
+                *v = crate::math::tanh(*v);
             }
             for (k, v) in out.iter_mut().enumerate() {
                 *v = self.out_offset[k % o] + self.out_scale[k % o] * last[k];

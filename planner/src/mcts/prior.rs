@@ -107,7 +107,8 @@ impl<F: Fn(&[f32], &mut [f32]) + Send + Sync> PriorSource for Softmax<F> {
         }
         for o in 0..MAX_OPTIONS {
             out[o] = if allowed & (1 << o) != 0 {
-                ((q[o] - max) / self.temperature).exp()
+                // Not `f32::exp`: the C library's bits differ between systems and CPUs.
+                tamp_learners::math::exp((q[o] - max) / self.temperature)
             } else {
                 0.0
             };
