@@ -146,6 +146,16 @@ impl I8 {
         F8(map::<f32>(|l| self.0[l] as f32))
     }
 
+    #[inline(always)]
+    pub fn from_u8(x: &[u8; LANES]) -> I8 {
+        I8(map::<i32>(|l| x[l] as i32))
+    }
+
+    #[inline(always)]
+    pub fn eq(self, o: I8) -> M8 {
+        M8(map::<u32>(|l| mask_of(self.0[l] == o.0[l])))
+    }
+
     /// Lanes that are zero.
     #[inline(always)]
     pub fn eq_zero(self) -> M8 {

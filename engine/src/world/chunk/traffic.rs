@@ -50,6 +50,12 @@ impl Chunk {
         let mut gap = [F8::splat(f32::INFINITY); SLOTS];
         let mut v_lead = [zero; SLOTS];
         let (occ, alive) = (&slots.occ, &slots.alive);
+        // The roads widened to 32 bits once: compared as bytes, their masks were narrowed to
+        // 16 bits and widened again for every pair.
+        let mut road = [I8::splat(0); SLOTS];
+        for k in 0..SLOTS {
+            road[k] = I8::from_u8(&self.road[k]);
+        }
         for i in 0..SLOTS {
             if !occ[i] {
                 continue;
@@ -59,7 +65,7 @@ impl Chunk {
                 if !occ[j] {
                     continue;
                 }
-                let same = M8::eq_u8s(&self.road[j], &self.road[i]);
+                let same = road[j].eq(road[i]);
                 let beside = same & (F8(self.lat[j]) - lat_i).abs().lt(band);
                 if !(beside & (alive[i] | alive[j])).any() {
                     continue; // a candidate of neither in any lane
