@@ -191,8 +191,8 @@ fn tuned_protocol_is_deterministic_and_titled() {
     let stdout = eval_worlds(&one, "3", &["--protocol", "tuned", "--threads", "1"]);
     let title = line_starting(&stdout, "Beyond the paper (tuned protocol): value leaves");
     assert!(
-        title.contains("8 root-parallel trees")
-            && title.contains("subtree reuse, early stop")
+        title.contains("one tree, value leaves where the prior has a Q-function (rollouts elsewhere)")
+            && title.contains("subtree reuse, no early stop")
             && title.ends_with("; test split, seed 0"),
         "{title}"
     );

@@ -13,7 +13,7 @@ use crate::mcts::SearchConfig;
 /// second, no early stop.
 pub const DEFAULT_PLANNER_TOML: &str = include_str!("../../configs/planner.toml");
 pub const DEFAULT_PLANNER_FILE: &str = "configs/planner.toml (embedded)";
-/// Our improvements: value leaves, 8 root-parallel trees, subtree reuse, early stop.
+/// Our improvements: value leaves and subtree reuse.
 pub const TUNED_PLANNER_TOML: &str = include_str!("../../configs/planner-tuned.toml");
 pub const TUNED_PLANNER_FILE: &str = "configs/planner-tuned.toml (embedded)";
 
@@ -25,7 +25,7 @@ pub enum Protocol {
     /// rollouts sampling the prior, a new tree every second, no early stop.
     Paper,
     /// Ours (`configs/planner-tuned.toml`): value leaves where the prior has a Q-function,
-    /// 8 root-parallel trees elsewhere, subtree reuse, early stop.
+    /// subtree reuse (one tree and every iteration, as the paper's).
     Tuned,
 }
 
@@ -48,7 +48,7 @@ impl Named for Protocol {
         Choice {
             name: "tuned",
             aliases: &[],
-            help: "ours (configs/planner-tuned.toml): value leaves where the prior has a Q-function, 8 root-parallel trees elsewhere, subtree reuse, early stop",
+            help: "ours (configs/planner-tuned.toml): value leaves where the prior has a Q-function, subtree reuse (one tree and every iteration, as the paper's)",
             value: Protocol::Tuned,
         },
     ];

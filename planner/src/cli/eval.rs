@@ -71,7 +71,7 @@ pub struct RunArgs {
     /// the embedded configs/planner.toml): one tree, 100 iterations to 10 s, rollouts
     /// sampling the row's prior, a new tree every second, no early stop. tuned: ours (the
     /// embedded configs/planner-tuned.toml): value leaves where the prior has a Q-function,
-    /// 8 root-parallel trees elsewhere, subtree reuse, early stop. Not together with
+    /// subtree reuse (one tree, every iteration, as the paper's). Not together with
     /// --planner-config (an error).
     #[arg(long, value_parser = choice::<Protocol>(), conflicts_with = "planner_config")]
     pub protocol: Option<Protocol>,

@@ -26,6 +26,9 @@ pub fn search_words(s: &SearchConfig) -> String {
     };
     let mut parts = vec![match s.leaf {
         Leaf::Rollout => trees,
+        Leaf::Value if s.trees == 1 => {
+            "one tree, value leaves where the prior has a Q-function (rollouts elsewhere)".to_string()
+        }
         Leaf::Value => {
             format!("value leaves where the prior has a Q-function (one tree), rollouts in {trees} elsewhere")
         }
