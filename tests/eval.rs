@@ -189,9 +189,12 @@ fn failures_match_reasons(dir: &Path) {
 fn tuned_protocol_is_deterministic_and_titled() {
     let one = dir("tuned1");
     let stdout = eval_worlds(&one, "3", &["--protocol", "tuned", "--threads", "1"]);
-    let title = line_starting(&stdout, "Beyond the paper (tuned protocol): value leaves");
+    let title = line_starting(
+        &stdout,
+        "Beyond the paper (tuned protocol): one tree, value leaves",
+    );
     assert!(
-        title.contains("one tree, value leaves where the prior has a Q-function (rollouts elsewhere)")
+        title.contains("where the prior has a Q-function (rollouts elsewhere)")
             && title.contains("subtree reuse, no early stop")
             && title.ends_with("; test split, seed 0"),
         "{title}"
@@ -204,9 +207,36 @@ fn tuned_protocol_is_deterministic_and_titled() {
     let h = &worlds_json(&one)["header"];
     assert_eq!(h["protocol"], "tuned");
     assert_eq!(
-        (h["search"]["trees"].as_u64(), h["search"]["reuse_tree"].as_bool()),
-        (Some(8), Some(true))
+        (
+            h["search"]["trees"].as_u64(),
+            h["search"]["reuse_tree"].as_bool(),
+            h["search"]["stop_when_decided"].as_bool()
+        ),
+        (Some(1), Some(true), Some(false))
     );
+    // Root-parallel trees (the tuned protocol's until session 20) with early stop: the same
+    // files at 1 and 2 threads too.
+    let config = dir("eight-trees-config");
+    std::fs::create_dir_all(&config).unwrap();
+    let tuned =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/planner-tuned.toml")).unwrap();
+    let eight = tuned
+        .lines()
+        .map(|l| match l.split_whitespace().next() {
+            Some("trees") => "trees = 8".to_string(),
+            Some("stop_when_decided") => "stop_when_decided = true".to_string(),
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let file = config.join("eight.toml");
+    std::fs::write(&file, eight).unwrap();
+    let file = file.to_str().unwrap();
+    let (a, b) = (dir("eight1"), dir("eight2"));
+    eval_worlds(&a, "3", &["--planner-config", file, "--threads", "1"]);
+    eval_worlds(&b, "3", &["--planner-config", file, "--threads", "2"]);
+    same_files(&a, &b);
+    assert_eq!(worlds_json(&a)["header"]["search"]["trees"], 8);
     // The paper's shards and the tuned protocol's do not merge.
     let mixed = dir("mixed");
     eval_worlds(&mixed, "2", &["--shard", "0/2"]);

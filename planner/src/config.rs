@@ -202,13 +202,11 @@ mod tests {
     fn tuned_protocol_differs_only_in_the_improvements() {
         let paper = Protocol::Paper.config().search;
         let tuned = Protocol::Tuned.config().search;
-        assert_eq!((tuned.trees, tuned.leaf), (8, Leaf::Value));
-        assert!(tuned.reuse_tree && tuned.stop_when_decided);
+        assert_eq!((tuned.trees, tuned.leaf), (1, Leaf::Value));
+        assert!(tuned.reuse_tree && !tuned.stop_when_decided);
         let back = SearchConfig {
-            trees: paper.trees,
             leaf: paper.leaf,
             reuse_tree: paper.reuse_tree,
-            stop_when_decided: paper.stop_when_decided,
             ..tuned.clone()
         };
         assert_eq!(back, paper);
