@@ -176,15 +176,9 @@ const EXP_TABLE: [u64; 32] = [
     0x3fefd0765b6e4540,
 ];
 
-#[cfg(test)]
-fn exp_table(i: usize) -> u64 {
-    EXP_TABLE[i]
-}
-
 /// `exp(x)`, bitwise glibc 2.36's `expf` on a CPU with FMA; see the module docs.
 #[inline]
 pub fn exp(x: f32) -> f32 {
-    const TABLE: [u64; 32] = EXP_TABLE;
     const INV_LN2_32: f64 = f64::from_bits(0x4047_1547_652b_82fe); // 32 / ln 2
     const SHIFT: f64 = f64::from_bits(0x4338_0000_0000_0000); // 1.5 * 2^52: rounds to an integer
     // 2^(r / 32) ~ 1 + C2 r + C1 r^2 + C0 r^3
@@ -216,7 +210,7 @@ pub fn exp(x: f32) -> f32 {
     let ki = kd.to_bits();
     let kd = kd - SHIFT;
     let r = INV_LN2_32.mul_add(xd, -kd);
-    let s = f64::from_bits(TABLE[(ki % 32) as usize].wrapping_add(ki << 47));
+    let s = f64::from_bits(EXP_TABLE[(ki % 32) as usize].wrapping_add(ki << 47));
     let z = C0.mul_add(r, C1);
     let r2 = r * r;
     let y = C2.mul_add(r, 1.0);
@@ -304,13 +298,13 @@ mod tests {
     #[test]
     fn exp_table_is_two_to_the_i_over_32() {
         for i in 0..32u64 {
-            let entry = f64::from_bits(exp_table(i as usize).wrapping_add(i << 47));
+            let entry = f64::from_bits(EXP_TABLE[i as usize].wrapping_add(i << 47));
             let libm = (i as f64 / 32.0).exp2();
             assert!(entry.to_bits().abs_diff(libm.to_bits()) <= 1, "entry {i}");
         }
         // Two entries exactly: 2^0 and 2^(1/2), a correctly rounded square root.
-        assert_eq!(f64::from_bits(exp_table(0)), 1.0);
-        assert_eq!(f64::from_bits(exp_table(16).wrapping_add(16 << 47)), 2f64.sqrt());
+        assert_eq!(f64::from_bits(EXP_TABLE[0]), 1.0);
+        assert_eq!(f64::from_bits(EXP_TABLE[16].wrapping_add(16 << 47)), 2f64.sqrt());
     }
 
     /// Every one of the 2^32 inputs of `ours` against this system's `libm`, on two threads.

@@ -331,13 +331,6 @@ fn lanes<F: FnMut(usize)>(mut f: F) {
 }
 
 impl Chunk {
-    /// `alive` as lane masks, and the slots that hold a live vehicle in at least one lane. A
-    /// slot that is dead in all eight lanes is skipped by every phase of the step: dead
-    /// vehicles are frozen (no control, no motion, no label bits), so skipping their slot
-    /// changes nothing, and with five cars in eight slots it saves about a quarter of the
-    /// vehicle work. A step reads it twice, before the move and after the removals, not once
-    /// per phase (the profile put 5% of the step's samples on those eight reductions a tick;
-    /// the A/B of the change was within noise).
     /// The step's per-world outputs of the live lanes, and a next-step auto-reset scheduled.
     /// `ALL`: every lane is live, and the loop runs without a branch (branching on `live`, it
     /// was 4% of a full chunk's step; a chunk of one live world keeps the branch, which skips
@@ -369,6 +362,13 @@ impl Chunk {
         }
     }
 
+    /// `alive` as lane masks, and the slots that hold a live vehicle in at least one lane. A
+    /// slot that is dead in all eight lanes is skipped by every phase of the step: dead
+    /// vehicles are frozen (no control, no motion, no label bits), so skipping their slot
+    /// changes nothing, and with five cars in eight slots it saves about a quarter of the
+    /// vehicle work. A step reads it twice, before the move and after the removals, not once
+    /// per phase (the profile put 5% of the step's samples on those eight reductions a tick;
+    /// the A/B of the change was within noise).
     #[inline(always)]
     fn slots(&self) -> Slots {
         let mut alive = [M8::FALSE; SLOTS];

@@ -35,9 +35,10 @@ impl Chunk {
     pub(super) fn write_features_slots<const AVX: bool>(&self, p: &Params, out: &mut [f32], slots: &Slots) {
         let lay = &p.layout;
         // Neighbour selection: per role, the nearest slot (the first on ties) or -1 for none,
-        // and that slot's fields, selected as the scan goes (slot 0's where there is none;
-        // masked below), but for the predicate bits, no bits where there is none. Selecting costs one blend per field and role; gathering by index
-        // afterwards cost one scalar insert per field, role and lane.
+        // and that slot's fields, selected as the scan goes (slot 0's where there is none,
+        // masked below; no predicate bits where there is none). Selecting costs one blend per
+        // field and role; gathering by index afterwards cost one scalar insert per field,
+        // role and lane.
         let mut best_d = [F8::splat(f32::INFINITY); 6];
         let mut n = Selection {
             best: [I8::splat(-1); 6],
@@ -337,7 +338,8 @@ fn neighbour_block(
     ];
     // Selected in registers, then stored: a select into memory can become a masked store,
     // which is slow (microcoded) on AMD. The predicate columns need no select: an absent
-    // neighbour's mask has no bits.
+    // neighbour's mask has no bits. (Selecting in place over `iter_mut` compiled to 1.3 more
+    // instructions a step.)
     let mut selected = kinematics;
     for (o, x) in selected.iter_mut().zip(kinematics) {
         *o = present.select(x, zero);
